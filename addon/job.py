@@ -1,0 +1,165 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""One run of the add-on as a resumable job: prepare -> evaluate in chunks -> write.
+
+The modal operator calls :meth:`BakeJob.step` from a timer, the command line and
+background mode call :meth:`BakeJob.run`; both end with :meth:`BakeJob.finish`, the only
+step that changes Blender data. Until then the scene is untouched, so cancelling is just
+dropping the job. If writing fails half-way, everything already made is removed.
+"""
+
+from __future__ import annotations
+
+import time
+
+import bpy
+import numpy as np
+
+from ..core import subdivision
+from .errors import DMError
+from .read_scene import Prepared, prepare
+from .write_mesh import build_mesh, output_corner_normals, output_world_positions
+
+OUTPUT_SUFFIX = " DM"
+
+
+class BakeJob:
+    """Evaluate direct light at every output corner of every receiver."""
+
+    def __init__(self, prepared: Prepared, *, chunk_size: int = 1024):
+        from ..core import visibility  # the exact evaluator
+
+        self.prepared = prepared
+        self.chunk_size = int(chunk_size)
+        t0 = time.perf_counter()
+        self.evaluator = visibility.Evaluator(prepared.scene)
+        self.setup_seconds = time.perf_counter() - t0
+        self.items = []
+        for r in prepared.receivers:
+            sub = subdivision.identity(r.snapshot)
+            corners = sub.face_indices
+            points = output_world_positions(r.snapshot, sub)[corners]
+            normals = r.snapshot.world_normals(output_corner_normals(r.snapshot, sub))
+            self.items.append(
+                {
+                    "input": r,
+                    "sub": sub,
+                    "points": points,
+                    "normals": normals,
+                    "values": np.zeros((len(corners), 3)),
+                    "evaluate": 0.0,
+                }
+            )
+        self.total = sum(len(it["points"]) for it in self.items)
+        self.done = 0
+        self._item = 0
+        self._pos = 0
+        self.started = time.perf_counter()
+        self.prepare_seconds = 0.0
+
+    @property
+    def finished(self) -> bool:
+        return self._item >= len(self.items)
+
+    def _skip_done_items(self) -> None:
+        while not self.finished and self._pos >= len(self.items[self._item]["points"]):
+            self._item += 1
+            self._pos = 0
+
+    def step(self) -> bool:
+        """Evaluate one chunk of corners; True when every corner is done."""
+        self._skip_done_items()
+        if self.finished:
+            return True
+        it = self.items[self._item]
+        a, b = self._pos, min(self._pos + self.chunk_size, len(it["points"]))
+        t0 = time.perf_counter()
+        ev = self.evaluator.evaluate(it["points"][a:b], it["normals"][a:b])
+        it["values"][a:b] = ev.bake_value
+        it["evaluate"] += time.perf_counter() - t0
+        self._pos = b
+        self.done += b - a
+        self._skip_done_items()
+        return self.finished
+
+    def run(self, progress=None) -> None:
+        """Evaluate everything; ``progress(done, total)`` after each chunk."""
+        while not self.step():
+            if progress is not None:
+                progress(self.done, self.total)
+        if progress is not None:
+            progress(self.done, self.total)
+
+    def finish(self, bpy_scene):
+        """Create the output objects. Returns (objects, stats, warnings)."""
+        if not self.finished:
+            raise RuntimeError("finish() before every corner was evaluated")
+        made_objects, made_meshes, warnings = [], [], []
+        stats = {"receivers": {}, "seconds": 0.0}
+        try:
+            for it in self.items:
+                r, sub = it["input"], it["sub"]
+                t0 = time.perf_counter()
+                name = r.obj_name + OUTPUT_SUFFIX
+                me, warn = build_mesh(r.snapshot, sub, it["values"], name)
+                made_meshes.append(me)
+                warnings += [f"{r.obj_name}: {w}" for w in warn]
+                obj = bpy.data.objects.new(name, me)
+                made_objects.append(obj)
+                obj.matrix_world = [list(row) for row in r.snapshot.matrix]
+                for i, (link, mat) in enumerate(r.snapshot.slot_links):
+                    if i < len(obj.material_slots) and link == "OBJECT":
+                        obj.material_slots[i].link = "OBJECT"
+                        obj.material_slots[i].material = mat
+                obj.dm_exclude_occluder = True  # an output never shadows a later run
+                obj["dm_source"] = r.obj_name
+                linked = False
+                for key in r.snapshot.collections:
+                    coll = bpy_scene.collection if key is None else bpy.data.collections.get(key)
+                    if coll is not None and obj.name not in coll.objects:
+                        coll.objects.link(obj)
+                        linked = True
+                if not linked:
+                    bpy_scene.collection.objects.link(obj)
+                stats["receivers"][r.obj_name] = {
+                    "output_object": obj.name,
+                    "input_faces": r.snapshot.face_count,
+                    "output_faces": sub.face_count,
+                    "output_vertices": len(sub.vertex_origin),
+                    "output_triangles": sub.triangle_count,
+                    "seconds": {
+                        "read": r.read_seconds,
+                        "evaluate": it["evaluate"],
+                        "write": time.perf_counter() - t0,
+                    },
+                }
+        except BaseException as e:
+            for obj in made_objects:
+                bpy.data.objects.remove(obj)
+            for me in made_meshes:
+                if me.users == 0:
+                    bpy.data.meshes.remove(me)
+            if isinstance(e, DMError):
+                raise
+            raise DMError(f"Writing the result failed ({e}); nothing was changed") from e
+        stats["seconds"] = time.perf_counter() - self.started + self.prepare_seconds
+        return made_objects, stats, warnings
+
+
+
+def start(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments: int, *, chunk_size: int = 1024) -> BakeJob:
+    """Read everything and build the evaluator (may raise DMError)."""
+    t0 = time.perf_counter()
+    prepared = prepare(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments)
+    job = BakeJob(prepared, chunk_size=chunk_size)
+    job.prepare_seconds = job.started - t0
+    return job
+
+
+def summary(objects, stats) -> str:
+    recv = stats["receivers"].values()
+    faces = sum(r["output_faces"] for r in recv)
+    verts = sum(r["output_vertices"] for r in recv)
+    return (
+        f"Discontinuity Mesh: {len(objects)} object{'s' if len(objects) != 1 else ''}, "
+        f"{faces} faces, {verts} vertices in {stats['seconds']:.2f} s"
+    )
