@@ -73,12 +73,12 @@ class Light:
         n = self.normal
         size = float(np.max(np.ptp(v, axis=0)))
         off = (v - v[0]) @ n
-        if np.max(np.abs(off)) > 1e-9 * size:
+        if np.max(np.abs(off)) > 1e-6 * size:  # float32 inputs are ~6e-8 off
             raise SceneError("light: the light polygon is not planar")
         k = len(v)
         for i in range(k):
             a, b, c = v[i], v[(i + 1) % k], v[(i + 2) % k]
-            if np.dot(np.cross(b - a, c - b), n) < -1e-12 * size * size:
+            if np.dot(np.cross(b - a, c - b), n) < -1e-6 * size * size:
                 raise SceneError("light: the light polygon is not convex")
 
     @property

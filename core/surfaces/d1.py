@@ -1,0 +1,363 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Finding the D1 discontinuity surfaces of a scene (paper §1 and §3).
+
+A D1 surface lies in a plane that meets the light and is
+
+(a) spanned by two coplanar edges: an occluder edge with a light edge (the common case:
+    scene edges parallel to light edges), or two occluder edges not on the same face; or
+(b) the plane of an occluder face.
+
+The paper leaves finding them to [GM90, Hec92a, LTG92, DF94]; this module finds every
+candidate plane, merged so that each distinct plane is cast once with all its generators
+(§3 casts a plane, not a pair). Casting (``core/cast.py``) then keeps only the parts from
+which a ray through the generators reaches the light unobstructed.
+
+Which features count (silhouette conditions)
+--------------------------------------------
+* Everything behind the light plane, or on it, is skipped.
+* An edge generates only where it *grazes* the candidate plane: none of its incident faces
+  crosses the plane (faces lying in the plane are fine). The test uses each face's interior
+  direction ``w`` (see ``edges.py``), so inconsistent face winding does not matter. This is
+  the exact silhouette condition for the points of the light that lie on the plane (the
+  chord), which are the only ones that matter for a D1 surface.
+* Diagonals between coplanar faces (``w1 = -w2``) graze no plane but their own face plane,
+  which is case (b); they are never used as edge generators.
+* A plane must meet the light in a chord of positive length: it cuts the light's interior or
+  contains a light edge. A plane through the light's vertex only is not a D1 surface.
+
+Tolerance policy
+----------------
+``tol = COPLANAR_REL * max(scene.scale, largest |coordinate|)``, ``COPLANAR_REL = 1e-5``.
+A point is on a plane when its distance is at most ``tol``. Blender stores float32
+(relative spacing 6e-8), and transforms add a few roundings, so rotated scenes are off by
+~1e-7 relative: ``tol`` leaves two orders of magnitude of margin, and configurations that are
+non-coplanar by more than ``tol`` are treated as the EV/VE surfaces they are. Four nearly
+coincident EV surfaces within ``tol`` become one D1 surface, never a fan of slivers.
+
+Search cost
+-----------
+Face planes and light-edge pairs are O(n) (n edges, k light edges: O(nk)). Occluder edge
+pairs are found by hashing edges by direction: only parallel edges can be coplanar without
+a common face plane in the scenes we model, and pairs are tested within a direction class
+only (vectorised), so the cost is O(n log n + sum of squared class sizes). Distinct planes
+are merged through a hash of (normal, offset) quantised at the tolerance. Non-parallel
+coplanar edge pairs that lie in no common face plane (a measure-zero coincidence outside
+axis-aligned scenes, where every such pair lies in a face plane) are not searched; this is
+a documented limitation.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..scene import Scene
+from .edges import EdgeTable, edge_table
+
+__all__ = ["COPLANAR_REL", "D1Surface", "coplanarity_tolerance", "find_d1_surfaces"]
+
+COPLANAR_REL = 1e-5
+
+# A fixed generic direction used to give planes and directions a canonical sign.
+_G = np.array([0.8319, 0.4642, 0.3040])
+_G /= np.linalg.norm(_G)
+
+
+def coplanarity_tolerance(scene: Scene) -> float:
+    """The distance below which a point counts as lying on a plane (module docstring)."""
+    pts = [scene.light.vertices] + [m.vertices for m in scene.meshes if len(m.vertices)]
+    max_abs = max(float(np.max(np.abs(p))) for p in pts)
+    return COPLANAR_REL * max(scene.scale, max_abs)
+
+
+@dataclass(eq=False)
+class D1Surface:
+    """A plane meeting the light, with every generator that lies in it.
+
+    ``normal`` is a unit vector and the plane is ``{x : normal . x = offset}``. ``chord`` is
+    the plane's intersection with the light (the flatland source, §3.1), as two points.
+    ``light_edges`` are light edges lying in the plane; ``edges`` are grazing occluder edges
+    as ``(mesh, vertex a, vertex b)``; ``faces`` are occluder faces lying in the plane as
+    ``(mesh, face)``.
+    """
+
+    normal: np.ndarray
+    offset: float
+    chord: np.ndarray
+    light_edges: set = field(default_factory=set)
+    edges: set = field(default_factory=set)
+    faces: set = field(default_factory=set)
+    anchors: list = field(default_factory=list)  # points known to lie on the plane
+
+    @property
+    def kind(self) -> str:
+        """``'face'`` when an occluder face lies in the plane, else ``'edge-edge'``."""
+        return "face" if self.faces else "edge-edge"
+
+    def distance(self, pts) -> np.ndarray:
+        return np.asarray(pts, dtype=np.float64) @ self.normal - self.offset
+
+
+def _canonical(n: np.ndarray, d: float):
+    if n @ _G < 0:
+        return -n, -d
+    return n, d
+
+
+class _PlaneIndex:
+    """Distinct planes, merged within the tolerance through a quantised hash."""
+
+    def __init__(self, tol: float, radius: float):
+        self.tol = tol
+        self.hn = 2.0 * tol / radius  # a normal change of hn moves points at radius by 2 tol
+        self.hd = 2.0 * tol
+        self.cells: dict = {}
+        self.planes: list[D1Surface] = []
+
+    def _key(self, n, d):
+        return (*np.floor(n / self.hn).astype(np.int64).tolist(), int(np.floor(d / self.hd)))
+
+    def find_or_add(self, n, d, chord, anchors) -> D1Surface:
+        n, d = _canonical(np.asarray(n, dtype=np.float64), float(d))
+        key = self._key(n, d)
+        anchors = np.asarray(anchors, dtype=np.float64).reshape(-1, 3)
+        for delta in itertools.product((-1, 0, 1), repeat=4):
+            cell = tuple(k + dk for k, dk in zip(key, delta))
+            for s in self.cells.get(cell, ()):
+                if np.all(np.abs(s.distance(anchors)) <= self.tol) and np.all(
+                    np.abs(np.asarray(s.anchors) @ n - d) <= self.tol
+                ):
+                    s.anchors.extend(anchors[:2].tolist())
+                    return s
+        s = D1Surface(normal=n, offset=d, chord=chord, anchors=anchors.tolist())
+        self.cells.setdefault(key, []).append(s)
+        self.planes.append(s)
+        return s
+
+
+def light_chord(light_vertices: np.ndarray, n: np.ndarray, d: float, tol: float):
+    """Intersection of the plane ``n.x = d`` with the convex light polygon.
+
+    Returns ``(chord, light_edges)``: the chord as a (2, 3) array or ``None`` when the plane
+    misses the light or only touches a vertex, and the indices of light edges lying in it.
+    """
+    v = light_vertices
+    s = v @ n - d
+    k = len(v)
+    on = np.abs(s) <= tol
+    if np.all(on):
+        return None, []  # the light plane itself
+    if np.all(s > -tol) and not np.any(on):
+        return None, []
+    if np.all(s < tol) and not np.any(on):
+        return None, []
+    pts = []
+    edges = []
+    for i in range(k):
+        j = (i + 1) % k
+        if on[i]:
+            pts.append(v[i])
+            if on[j]:
+                edges.append(i)
+        elif not on[j] and (s[i] > 0) != (s[j] > 0):
+            t = s[i] / (s[i] - s[j])
+            pts.append(v[i] + t * (v[j] - v[i]))
+    if len(pts) < 2:
+        return None, []
+    pts = np.array(pts)
+    # The chord's ends are the extreme points along the plane/light intersection line.
+    axis = pts[np.argmax(np.linalg.norm(pts - pts[0], axis=1))] - pts[0]
+    length = np.linalg.norm(axis)
+    if length <= tol:
+        return None, []
+    t = (pts - pts[0]) @ axis
+    chord = np.array([pts[np.argmin(t)], pts[np.argmax(t)]])
+    return chord, edges
+
+
+class _Occluders:
+    """Per-mesh edge tables plus the geometric facts the searches need."""
+
+    def __init__(self, scene: Scene, tol: float):
+        self.scene = scene
+        self.tol = tol
+        light = scene.light
+        self.n_light = light.normal
+        self.d_light = light.offset
+        self.tables: list[EdgeTable] = []
+        for mid, mesh in scene.occluders():
+            if mesh.face_count:
+                self.tables.append(edge_table(mesh, mid))
+
+    def front(self, pts) -> np.ndarray:
+        return pts @ self.n_light - self.d_light > self.tol
+
+    def face_extent(self, table: EdgeTable, inc: int) -> float:
+        """How far face ``inc`` reaches from its edge, measured along its interior direction."""
+        mesh = self.scene.meshes[table.mesh]
+        pts = mesh.face_points(int(table.faces[inc]))
+        e = int(np.searchsorted(table.face_offsets, inc, side="right") - 1)
+        return float(np.max((pts - table.p[e]) @ table.interior[inc]))
+
+    def grazes(self, table: EdgeTable, e: int, n: np.ndarray) -> bool:
+        """True when no face incident to edge ``e`` crosses the plane with normal ``n``
+        through the edge (faces in the plane are allowed)."""
+        sides = set()
+        for inc in range(*table.incidences(e).indices(len(table.faces))):
+            reach = float(table.interior[inc] @ n) * self.face_extent(table, inc)
+            if reach > self.tol:
+                sides.add(1)
+            elif reach < -self.tol:
+                sides.add(-1)
+        return len(sides) <= 1
+
+    def flat(self, table: EdgeTable) -> np.ndarray:
+        """Edges between two faces whose interior directions are opposite (a planar fold)."""
+        val = table.valence()
+        out = np.zeros(table.count, dtype=bool)
+        two = np.flatnonzero(val == 2)
+        a = table.interior[table.face_offsets[two]]
+        b = table.interior[table.face_offsets[two] + 1]
+        out[two] = np.einsum("ij,ij->i", a, b) < -1.0 + 1e-12
+        return out
+
+
+def find_d1_surfaces(scene: Scene, *, tol: float | None = None) -> list[D1Surface]:
+    """Every D1 candidate plane of ``scene``, merged per plane (see the module docstring)."""
+    if tol is None:
+        tol = coplanarity_tolerance(scene)
+    occ = _Occluders(scene, tol)
+    light = scene.light
+    lv = light.vertices
+    radius = max(scene.scale, float(np.max(np.abs(lv))))
+    index = _PlaneIndex(tol, radius)
+
+    def add(n, d, anchors):
+        chord, ledges = light_chord(lv, n, d, tol)
+        if chord is None:
+            return None
+        s = index.find_or_add(n, d, chord, anchors)
+        s.light_edges.update(ledges)
+        return s
+
+    # (b) face planes.
+    for mid, mesh in scene.occluders():
+        if not mesh.face_count:
+            continue
+        normals = mesh.face_normals()
+        for f in range(mesh.face_count):
+            pts = mesh.face_points(f)
+            if not np.any(occ.front(pts)) or not np.any(normals[f]):
+                continue
+            n = normals[f]
+            d = float(np.mean(pts @ n))
+            s = add(n, d, pts)
+            if s is not None:
+                s.faces.add((mid, f))
+
+    # (a) light edge x occluder edge.
+    k = len(lv)
+    for table in occ.tables:
+        if not table.count:
+            continue
+        front = occ.front(table.p) | occ.front(table.q)
+        cand = np.flatnonzero(front & ~occ.flat(table))
+        if not len(cand):
+            continue
+        p, q = table.p[cand], table.q[cand]
+        for i in range(k):
+            a, u = lv[i], lv[(i + 1) % k] - lv[i]
+            m1 = np.cross(u, p - a)
+            m2 = np.cross(u, q - a)
+            use2 = np.linalg.norm(m2, axis=1) > np.linalg.norm(m1, axis=1)
+            m = np.where(use2[:, None], m2, m1)
+            ml = np.linalg.norm(m, axis=1)
+            ok = ml > 0
+            m[ok] /= ml[ok, None]
+            dist = np.maximum(np.abs(np.einsum("ij,ij->i", m, p - a)),
+                              np.abs(np.einsum("ij,ij->i", m, q - a)))
+            for j in np.flatnonzero(ok & (dist <= tol)):
+                e = int(cand[j])
+                n = m[j]
+                if not occ.grazes(table, e, n):
+                    continue
+                s = add(n, float(n @ a), np.array([a, lv[(i + 1) % k], table.p[e], table.q[e]]))
+                if s is not None and i in s.light_edges:
+                    s.edges.add((table.mesh, *map(int, table.verts[e])))
+
+    # (a) occluder edge x occluder edge, parallel (hashed by direction).
+    items = []  # (table index, edge)
+    dirs = []
+    for ti, table in enumerate(occ.tables):
+        if not table.count:
+            continue
+        front = occ.front(table.p) | occ.front(table.q)
+        d = table.q - table.p
+        length = np.linalg.norm(d, axis=1)
+        keep = np.flatnonzero(front & ~occ.flat(table) & (length > tol))
+        u = d[keep] / length[keep, None]
+        u[u @ _G < 0] *= -1.0
+        items.extend((ti, int(e)) for e in keep)
+        dirs.append(u)
+    if items:
+        dirs = np.concatenate(dirs)
+        ang = tol / radius
+        keys = np.floor(dirs / (2.0 * ang)).astype(np.int64)
+        classes: dict = {}
+        for idx, key in enumerate(map(tuple, keys)):
+            classes.setdefault(key, []).append(idx)
+        seen = set()
+        for key, members in classes.items():
+            group = set(members)
+            for delta in itertools.product((-1, 0, 1), repeat=3):
+                nb = tuple(a + b for a, b in zip(key, delta))
+                if nb != key:
+                    group.update(classes.get(nb, ()))
+            group = sorted(group)
+            if len(group) < 2:
+                continue
+            _pair_parallel(occ, index, items, group, seen, add)
+    return [s for s in index.planes if s.faces or len(s.edges) + len(s.light_edges) >= 2]
+
+
+def _pair_parallel(occ, index, items, group, seen, add):
+    """Test the parallel edges of one direction class in pairs (vectorised per edge)."""
+    tol = occ.tol
+    tabs = occ.tables
+    P = np.array([tabs[items[g][0]].p[items[g][1]] for g in group])
+    Q = np.array([tabs[items[g][0]].q[items[g][1]] for g in group])
+    for a in range(len(group) - 1):
+        ti, e = items[group[a]]
+        ta = tabs[ti]
+        u = Q[a] - P[a]
+        u = u / np.linalg.norm(u)
+        rest = np.arange(a + 1, len(group))
+        # Plane through edge a and the far endpoint of b; the other endpoint must lie on it.
+        m = np.cross(u, P[rest] - P[a])
+        m2 = np.cross(u, Q[rest] - P[a])
+        use2 = np.linalg.norm(m2, axis=1) > np.linalg.norm(m, axis=1)
+        m = np.where(use2[:, None], m2, m)
+        ml = np.linalg.norm(m, axis=1)
+        ok = ml > tol  # collinear pairs span no single plane: skipped (module docstring)
+        m[ok] /= ml[ok, None]
+        dist = np.maximum(np.abs(np.einsum("ij,ij->i", m, P[rest] - P[a])),
+                          np.abs(np.einsum("ij,ij->i", m, Q[rest] - P[a])))
+        for j in np.flatnonzero(ok & (dist <= tol)):
+            b = int(rest[j])
+            pair = (group[a], group[b]) if group[a] < group[b] else (group[b], group[a])
+            if pair in seen:
+                continue
+            seen.add(pair)
+            tj, f = items[group[b]]
+            tb = tabs[tj]
+            if ti == tj and set(ta.faces[ta.incidences(e)]) & set(tb.faces[tb.incidences(f)]):
+                continue  # edges of the same face: that face's plane is case (b)
+            n = m[j]
+            if not (occ.grazes(ta, e, n) and occ.grazes(tb, f, n)):
+                continue
+            s = add(n, float(n @ P[a]), np.array([P[a], Q[a], P[b], Q[b]]))
+            if s is not None:
+                s.edges.add((ta.mesh, *map(int, ta.verts[e])))
+                s.edges.add((tb.mesh, *map(int, tb.verts[f])))
