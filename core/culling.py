@@ -1,0 +1,463 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Occluder preparation, spatial culling and the exact pyramid clip (vectorised).
+
+* :func:`build_parts` turns every face of every occluding mesh into convex planar
+  *parts*: a convex planar face is one part; a non-convex or non-planar face is
+  ear-clipped into triangles (its internal diagonals get their own features). Each part
+  edge carries an integer feature id; an edge shared by several faces of a mesh (same
+  vertex-index pair) has ONE id, named after the lowest-numbered face using it, so
+  shared edges cancel and silhouettes get canonical names.
+* :class:`UniformGrid` buckets part AABBs; :func:`candidate_pairs` finds (point, part)
+  pairs for a batch of points by querying the grid with the AABB of each spatial tile of
+  points together with the light, then applies the per-pair conservative tests (which the
+  full scan ``cull=False`` applies too, so both modes give identical results):
+  AABB of the pyramid (x, light) vs the part's AABB; part plane passing within ``tol`` of
+  ``x`` (coplanar: never shadows); ``x`` and the whole light strictly on the same side of
+  the part's plane (cannot occlude).
+* :func:`clip_to_pyramids` clips each pair's part to the pyramid with apex ``x`` over
+  the light clipped to ``x``'s horizon (planes: horizon, light plane, one plane through
+  ``x`` and each light edge), then centrally projects it through ``x`` onto the light
+  plane. All in padded numpy arrays, with feature tags tracked through the clip.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["OccluderParts", "build_parts", "UniformGrid", "candidate_pairs", "clip_padded", "clip_to_pyramids"]
+
+
+@dataclass
+class OccluderParts:
+    verts: np.ndarray  # (P, W, 3) padded with copies of vertex 0
+    count: np.ndarray  # (P,) vertex count (>= 3)
+    tags: np.ndarray  # (P, W) feature id of edge j (vertex j -> j+1)
+    pierce: np.ndarray  # (P,) feature id of "the face pierces the light plane"
+    normal: np.ndarray  # (P, 3) unit plane normal
+    offset: np.ndarray  # (P,) plane offset (normal . y = offset)
+    lo: np.ndarray  # (P, 3) AABB
+    hi: np.ndarray  # (P, 3)
+    light_side: np.ndarray  # (P,) +1 / -1: whole light strictly on that side of the plane; 0: straddles
+    mesh: np.ndarray  # (P,) object id
+    face: np.ndarray  # (P,) face index
+    feat_mesh: np.ndarray  # (K,) feature table: mesh, face, edge of feature id
+    feat_face: np.ndarray
+    feat_edge: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.count)
+
+
+def _newell(P):
+    """Newell normals (unnormalised, = 2 * area vector) of loops P (..., n, 3)."""
+    Q = np.roll(P, -1, axis=-2)
+    return np.cross(P, Q).sum(axis=-2)
+
+
+def _ear_clip(pts2):
+    """Triangulate a simple polygon (list of 2D points, either orientation) by ear
+    clipping; returns index triples. Falls back to a fan if no ear is found."""
+    n = len(pts2)
+    idx = list(range(n))
+    area = 0.0
+    for i in range(n):
+        x0, y0 = pts2[i]
+        x1, y1 = pts2[(i + 1) % n]
+        area += x0 * y1 - x1 * y0
+    sgn = 1.0 if area >= 0 else -1.0
+
+    def cross(o, a, b):
+        return sgn * ((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+
+    tris = []
+    guard = 0
+    while len(idx) > 3 and guard < 10 * n * n:
+        guard += 1
+        m = len(idx)
+        found = False
+        for k in range(m):
+            i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % m]
+            a, b, c = pts2[i0], pts2[i1], pts2[i2]
+            if cross(a, b, c) <= 0:
+                continue
+            inside = False
+            for j in idx:
+                if j in (i0, i1, i2):
+                    continue
+                p = pts2[j]
+                if cross(a, b, p) >= 0 and cross(b, c, p) >= 0 and cross(c, a, p) >= 0:
+                    inside = True
+                    break
+            if inside:
+                continue
+            tris.append((i0, i1, i2))
+            del idx[k]
+            found = True
+            break
+        if not found:
+            break
+    if len(idx) > 3:  # degenerate input: fan the rest
+        for k in range(1, len(idx) - 1):
+            tris.append((idx[0], idx[k], idx[k + 1]))
+    elif len(idx) == 3:
+        tris.append(tuple(idx))
+    return tris
+
+
+def build_parts(scene, light_verts, tol: float) -> OccluderParts:
+    """Convex planar parts of all occluder faces (see the module docstring).
+
+    ``tol`` is the plane-distance tolerance (planarity, coplanarity, light sidedness).
+    """
+    p_verts, p_tags, p_pierce, p_mesh, p_face = [], [], [], [], []
+    fm, ff, fe = [], [], []
+    nfeat = 0
+
+    def new_feature(m, f, e):
+        nonlocal nfeat
+        fm.append(m)
+        ff.append(f)
+        fe.append(e)
+        nfeat += 1
+        return nfeat - 1
+
+    for m, mesh in scene.occluders():
+        F = mesh.face_count
+        if F == 0:
+            continue
+        off = mesh.face_offsets
+        idx = mesh.face_indices
+        sizes = np.diff(off)
+        face_of_corner = np.repeat(np.arange(F), sizes)
+        local = np.arange(len(idx)) - off[face_of_corner]
+        nxt = np.arange(len(idx)) + 1
+        nxt[off[1:] - 1] = off[:-1]
+        a, b = idx, idx[nxt]
+        key = np.minimum(a, b) * (len(mesh.vertices) + 1) + np.maximum(a, b)
+        uniq, first, inv = np.unique(key, return_index=True, return_inverse=True)
+        base = nfeat
+        fm.extend([m] * len(uniq))
+        ff.extend(face_of_corner[first].tolist())
+        fe.extend(local[first].tolist())
+        nfeat += len(uniq)
+        corner_tag = base + inv.reshape(-1)
+        pierce_base = nfeat
+        fm.extend([m] * F)
+        ff.extend(range(F))
+        fe.extend([-1] * F)
+        nfeat += F
+        V = mesh.vertices
+        for n in np.unique(sizes):
+            faces = np.nonzero(sizes == n)[0]
+            cidx = off[faces][:, None] + np.arange(n)[None, :]
+            P = V[idx[cidx]]  # (G, n, 3)
+            T = corner_tag[cidx]
+            N = _newell(P)
+            ln = np.linalg.norm(N, axis=1)
+            ext = np.max(np.ptp(P, axis=1), axis=1)
+            ok = ln > 1e-14 * np.maximum(ext, 1e-300) ** 2
+            unit = np.zeros_like(N)
+            unit[ok] = N[ok] / ln[ok, None]
+            good = ok.copy()
+            if n > 3:
+                dist = np.abs(np.einsum("gnk,gk->gn", P - P.mean(axis=1, keepdims=True), unit))
+                planar = dist.max(axis=1) <= tol
+                E = np.roll(P, -1, axis=1) - P
+                turn = np.einsum("gnk,gk->gn", np.cross(E, np.roll(E, -1, axis=1)), unit)
+                convex = turn.min(axis=1) >= -1e-12 * np.maximum(ext, 1e-300) ** 2
+                good = ok & planar & convex
+            for g in np.nonzero(good)[0]:
+                p_verts.append(P[g])
+                p_tags.append(T[g])
+                p_pierce.append(pierce_base + faces[g])
+                p_mesh.append(m)
+                p_face.append(faces[g])
+            for g in np.nonzero(ok & ~good)[0]:
+                # non-convex or non-planar: ear-clip in the Newell projection
+                u = unit[g]
+                ax = np.argmax(np.abs(u))
+                keep = [i for i in range(3) if i != ax]
+                pts2 = [tuple(p) for p in P[g][:, keep].tolist()]
+                tris = _ear_clip(pts2)
+                diag = {}
+                f = int(faces[g])
+                for tri in tris:
+                    tv, tt = [], []
+                    for k in range(3):
+                        i, j = tri[k], tri[(k + 1) % 3]
+                        tv.append(P[g][i])
+                        if (j - i) % n == 1:
+                            tt.append(T[g][i])
+                        elif (i - j) % n == 1:
+                            tt.append(T[g][j])
+                        else:
+                            dk = (min(i, j), max(i, j))
+                            if dk not in diag:
+                                diag[dk] = new_feature(m, f, n + len(diag))
+                            tt.append(diag[dk])
+                    tv = np.array(tv)
+                    nn = np.cross(tv[1] - tv[0], tv[2] - tv[0])
+                    if np.linalg.norm(nn) <= 1e-14 * max(float(np.max(np.ptp(tv, axis=0))), 1e-300) ** 2:
+                        continue
+                    p_verts.append(tv)
+                    p_tags.append(np.array(tt))
+                    p_pierce.append(pierce_base + f)
+                    p_mesh.append(m)
+                    p_face.append(f)
+
+    P = len(p_verts)
+    W = max([len(v) for v in p_verts], default=3)
+    verts = np.zeros((P, W, 3))
+    tags = np.zeros((P, W), dtype=np.int64)
+    count = np.zeros(P, dtype=np.int64)
+    for i, (v, t) in enumerate(zip(p_verts, p_tags)):
+        k = len(v)
+        verts[i, :k] = v
+        verts[i, k:] = v[0]
+        tags[i, :k] = t
+        count[i] = k
+    valid = np.arange(W)[None, :] < count[:, None]
+    if P:
+        N = _newell(np.where(valid[..., None], verts, verts[:, :1]))
+        normal = N / np.linalg.norm(N, axis=1)[:, None]
+        cen = (verts * valid[..., None]).sum(axis=1) / count[:, None]
+        offset = np.einsum("pk,pk->p", normal, cen)
+        sd = light_verts @ normal.T - offset[None, :]  # (k, P)
+        light_side = np.where(np.all(sd > tol, axis=0), 1, np.where(np.all(sd < -tol, axis=0), -1, 0))
+        lo = verts.min(axis=1)
+        hi = verts.max(axis=1)
+    else:
+        normal = np.zeros((0, 3))
+        offset = np.zeros(0)
+        light_side = np.zeros(0, dtype=np.int64)
+        lo = hi = np.zeros((0, 3))
+    return OccluderParts(
+        verts=verts,
+        count=count,
+        tags=tags,
+        pierce=np.array(p_pierce, dtype=np.int64),
+        normal=normal,
+        offset=offset,
+        lo=lo,
+        hi=hi,
+        light_side=light_side.astype(np.int64),
+        mesh=np.array(p_mesh, dtype=np.int64),
+        face=np.array(p_face, dtype=np.int64),
+        feat_mesh=np.array(fm, dtype=np.int64),
+        feat_face=np.array(ff, dtype=np.int64),
+        feat_edge=np.array(fe, dtype=np.int64),
+    )
+
+
+class UniformGrid:
+    """Uniform grid over part AABBs (CSR: cell -> part ids)."""
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, max_dim: int = 48):
+        P = len(lo)
+        self.size = P
+        if P == 0:
+            self.origin = np.zeros(3)
+            self.cell = np.ones(3)
+            self.dims = np.ones(3, dtype=np.int64)
+            self.offsets = np.zeros(2, dtype=np.int64)
+            self.items = np.zeros(0, dtype=np.int64)
+            return
+        glo, ghi = lo.min(axis=0), hi.max(axis=0)
+        ext = np.maximum(ghi - glo, 1e-9 * max(float(np.max(ghi - glo)), 1e-300))
+        target = max(8, 2 * P)
+        c = (np.prod(ext) / target) ** (1.0 / 3.0)
+        dims = np.clip(np.ceil(ext / c), 1, max_dim).astype(np.int64)
+        self.origin = glo
+        self.cell = ext / dims
+        self.dims = dims
+        i0 = self._cell_index(lo)
+        i1 = self._cell_index(hi)
+        span = i1 - i0 + 1
+        cnt = np.prod(span, axis=1)
+        owner = np.repeat(np.arange(P), cnt)
+        k = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        sx, sy = span[owner, 0], span[owner, 1]
+        ix = i0[owner, 0] + k % sx
+        iy = i0[owner, 1] + (k // sx) % sy
+        iz = i0[owner, 2] + k // (sx * sy)
+        cell = (iz * dims[1] + iy) * dims[0] + ix
+        order = np.argsort(cell, kind="stable")
+        self.items = owner[order]
+        self.offsets = np.zeros(int(np.prod(dims)) + 1, dtype=np.int64)
+        np.add.at(self.offsets, cell + 1, 1)
+        self.offsets = np.cumsum(self.offsets)
+
+    def _cell_index(self, p):
+        i = np.floor((p - self.origin) / self.cell).astype(np.int64)
+        return np.clip(i, 0, self.dims - 1)
+
+    def query(self, lo, hi) -> np.ndarray:
+        """Sorted unique ids of parts whose cells overlap the box [lo, hi]."""
+        if self.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        glo = self.origin
+        ghi = self.origin + self.cell * self.dims
+        if np.any(hi < glo) or np.any(lo > ghi):
+            return np.zeros(0, dtype=np.int64)
+        i0 = self._cell_index(np.asarray(lo))
+        i1 = self._cell_index(np.asarray(hi))
+        xs = np.arange(i0[0], i1[0] + 1)
+        ys = np.arange(i0[1], i1[1] + 1)
+        zs = np.arange(i0[2], i1[2] + 1)
+        cells = ((zs[:, None, None] * self.dims[1] + ys[None, :, None]) * self.dims[0] + xs[None, None, :]).ravel()
+        s, e = self.offsets[cells], self.offsets[cells + 1]
+        cnt = e - s
+        tot = int(cnt.sum())
+        if tot == 0:
+            return np.zeros(0, dtype=np.int64)
+        pos = np.arange(tot) - np.repeat(np.cumsum(cnt) - cnt, cnt) + np.repeat(s, cnt)
+        return np.unique(self.items[pos])
+
+
+def _pair_tests(parts, X, pi, fi, llo, lhi, tol):
+    """Conservative per-pair tests (identical in both culling modes)."""
+    plo = np.minimum(X[pi], llo)
+    phi = np.maximum(X[pi], lhi)
+    keep = np.all(parts.lo[fi] <= phi + tol, axis=1) & np.all(parts.hi[fi] >= plo - tol, axis=1)
+    pi, fi = pi[keep], fi[keep]
+    dx = np.einsum("mk,mk->m", parts.normal[fi], X[pi]) - parts.offset[fi]
+    ls = parts.light_side[fi]
+    keep = (np.abs(dx) > tol) & ~((ls != 0) & (np.sign(dx) == ls))
+    return pi[keep], fi[keep]
+
+
+def candidate_pairs(parts, grid, X, light_verts, tol, tile: int = 64):
+    """(point index, part index) pairs that may occlude, for points ``X`` (N, 3).
+
+    With ``grid`` (a :class:`UniformGrid`) the parts are found per spatial tile of
+    ``tile`` points; with ``grid=None`` every part is paired with every point (full
+    scan). The same conservative per-pair tests follow in both cases.
+    """
+    N = len(X)
+    P = parts.size
+    if N == 0 or P == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    llo, lhi = light_verts.min(axis=0), light_verts.max(axis=0)
+    if grid is not None:
+        lo, hi = X.min(axis=0), X.max(axis=0)
+        q = np.floor((X - lo) / np.maximum(hi - lo, 1e-300) * 15.999).astype(np.int64)
+        order = np.lexsort((q[:, 0], q[:, 1], q[:, 2]))
+    else:
+        order = np.arange(N)
+        tile = max(1, min(N, 200000 // max(P, 1)))
+    out_p, out_f = [], []
+    allp = np.arange(P)
+    for s in range(0, N, tile):
+        pts = order[s : s + tile]
+        if grid is not None:
+            blo = np.minimum(X[pts].min(axis=0), llo) - tol
+            bhi = np.maximum(X[pts].max(axis=0), lhi) + tol
+            cand = grid.query(blo, bhi)
+        else:
+            cand = allp
+        if len(cand) == 0:
+            continue
+        pi = np.repeat(pts, len(cand))
+        fi = np.tile(cand, len(pts))
+        pi, fi = _pair_tests(parts, X, pi, fi, llo, lhi, tol)
+        out_p.append(pi)
+        out_f.append(fi)
+    if not out_p:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    pi = np.concatenate(out_p)
+    fi = np.concatenate(out_f)
+    o = np.lexsort((fi, pi))
+    return pi[o], fi[o]
+
+
+def clip_padded(P, T, cnt, f, plane_tag):
+    """Clip padded convex polygons by halfspaces ``f >= 0`` (Sutherland–Hodgman).
+
+    ``P`` (M, W, D) vertices, ``T`` (M, W) edge tags, ``cnt`` (M,) counts, ``f`` (M, W)
+    signed values at the vertices, ``plane_tag`` (M,) tag for the new edge on the plane.
+    Returns ``(P, T, cnt)`` compacted (invalid slots hold copies of vertex 0). Zero-length
+    edges may remain (harmless: they contribute nothing anywhere).
+    """
+    M, W = T.shape
+    if M == 0:
+        return P, T, cnt
+    j = np.arange(W)[None, :]
+    valid = j < cnt[:, None]
+    nxt = np.where(j + 1 < cnt[:, None], j + 1, 0)
+    rows = np.arange(M)[:, None]
+    fn = f[rows, nxt]
+    ins = f >= 0
+    insn = fn >= 0
+    keep_v = valid & ins
+    cross = valid & (ins != insn)
+    denom = np.where(cross, f - fn, 1.0)
+    t = np.where(cross, f / denom, 0.0)
+    Pn = P[rows, nxt]
+    X = P + t[..., None] * (Pn - P)
+    tagx = np.where(ins, plane_tag[:, None], T)
+    # interleave: slot 2j = vertex j, slot 2j+1 = crossing on edge j
+    P2 = np.stack([P, X], axis=2).reshape(M, 2 * W, P.shape[2])
+    T2 = np.stack([T, tagx], axis=2).reshape(M, 2 * W)
+    V2 = np.stack([keep_v, cross], axis=2).reshape(M, 2 * W)
+    newcnt = V2.sum(axis=1)
+    W2 = max(int(newcnt.max()), 3)
+    order = np.argsort(~V2, axis=1, kind="stable")[:, :W2]
+    P3 = np.take_along_axis(P2, order[..., None], axis=1)
+    T3 = np.take_along_axis(T2, order, axis=1)
+    ok3 = np.arange(W2)[None, :] < newcnt[:, None]
+    P3 = np.where(ok3[..., None], P3, P3[:, :1])
+    return P3, T3, newcnt
+
+
+def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag):
+    """Clip part ``fi[m]`` to the pyramid of point ``pi[m]`` and project it.
+
+    ``X``, ``Nrm`` (N, 3) points and unit normals, ``H`` (N,) heights above the light
+    plane (> 0). ``light`` (k, 3) vertices; ``frame`` = (o, u, v, nL) light-plane frame.
+    Returns ``(rows, Q2, T, cnt)``: the pair indices that survive, their projected
+    polygons in light-plane coordinates (M, W, 2), tags and counts.
+    """
+    o, u, v, nL = frame
+    k = len(light)
+    M = len(pi)
+    if M == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3, 2)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    x = X[pi]
+    Q = parts.verts[fi] - x[:, None, :]  # relative to the apex
+    T = parts.tags[fi]
+    cnt = parts.count[fi].copy()
+    rows = np.arange(M)
+    h = H[pi]
+    nrm = Nrm[pi]
+
+    def step(fvals, tag):
+        nonlocal Q, T, cnt, rows, x, h, nrm
+        Q, T, cnt = clip_padded(Q, T, cnt, fvals, tag)
+        alive = cnt >= 3
+        if not np.all(alive):
+            Q, T, cnt, rows, x, h, nrm = Q[alive], T[alive], cnt[alive], rows[alive], x[alive], h[alive], nrm[alive]
+
+    # horizon: q . n >= 0
+    step(np.einsum("mwk,mk->mw", Q, nrm), np.full(len(rows), horizon_tag))
+    # light plane: q . nL + h >= 0
+    if len(rows):
+        step(Q @ nL + h[:, None], parts.pierce[fi[rows]])
+    # side planes through x and light edge i: q . ((a_{i+1} - x) x (a_i - x)) >= 0
+    for i in range(k):
+        if not len(rows):
+            break
+        ra = light[i][None, :] - x
+        rb = light[(i + 1) % k][None, :] - x
+        Ni = np.cross(rb, ra)
+        Ni /= np.linalg.norm(Ni, axis=1)[:, None]
+        step(np.einsum("mwk,mk->mw", Q, Ni), np.full(len(rows), i))
+    if not len(rows):
+        return rows, np.zeros((0, 3, 2)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    delta = np.maximum(-(Q @ nL), 1e-300)
+    scale = (h[:, None] / delta)[..., None]
+    Y = x[:, None, :] - o + Q * scale  # on the light plane, relative to o
+    Q2 = np.stack([Y @ u, Y @ v], axis=-1)
+    return rows, Q2, T, cnt

@@ -1,0 +1,611 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Exact direct irradiance from a convex polygon light, with the backprojection.
+
+For a receiving point ``x`` with unit normal ``n`` the visible part of the light is
+(Ghali & Stewart 1996, §1: "the exact primary irradiance of any point ... can be computed
+with a simple contour integral around the boundary of the visible source")::
+
+    V(x) = (light  ∩  {y : (y - x) . n >= 0})  minus  the central projections through x,
+           onto the light plane, of all occluder faces between x and the light plane,
+
+and ``F(x) = (1/pi) ∫_V cos(theta_x) d(omega)`` is Lambert's contour integral over the
+boundary of ``V`` (:mod:`core.lambert`); ``E = pi L F``.
+
+Method (per point; everything vectorised over points/pairs except the last step):
+
+1. Light-plane frame ``(o, u, v, nL)``: ``o`` the light centroid, ``u, v`` orthonormal with
+   ``u x v = nL``. The light is a CCW convex polygon in ``(u, v)``. Points with height
+   ``h = (x - o) . nL <= tol`` (on or behind the light plane) get 0.
+2. ``L'`` = light clipped to the horizon half-plane (convex), all points at once.
+3. Candidate occluder parts per point (:mod:`core.culling`: uniform grid over part
+   AABBs + conservative tests; ``cull=False``: full scan with the same tests). Each is
+   clipped in 3D to the pyramid ``apex x, base L'`` (horizon plane, light plane, planes
+   through ``x`` and each light edge) and centrally projected through ``x``; the result
+   ``B`` is a convex polygon inside ``L'``.
+4. ``F = F(L')`` when no ``B`` survives (fully vectorised); ``F(L') - F(B)`` for one;
+   otherwise ``L'`` minus every ``B`` (largest first) as disjoint convex pieces
+   (:func:`core.polygon.subtract`) and ``F = sum F(piece)``. Internal cut edges appear in
+   two pieces with opposite directions, so their Lambert terms cancel in the sum.
+5. Backprojection (on request): the boundary of ``V`` is built directly from tagged
+   edges — the parts of ``L'``'s edges, and of every ``B``'s edges (reversed), not inside
+   the open interior of any other ``B`` — then coincident opposite edges cancel by 1D
+   interval arithmetic per supporting line, and the rest is chained into loops. Because
+   each surviving segment is a piece of a real edge, its feature tag is right even
+   where collinear edges of different faces meet. The tests check that Lambert over
+   these loops equals the sum over the pieces of step 4.
+
+Features and orientation. A boundary edge lies on a light edge (``Feature('light', -1,
+-1, i)``), on an occluder edge (``Feature('occluder', m, f, e)``; a mesh edge shared by
+several faces is named after the lowest-numbered face; ``e >= corners`` names an internal
+diagonal of a non-convex/non-planar face that was triangulated; ``e = -1`` is the line
+where face ``f`` pierces the light plane), or on the receiver's horizon
+(``Feature('horizon', -1, -1, -1)``: the receiver's own tangent plane cutting the light).
+Loops are oriented with the visible region on their left in light-plane coordinates
+``(u, v)``, which is the same as seen from ``x`` (``x`` is on the ``+nL`` side): outer
+loops CCW, holes CW.
+
+Tolerance policy. ``R = max(scene.scale, largest |coordinate|)`` (the second term covers
+float32 quantisation of scenes far from the origin). ``tol = 1e-6 R`` is the plane
+tolerance: a part whose plane passes within ``tol`` of ``x`` never shadows ``x`` (its own
+face, coplanar faces, faces through ``x``), and ``h <= tol`` counts as on the light plane.
+``eps = 1e-10 R`` is the 2D tolerance on the light plane: splitting never creates slivers
+thinner than ``eps``, and segments/endpoints closer than ``eps`` are merged when building
+the backprojection; the resulting error in ``F`` is of order ``eps`` times the light's
+perimeter over ``h**2`` — far below float32 input noise. Otherwise the result is exact up
+to floating-point rounding (unoccluded lights match closed forms to ~1e-15).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, NamedTuple, Optional
+
+import numpy as np
+
+from . import polygon as poly2d
+from .culling import UniformGrid, build_parts, candidate_pairs, clip_padded, clip_to_pyramids
+from .lambert import edge_terms
+from .scene import Scene, SceneError
+
+__all__ = [
+    "Feature",
+    "BoundaryEdge",
+    "Backprojection",
+    "Evaluation",
+    "Cancelled",
+    "Evaluator",
+    "evaluate",
+]
+
+
+class Feature(NamedTuple):
+    """What a backprojection boundary edge lies on (see the module docstring)."""
+
+    kind: str  # 'light', 'occluder' or 'horizon'
+    mesh: int  # object id (index in scene.meshes); -1 for light / horizon
+    face: int  # face index in that mesh; -1 for light / horizon
+    edge: int  # light edge i (vertex i -> i+1) or face edge e (corner e -> e+1)
+
+
+HORIZON = Feature("horizon", -1, -1, -1)
+
+
+@dataclass
+class BoundaryEdge:
+    start: np.ndarray  # (3,) world point on the light plane
+    end: np.ndarray
+    feature: Feature
+
+
+def _canonical_cycle(seq: tuple) -> tuple:
+    if not seq:
+        return seq
+    n = len(seq)
+    return min(tuple(seq[i:] + seq[:i]) for i in range(n))
+
+
+@dataclass
+class Backprojection:
+    """Boundary loops of the visible part of the light (outer CCW, holes CW in the
+    light-plane frame, i.e. as seen from the point)."""
+
+    loops: list
+
+    def topology(self) -> tuple:
+        """Canonical, hashable: sorted tuple of rotation-normalised cyclic Feature
+        sequences (one per loop)."""
+        return tuple(sorted(_canonical_cycle(tuple(e.feature for e in lp)) for lp in self.loops))
+
+
+@dataclass
+class Evaluation:
+    form_factor: np.ndarray  # (N,)
+    irradiance: np.ndarray  # (N, 3) W/m^2
+    backprojections: Optional[list] = None
+
+    @property
+    def bake_value(self) -> np.ndarray:
+        """(N, 3) = E/pi = L F: what Cycles' DIFFUSE/DIRECT bake writes."""
+        return self.irradiance / np.pi
+
+
+class Cancelled(Exception):
+    """Raised by :func:`evaluate` when the progress callback returns False."""
+
+
+def _dedup(pts, tags, eps):
+    """Drop zero-length (< eps) edges: vertex j goes when it coincides with j+1."""
+    m = len(pts)
+    if m < 3:
+        return pts, tags
+    keep_p, keep_t = [], []
+    for j in range(m):
+        p, q = pts[j], pts[(j + 1) % m]
+        if abs(p[0] - q[0]) <= eps and abs(p[1] - q[1]) <= eps:
+            continue
+        keep_p.append(p)
+        keep_t.append(tags[j])
+    return keep_p, keep_t
+
+
+def _ccw_tagged(pts, tags):
+    if poly2d.signed_area(pts) >= 0:
+        return pts, tags
+    m = len(pts)
+    # reversed: new vertex j = old m-1-j; new edge j runs old (m-1-j) -> old (m-2-j),
+    # which is old edge (m-2-j) reversed
+    return pts[::-1], [tags[(m - 2 - j) % m] for j in range(m)]
+
+
+class Evaluator:
+    """Exact direct irradiance for one scene; builds the culling structure once."""
+
+    def __init__(self, scene: Scene, *, cull: bool = True):
+        if not isinstance(scene, Scene):
+            raise SceneError("Evaluator needs a core.scene.Scene")
+        self.scene = scene
+        light = scene.light
+        self.light_verts = light.vertices
+        self.k = len(light.vertices)
+        nL = light.normal
+        o = light.centroid
+        u = light.vertices[1] - light.vertices[0]
+        u = u - (u @ nL) * nL
+        u /= np.linalg.norm(u)
+        v = np.cross(nL, u)
+        self.frame = (o, u, v, nL)
+        self.L2 = np.stack([(light.vertices - o) @ u, (light.vertices - o) @ v], axis=1)
+        coords = [np.max(np.abs(light.vertices))] + [np.max(np.abs(m.vertices)) for m in scene.meshes if len(m.vertices)]
+        self.R = max(scene.scale, float(max(coords)))
+        self.tol = 1e-6 * self.R
+        self.eps = 1e-10 * self.R
+        self.cull = bool(cull)
+        parts = build_parts(scene, light.vertices, self.tol)
+        base = self.k + 1
+        parts.tags += base
+        parts.pierce += base
+        self.parts = parts
+        self.grid = UniformGrid(parts.lo, parts.hi) if (self.cull and parts.size) else None
+        feats = [Feature("light", -1, -1, i) for i in range(self.k)] + [HORIZON]
+        feats += [
+            Feature("occluder", int(m), int(f), int(e))
+            for m, f, e in zip(parts.feat_mesh, parts.feat_face, parts.feat_edge)
+        ]
+        self.features = feats
+
+    # ----------------------------------------------------------------- helpers
+    def _lambert2d(self, W0, Nrm, pt, P2, cnt):
+        """F of padded 2D polygons P2 (M, Wd, 2) for points pt (M,): w = o - x."""
+        o, u, v, nL = self.frame
+        M, Wd = P2.shape[:2]
+        j = np.arange(Wd)[None, :]
+        nxt = np.where(j + 1 < cnt[:, None], j + 1, 0)
+        nxt = np.where(j < cnt[:, None], nxt, j)  # padding: zero-length edges
+        P2n = np.take_along_axis(P2, nxt[..., None], axis=1)
+        d2 = P2n - P2
+        r0 = W0[pt][:, None, :] + P2[..., :1] * u + P2[..., 1:] * v
+        e = d2[..., :1] * u + d2[..., 1:] * v
+        return edge_terms(r0, e, Nrm[pt][:, None, :]).sum(axis=1)
+
+    def _edges_lambert(self, W0, Nrm, pt, a, b, N):
+        """Sum per point of Lambert terms of 2D edges a->b (E, 2) owned by pt (E,)."""
+        o, u, v, nL = self.frame
+        if len(pt) == 0:
+            return np.zeros(N)
+        r0 = W0[pt] + a[:, :1] * u + a[:, 1:] * v
+        d = b - a
+        e = d[:, :1] * u + d[:, 1:] * v
+        t = edge_terms(r0, e, Nrm[pt])
+        return np.bincount(pt, weights=t, minlength=N)
+
+    # ----------------------------------------------------------------- main
+    def evaluate(self, points, normals, *, backprojection: bool = False) -> Evaluation:
+        X = np.ascontiguousarray(np.asarray(points, dtype=np.float64))
+        Nrm = np.ascontiguousarray(np.asarray(normals, dtype=np.float64))
+        if X.ndim != 2 or X.shape[1] != 3 or Nrm.shape != X.shape:
+            raise SceneError(f"points and normals must both be (N, 3) arrays; got {X.shape} and {Nrm.shape}")
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Nrm))):
+            raise SceneError("points and normals must be finite")
+        ln = np.linalg.norm(Nrm, axis=1)
+        if np.any(ln == 0):
+            raise SceneError("normals must be non-zero")
+        Nrm = Nrm / ln[:, None]
+        N = len(X)
+        o, u, v, nL = self.frame
+        k = self.k
+        F = np.zeros(N)
+        bps = [Backprojection([]) for _ in range(N)] if backprojection else None
+        H = (X - o) @ nL
+        act = np.nonzero(H > self.tol)[0]
+        if len(act):
+            self._evaluate_active(act, X, Nrm, H, F, bps)
+        E = np.pi * F[:, None] * self.scene.light.radiance[None, :]
+        return Evaluation(form_factor=F, irradiance=E, backprojections=bps)
+
+    def _evaluate_active(self, act, Xall, Nall, Hall, Fout, bps):
+        o, u, v, nL = self.frame
+        k = self.k
+        X, Nrm, H = Xall[act], Nall[act], Hall[act]
+        n = len(act)
+        W0 = o - X  # (n, 3)
+        # --- light clipped to the horizon, in 2D
+        g = (
+            np.einsum("nk,nk->n", W0, Nrm)[:, None]
+            + np.outer(Nrm @ u, self.L2[:, 0])
+            + np.outer(Nrm @ v, self.L2[:, 1])
+        )  # (n, k): (y - x) . n at each light vertex
+        L2 = np.broadcast_to(self.L2, (n, k, 2)).copy()
+        LT = np.broadcast_to(np.arange(k), (n, k)).copy()
+        Lc = np.full(n, k)
+        Lp, LT, Lc = clip_padded(L2, LT, Lc, g, np.full(n, k))
+        lit = Lc >= 3
+        F = np.zeros(n)
+        idx = np.nonzero(lit)[0]
+        if len(idx):
+            F[idx] = self._lambert2d(W0, Nrm, idx, Lp[idx], Lc[idx])
+        # --- occluders
+        cand = np.nonzero(lit)[0]
+        pi, fi = candidate_pairs(self.parts, self.grid, X[cand], self.light_verts, self.tol)
+        pi = cand[pi]
+        rows, Q2, QT, Qc = clip_to_pyramids(self.parts, pi, fi, X, Nrm, H, self.light_verts, self.frame, k)
+        bpt = pi[rows]
+        # signed area of each projected polygon
+        if len(rows):
+            Wd = Q2.shape[1]
+            j = np.arange(Wd)[None, :]
+            nxt = np.where(j + 1 < Qc[:, None], j + 1, 0)
+            nxt = np.where(j < Qc[:, None], nxt, j)
+            Qn = np.take_along_axis(Q2, nxt[..., None], axis=1)
+            area = 0.5 * (Q2[..., 0] * Qn[..., 1] - Qn[..., 0] * Q2[..., 1]).sum(axis=1)
+            keep = np.abs(area) > self.eps * self.eps
+            bpt, Q2, QT, Qc, area = bpt[keep], Q2[keep], QT[keep], Qc[keep], area[keep]
+        else:
+            area = np.zeros(0)
+        nocc = np.bincount(bpt, minlength=n) if len(bpt) else np.zeros(n, dtype=np.int64)
+        # single occluder: F(L') - F(B)
+        one = nocc[bpt] == 1
+        if np.any(one) and bps is None:
+            FB = self._lambert2d(W0, Nrm, bpt[one], Q2[one], Qc[one]) * np.sign(area[one])
+            np.subtract.at(F, bpt[one], FB)
+            multi_mask = nocc >= 2
+        else:
+            multi_mask = nocc >= 1
+        multi = np.nonzero(multi_mask)[0]
+        if len(multi):
+            self._general(multi, W0, Nrm, Lp, LT, Lc, bpt, Q2, QT, Qc, area, F, act, bps)
+        if bps is not None:
+            # points with no occluder: the backprojection is L' itself
+            for i in np.nonzero(lit & ~multi_mask)[0]:
+                bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], [])
+        Fout[act] = F
+
+    def _general(self, multi, W0, Nrm, Lp, LT, Lc, bpt, Q2, QT, Qc, area, F, act, bps):
+        eps = self.eps
+        order = np.lexsort((-np.abs(area), bpt))
+        bpt_s = bpt[order]
+        starts = np.searchsorted(bpt_s, multi, side="left")
+        ends = np.searchsorted(bpt_s, multi, side="right")
+        Lp_l = Lp.tolist()
+        Q2_l = Q2.tolist()
+        ept, ea, eb = [], [], []
+        for i, s, e in zip(multi.tolist(), starts.tolist(), ends.tolist()):
+            A = [tuple(p) for p in Lp_l[i][: Lc[i]]]
+            A, _ = _dedup(A, [0] * len(A), eps)
+            Bs = []
+            for r in order[s:e].tolist():
+                B = [tuple(p) for p in Q2_l[r][: Qc[r]]]
+                if area[r] < 0:
+                    B = B[::-1]
+                B, _ = _dedup(B, [0] * len(B), eps)
+                if len(B) >= 3:
+                    Bs.append(B)
+            pieces = [A] if len(A) >= 3 else []
+            for B in Bs:
+                if not pieces:
+                    break
+                Bl = poly2d.edge_lines(B)
+                new = []
+                for P in pieces:
+                    new.extend(poly2d.subtract(P, B, Bl, poly2d.edge_lines(P), eps))
+                pieces = new
+            for P in pieces:
+                m = len(P)
+                for j in range(m):
+                    ept.append(i)
+                    ea.append(P[j])
+                    eb.append(P[(j + 1) % m])
+            if bps is not None:
+                Btag = []
+                for r in order[s:e].tolist():
+                    Btag.append((Q2[r], QT[r], Qc[r], area[r]))
+                bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], Btag)
+        # F of the pieces replaces F(L') for these points
+        F[multi] = 0.0
+        if ept:
+            F += self._edges_lambert(
+                W0, Nrm, np.array(ept, dtype=np.int64), np.array(ea), np.array(eb), len(F)
+            )
+
+    # ----------------------------------------------------------------- backprojection
+    def _backprojection_of(self, Lrow, LTrow, Lcnt, Brows) -> Backprojection:
+        eps = self.eps
+        Lpts = [tuple(p) for p in Lrow[:Lcnt].tolist()]
+        Ltag = LTrow[:Lcnt].tolist()
+        Lpts, Ltag = _dedup(Lpts, Ltag, eps)
+        if len(Lpts) < 3:
+            return Backprojection([])
+        Bs = []
+        for Q, T, c, ar in Brows:
+            pts = [tuple(p) for p in Q[:c].tolist()]
+            tg = T[:c].tolist()
+            pts, tg = _dedup(pts, tg, eps)
+            if len(pts) < 3:
+                continue
+            pts, tg = _ccw_tagged(pts, tg)
+            Bs.append((pts, tg, poly2d.edge_lines(pts)))
+        segs = []  # (p, q, tag)
+
+        def emit(p, q, tag, skip, is_light):
+            ivs = [(0.0, 1.0)]
+            for bi, (_, _, lines) in enumerate(Bs):
+                if bi == skip or not ivs:
+                    continue
+                cut = poly2d.clip_segment(p, q, lines, eps)
+                if cut is None:
+                    continue
+                c0, c1 = cut
+                nxt = []
+                for a, b in ivs:
+                    if c1 <= a or c0 >= b:
+                        nxt.append((a, b))
+                        continue
+                    if c0 > a:
+                        nxt.append((a, c0))
+                    if c1 < b:
+                        nxt.append((c1, b))
+                ivs = nxt
+            dx, dy = q[0] - p[0], q[1] - p[1]
+            for a, b in ivs:
+                pa = p if a == 0.0 else (p[0] + a * dx, p[1] + a * dy)
+                pb = q if b == 1.0 else (p[0] + b * dx, p[1] + b * dy)
+                if math.hypot(pb[0] - pa[0], pb[1] - pa[1]) > eps:
+                    segs.append((pa, pb, tag, is_light))
+
+        m = len(Lpts)
+        for j in range(m):
+            emit(Lpts[j], Lpts[(j + 1) % m], Ltag[j], -1, True)
+        for bi, (pts, tg, _) in enumerate(Bs):
+            mb = len(pts)
+            for j in range(mb):
+                emit(pts[(j + 1) % mb], pts[j], tg[j], bi, False)
+        segs = _cancel(segs, eps)
+        loops = _chain(segs, eps)
+        o, u, v, nL = self.frame
+        out = []
+        for lp in loops:
+            edges = []
+            for p, q, tag in lp:
+                edges.append(
+                    BoundaryEdge(o + p[0] * u + p[1] * v, o + q[0] * u + q[1] * v, self.features[tag])
+                )
+            out.append(edges)
+        return Backprojection(out)
+
+
+def _line_of(p, q):
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    ln = math.hypot(dx, dy)
+    return p, (dx / ln, dy / ln)
+
+
+def _cancel(segs, eps):
+    """Resolve coincident segments per supporting line (1D interval arithmetic).
+
+    ``segs`` holds ``(p, q, tag, is_light)``: a piece of an edge of ``L'`` (``L'`` on its
+    left) or of a reversed occluder projection ``B`` (``B`` on its right). On each
+    elementary interval of a line, a side is visible iff it is inside ``L'`` (no ``L'``
+    edge there, or an ``L'`` edge with ``L'`` on that side) and no ``B`` edge there has
+    its ``B`` on that side (a ``B`` covering both sides would have clipped every segment
+    there away). A boundary edge remains where exactly one side is visible, directed with
+    it on the left and tagged with the feature bounding the hidden side (light first,
+    then the lowest occluder feature id).
+    """
+    groups = {}
+    for s in segs:
+        groups.setdefault(s[2], []).append(s)
+    clusters = []  # [ref point, unit dir, list of segs]
+    for tag in sorted(groups):
+        gs = groups[tag]
+        longest = max(gs, key=lambda s: math.hypot(s[1][0] - s[0][0], s[1][1] - s[0][1]))
+        for cl in clusters:
+            c0, cd = cl[0], cl[1]
+            if all(abs((pt[0] - c0[0]) * cd[1] - (pt[1] - c0[1]) * cd[0]) <= eps for pt in longest[:2]):
+                cl[2].extend(gs)
+                break
+        else:
+            p0, d = _line_of(longest[0], longest[1])
+            clusters.append([p0, d, list(gs)])
+    out = []
+    for p0, d, gs in clusters:
+        if len(gs) == 1:
+            out.append(gs[0][:3])
+            continue
+        ends = []
+        recs = []
+        for p, q, tag, is_l in gs:
+            tp = (p[0] - p0[0]) * d[0] + (p[1] - p0[1]) * d[1]
+            tq = (q[0] - p0[0]) * d[0] + (q[1] - p0[1]) * d[1]
+            ends.append((tp, p))
+            ends.append((tq, q))
+            recs.append((tp, tq, tag, is_l))
+        ends.sort(key=lambda e: e[0])
+        reps = []
+        for t, pt in ends:
+            if reps and t - reps[-1][0] <= eps:
+                continue
+            reps.append((t, pt))
+        ts = [r[0] for r in reps]
+
+        def ci(t):
+            lo, hi = 0, len(ts) - 1
+            while lo < hi:
+                mid = (lo + hi + 1) // 2
+                if ts[mid] <= t + eps:
+                    lo = mid
+                else:
+                    hi = mid - 1
+            return lo
+
+        ncell = len(reps) - 1
+        if ncell <= 0:
+            continue
+        # per cell: [L on left, L on right, any L edge, B-left tags, B-right tags, L tags]
+        cells = [[False, False, False, [], [], []] for _ in range(ncell)]
+        for tp, tq, tag, is_l in recs:
+            a, b = ci(tp), ci(tq)
+            if a == b:
+                continue
+            fwd = b > a
+            lo, hi = (a, b) if fwd else (b, a)
+            for c in range(lo, hi):
+                cell = cells[c]
+                if is_l:
+                    cell[2] = True
+                    cell[0 if fwd else 1] = True  # L' is on the left of its own direction
+                    cell[5].append(tag)
+                else:
+                    cell[4 if fwd else 3].append(tag)  # B on the right of its own direction
+        for c, (l_left, l_right, has_l, b_left, b_right, l_tags) in enumerate(cells):
+            if not has_l:
+                l_left = l_right = True
+            vis_l = l_left and not b_left
+            vis_r = l_right and not b_right
+            if vis_l == vis_r:
+                continue
+            if vis_l:
+                tag = min(l_tags) if not l_right else min(b_right)
+                out.append((reps[c][1], reps[c + 1][1], tag))
+            else:
+                tag = min(l_tags) if not l_left else min(b_left)
+                out.append((reps[c + 1][1], reps[c][1], tag))
+    return out
+
+
+def _chain(segs, eps):
+    """Chain directed segments into closed loops (region on the left). At a vertex with
+    several outgoing edges, take the first one clockwise from the reversed incoming
+    direction, which keeps loops that touch at a point separate."""
+    if not segs:
+        return []
+    verts = []
+
+    def vid(p):
+        for i, q in enumerate(verts):
+            if abs(p[0] - q[0]) <= 4 * eps and abs(p[1] - q[1]) <= 4 * eps:
+                return i
+        verts.append(p)
+        return len(verts) - 1
+
+    E = [(vid(p), vid(q), tag, p, q) for p, q, tag in segs]
+    E = [e for e in E if e[0] != e[1]]
+    out_of = {}
+    for i, e in enumerate(E):
+        out_of.setdefault(e[0], []).append(i)
+    used = [False] * len(E)
+    loops = []
+    for s in range(len(E)):
+        if used[s]:
+            continue
+        lp = []
+        cur = s
+        while cur is not None and not used[cur]:
+            used[cur] = True
+            lp.append(cur)
+            a, b = E[cur][0], E[cur][1]
+            if b == E[s][0]:
+                break
+            cands = [i for i in out_of.get(b, []) if not used[i]]
+            if not cands:
+                cur = None
+                break
+            if len(cands) == 1:
+                cur = cands[0]
+                continue
+            pa, pb = verts[a], verts[b]
+            back = math.atan2(pa[1] - pb[1], pa[0] - pb[0])
+
+            def cw_angle(i):
+                q = verts[E[i][1]]
+                ang = math.atan2(q[1] - pb[1], q[0] - pb[0])
+                return (back - ang) % (2 * math.pi) or 2 * math.pi
+
+            cur = min(cands, key=cw_angle)
+        # merge consecutive collinear edges with the same tag
+        items = [[verts[E[i][0]], verts[E[i][1]], E[i][2]] for i in lp]
+        merged = []
+        for it in items:
+            if merged and merged[-1][2] == it[2]:
+                merged[-1][1] = it[1]
+            else:
+                merged.append(it)
+        if len(merged) > 1 and merged[0][2] == merged[-1][2]:
+            merged[0][0] = merged[-1][0]
+            merged.pop()
+        loops.append([(a, b, t) for a, b, t in merged])
+    return loops
+
+
+def evaluate(
+    scene: Scene,
+    points,
+    normals,
+    *,
+    backprojection: bool = False,
+    cull: bool = True,
+    progress: Optional[Callable[[int, int], object]] = None,
+    chunk_size: int = 2048,
+) -> Evaluation:
+    """Chunked convenience; ``progress(done, total)`` after each chunk; if it returns
+    ``False``, raise :class:`Cancelled`."""
+    ev = Evaluator(scene, cull=cull)
+    X = np.asarray(points, dtype=np.float64)
+    Nn = np.asarray(normals, dtype=np.float64)
+    if X.ndim != 2 or X.shape[1] != 3 or Nn.shape != X.shape:
+        raise SceneError(f"points and normals must both be (N, 3) arrays; got {X.shape} and {Nn.shape}")
+    total = len(X)
+    chunk_size = max(1, int(chunk_size))
+    Fs, Es, Bs = [], [], [] if backprojection else None
+    done = 0
+    for s in range(0, total, chunk_size):
+        r = ev.evaluate(X[s : s + chunk_size], Nn[s : s + chunk_size], backprojection=backprojection)
+        Fs.append(r.form_factor)
+        Es.append(r.irradiance)
+        if backprojection:
+            Bs.extend(r.backprojections)
+        done = min(total, s + chunk_size)
+        if progress is not None and progress(done, total) is False:
+            raise Cancelled(f"cancelled after {done} of {total} points")
+    if not Fs:
+        return Evaluation(np.zeros(0), np.zeros((0, 3)), [] if backprojection else None)
+    return Evaluation(np.concatenate(Fs), np.concatenate(Es), Bs)
