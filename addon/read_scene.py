@@ -170,7 +170,8 @@ def snapshot_object(obj, depsgraph, *, full: bool = True) -> MeshSnapshot:
             fld, comps, dtype = ATTRIBUTE_FIELDS[a.data_type]
             vals = _foreach(a.data, fld, counts[a.domain], comps, dtype)
             snap.attributes.append(AttributeData(a.name, a.domain, a.data_type, vals))
-        snap.materials = list(me.materials)
+        # The evaluated mesh points at evaluated copies; keep the original datablocks.
+        snap.materials = [m.original if m is not None else None for m in me.materials]
         snap.collections = [_collection_key(c) for c in obj.users_collection]
         snap.slot_links = [(s.link, s.material) for s in obj.material_slots]
         if me.uv_layers.active is not None:
