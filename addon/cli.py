@@ -6,9 +6,10 @@
 
     blender -b INPUT.blend --python addon/cli.py -- --out OUTPUT.blend ...
 
-Both do the same: the only area light (or ``--light``) lights every mesh object (or the
-``--receivers``); every visible mesh occludes unless excluded; "<name> DM" copies with
-the ``DirectLight`` attribute are added and the file is saved to ``--out``. ``--stats``
+Both do the same: the only area light (or ``--light``) lights every mesh object except
+outputs of an earlier run (or the ``--receivers``); every visible mesh occludes unless
+excluded; "<name> DM" copies with the ``DirectLight`` attribute are added and the file is
+saved to ``--out``. ``--stats``
 writes ``{"receivers": {name: {"input_faces", "output_vertices", "output_triangles",
 "seconds": {phase: s}}}, "seconds": total}``; ``--png`` renders a Workbench preview.
 Errors print one line to stderr and exit with status 2.
@@ -65,7 +66,8 @@ def _choose_receivers(scene, names):
     from .errors import DMError
 
     if names is None:
-        return [o for o in scene.objects if o.type == "MESH"]
+        # Every mesh object, except the outputs of an earlier run.
+        return [o for o in scene.objects if o.type == "MESH" and "dm_source" not in o]
     out = []
     for n in (s.strip() for s in names.split(",")):
         if not n:
