@@ -45,15 +45,23 @@ def _fail(msg: str) -> int:
     return EXIT_ERROR
 
 
-def _choose_light(scene, name):
+def _lookup(scene, view_layer, name):
+    from .errors import DMError
+
+    obj = view_layer.objects.get(name)
+    if obj is None:
+        if scene.objects.get(name) is not None:
+            raise DMError(f"Object '{name}' is not in view layer '{view_layer.name}'")
+        raise DMError(f"No object named '{name}' in scene '{scene.name}'")
+    return obj
+
+
+def _choose_light(scene, view_layer, name):
     from .errors import DMError
 
     if name:
-        obj = scene.objects.get(name)
-        if obj is None:
-            raise DMError(f"No object named '{name}' in scene '{scene.name}'")
-        return obj
-    lights = [o for o in scene.objects if o.type == "LIGHT" and o.data.type == "AREA"]
+        return _lookup(scene, view_layer, name)
+    lights = [o for o in view_layer.objects if o.type == "LIGHT" and o.data.type == "AREA"]
     if not lights:
         raise DMError(f"Scene '{scene.name}' has no area light")
     if len(lights) > 1:
@@ -62,19 +70,17 @@ def _choose_light(scene, name):
     return lights[0]
 
 
-def _choose_receivers(scene, names):
+def _choose_receivers(scene, view_layer, names):
     from .errors import DMError
 
     if names is None:
         # Every mesh object, except the outputs of an earlier run.
-        return [o for o in scene.objects if o.type == "MESH" and "dm_source" not in o]
+        return [o for o in view_layer.objects if o.type == "MESH" and "dm_source" not in o]
     out = []
     for n in (s.strip() for s in names.split(",")):
         if not n:
             continue
-        obj = scene.objects.get(n)
-        if obj is None:
-            raise DMError(f"No object named '{n}' in scene '{scene.name}'")
+        obj = _lookup(scene, view_layer, n)
         if obj.type != "MESH":
             raise DMError(f"Receiver '{n}' is not a mesh object")
         out.append(obj)
@@ -97,8 +103,8 @@ def run(args) -> int:
     scene = bpy.context.scene
     view_layer = bpy.context.view_layer
     try:
-        light = _choose_light(scene, args.light)
-        receivers = _choose_receivers(scene, args.receivers)
+        light = _choose_light(scene, view_layer, args.light)
+        receivers = _choose_receivers(scene, view_layer, args.receivers)
         if not receivers:
             raise DMError(f"Scene '{scene.name}' has no mesh objects to receive light")
         segments = args.disk_segments if args.disk_segments is not None else getattr(

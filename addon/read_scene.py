@@ -244,11 +244,18 @@ def light_polygon_local(data, segments: int):
     local -Z axis, and the true local area of the light shape.
 
     SQUARE and RECTANGLE are exact. DISK and ELLIPSE become a regular ``segments``-gon
-    scaled to the same area as the ellipse (circumradius ``r * sqrt(2 pi / (n sin(2 pi /
-    n)))``), so the emitted power is unchanged and only the outline differs: for n = 32 the
-    vertices lie 0.32 % outside the circle and the edge midpoints 0.16 % inside it. The
-    irradiance error this causes is largest just next to the light and in penumbrae whose
-    shape is set by the light's outline; it falls off roughly as 1/n^2.
+    (the ellipse's affine image of a regular polygon) scaled to the same area as the
+    ellipse: circumradius ``r * sqrt(2 pi / (n sin(2 pi / n)))``. The emitted power is then
+    unchanged (the radiance uses the true area, which the polygon has) and only the
+    outline differs from what Cycles samples: for n = 32 the vertices lie 0.32 % of the
+    radius outside the circle and the edge midpoints 0.16 % inside it.
+
+    Effect on unoccluded E/pi for a receiver parallel to a disk of radius r (measured
+    against the closed-form disk form factor, n = 32): below 3e-6 relative at heights
+    >= r, 9e-6 at 0.5 r, and up to 4e-3 at 0.1 r just below the rim; it falls as ~1/n^4
+    away from the rim (n = 64: 1.5e-7 at height r, 7e-5 at 0.1 r). In penumbrae the
+    shadow outline follows the polygon, so shadow boundaries can move by up to ~0.3 % of
+    r times (receiver-occluder distance / occluder-light distance).
     """
     shape = data.shape
     sx = float(data.size)

@@ -339,3 +339,31 @@ def test_operator_options_and_panels(dm):
     assert hasattr(bpy.types, "DATA_PT_discontinuity_mesh")
     assert bpy.types.VIEW3D_PT_discontinuity_mesh.bl_category == "Discontinuity Mesh"
     assert bpy.types.DATA_PT_discontinuity_mesh.bl_context == "data"
+
+
+def disk_ff(h, d, r):
+    """Point at height h below a parallel disk of radius r, offset d from its axis
+    (normal towards the disk): the classic closed form."""
+    return 0.5 * (1 - (h * h + d * d - r * r) / np.sqrt((h * h + d * d + r * r) ** 2 - 4 * r * r * d * d))
+
+
+def test_disk_light_against_closed_form(empty_scene, dm):
+    """DISK light, same-area 32-gon: unoccluded E/pi within the documented 3e-6 of the
+    true disk at heights >= r; a coarse 8-gon is visibly worse (the setting is used)."""
+    P, r, h = 80.0, 0.5, 1.0
+    light = add_area_light(location=(0, 0, h), shape="DISK", size=2 * r, energy=P)
+    n = 7
+    xs = np.linspace(-1.5, 1.5, n)
+    verts = [(x, y, 0.0) for y in xs for x in xs]
+    faces = [(j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i) for j in range(n - 1) for i in range(n - 1)]
+    grid = add_mesh("Grid", verts, faces)
+    select([grid, light], active=light)
+    pts, _ = world_corners(grid)
+    expected = P / (math.pi * math.pi * r * r) * disk_ff(h, np.hypot(pts[:, 0], pts[:, 1]), r)
+    errors = {}
+    for segments in (32, 8):
+        assert run(disk_segments=segments) == {"FINISHED"}
+        got = corner_colors(bpy.data.objects[grid.name + " DM" + ("" if segments == 32 else ".001")])[:, 0]
+        errors[segments] = np.max(np.abs(got / expected - 1))
+    assert errors[32] < 3e-6
+    assert errors[8] > 1e-5
