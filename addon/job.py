@@ -105,7 +105,7 @@ class BakeJob:
                 warnings += [f"{r.obj_name}: {w}" for w in warn]
                 obj = bpy.data.objects.new(name, me)
                 made_objects.append(obj)
-                obj.matrix_world = [list(row) for row in r.snapshot.matrix]
+                place(obj, r.snapshot)
                 for i, (link, mat) in enumerate(r.snapshot.slot_links):
                     if i < len(obj.material_slots) and link == "OBJECT":
                         obj.material_slots[i].link = "OBJECT"
@@ -144,6 +144,22 @@ class BakeJob:
         stats["seconds"] = time.perf_counter() - self.started + self.prepare_seconds
         return made_objects, stats, warnings
 
+
+
+def place(obj, snap) -> None:
+    """Give ``obj`` the receiver's world transform: the same parent relation when it has
+    a parent (so a sheared parent space is reproduced exactly), else its world matrix."""
+    parent = bpy.data.objects.get(snap.parent[0]) if snap.parent else None
+    if parent is not None:
+        _, ptype, bone, parent_inverse, basis = snap.parent
+        obj.parent = parent
+        obj.parent_type = ptype
+        if bone:
+            obj.parent_bone = bone
+        obj.matrix_parent_inverse = parent_inverse
+        obj.matrix_basis = basis
+    else:
+        obj.matrix_world = [list(row) for row in snap.matrix]
 
 
 def start(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments: int, *, chunk_size: int = 1024) -> BakeJob:

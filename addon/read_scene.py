@@ -82,6 +82,7 @@ class MeshSnapshot:
     uv_active: str | None = None
     uv_render: str | None = None
     collections: list = field(default_factory=list)  # collection names; None = scene collection
+    parent: tuple | None = None  # (parent object name, parent_type, parent_bone, matrix_parent_inverse, matrix_basis)
 
     @property
     def face_count(self) -> int:
@@ -173,6 +174,9 @@ def snapshot_object(obj, depsgraph, *, full: bool = True) -> MeshSnapshot:
         # The evaluated mesh points at evaluated copies; keep the original datablocks.
         snap.materials = [m.original if m is not None else None for m in me.materials]
         snap.collections = [_collection_key(c) for c in obj.users_collection]
+        if obj.parent is not None:
+            snap.parent = (obj.parent.name, obj.parent_type, obj.parent_bone,
+                           obj.matrix_parent_inverse.copy(), obj.matrix_basis.copy())
         snap.slot_links = [(s.link, s.material) for s in obj.material_slots]
         if me.uv_layers.active is not None:
             snap.uv_active = me.uv_layers.active.name

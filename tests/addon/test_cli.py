@@ -134,3 +134,27 @@ def test_cli_no_area_light(empty_scene, tmp_path):
     assert "has no area light" in r.stderr
     r = cli(tmp_path / "missing.blend", "--out", tmp_path / "out.blend")
     assert r.returncode == 2 and "not found" in r.stderr
+
+
+BLENDER_STYLE = """
+import runpy, sys
+import bpy
+blend, cli, out = sys.argv[1:4]
+bpy.ops.wm.open_mainfile(filepath=blend)
+# What `blender -b IN.blend --python addon/cli.py -- --out OUT.blend` leaves in sys.argv.
+sys.argv = ["blender", "-b", blend, "--python", cli, "--", "--out", out, "--receivers", "Floor"]
+runpy.run_path(cli, run_name="__main__")
+"""
+
+
+def test_cli_blender_binary_style(small_blend, tmp_path):
+    """Inside a Blender binary the file is already open and our arguments follow `--`;
+    simulated here by opening the file first and running the script as __main__."""
+    script = tmp_path / "as_blender.py"
+    script.write_text(BLENDER_STYLE)
+    out = tmp_path / "out.blend"
+    r = subprocess.run([sys.executable, str(script), str(small_blend), CLI, str(out)], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    assert "Floor DM" in bpy.data.objects and "Box DM" not in bpy.data.objects

@@ -367,3 +367,26 @@ def test_disk_light_against_closed_form(empty_scene, dm):
         errors[segments] = np.max(np.abs(got / expected - 1))
     assert errors[32] < 3e-6
     assert errors[8] > 1e-5
+
+
+def test_parented_receiver_keeps_world_transform(empty_scene, dm):
+    """A receiver under a rotated, non-uniformly scaled parent (a sheared frame): the
+    output has exactly the receiver's world matrix, and the values see world geometry."""
+    from core.visibility import Evaluator
+
+    parent = bpy.data.objects.new("Rig", None)
+    empty_scene.collection.objects.link(parent)
+    parent.rotation_euler = (0.0, 0.0, 0.7)
+    parent.scale = (2.0, 0.5, 1.0)
+    light = add_area_light(location=(0, 0, 2), energy=100)
+    floor = add_plane("Floor", 0.5, rotation=(0.0, 0.0, 0.3), location=(0.2, 0.1, 0.0))
+    floor.parent = parent
+    bpy.context.view_layer.update()
+    select([floor, light], active=light)
+    assert run() == {"FINISHED"}
+    bpy.context.view_layer.update()
+    out = bpy.data.objects["Floor DM"]
+    np.testing.assert_allclose(np.array(out.matrix_world), np.array(floor.matrix_world), atol=1e-6)
+    pts, nrm = world_corners(floor)
+    scene = Scene(square_light((0, 0, 2), 0.5, 100 / math.pi), [core_mesh(floor, True)])
+    np.testing.assert_allclose(corner_colors(out)[:, :3], Evaluator(scene).evaluate(pts, nrm).bake_value, rtol=1e-6)
