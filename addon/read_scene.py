@@ -376,11 +376,17 @@ class Prepared:
 
 
 def occluder_objects(view_layer):
-    """Every visible mesh object not excluded by the user."""
+    """Every visible mesh object not excluded by the user. Visible means shown in the
+    viewport (``visible_get``) and also able to shadow in a render (not ``hide_render``,
+    ``visible_shadow`` on), so the result matches what Cycles would shadow with."""
     return [
         o
         for o in view_layer.objects
-        if o.type == "MESH" and o.visible_get(view_layer=view_layer) and not is_excluded(o)
+        if o.type == "MESH"
+        and o.visible_get(view_layer=view_layer)
+        and not o.hide_render
+        and getattr(o, "visible_shadow", True)
+        and not is_excluded(o)
     ]
 
 

@@ -242,6 +242,16 @@ def test_excluded_occluder_casts_no_shadow(empty_scene, dm):
     blocker.hide_set(True)
     assert run() == {"FINISHED"}
     np.testing.assert_array_equal(corner_colors(bpy.data.objects["Floor DM.002"])[:, :3], lit)
+    # Nor does one that cannot shadow in a render.
+    blocker.hide_set(False)
+    for attr in ("hide_render", "visible_shadow"):
+        setattr(blocker, attr, attr == "hide_render")
+        assert run() == {"FINISHED"}
+        setattr(blocker, attr, attr != "hide_render")
+    np.testing.assert_array_equal(corner_colors(bpy.data.objects["Floor DM.003"])[:, :3], lit)
+    np.testing.assert_array_equal(corner_colors(bpy.data.objects["Floor DM.004"])[:, :3], lit)
+    assert run() == {"FINISHED"}  # restored: shadowed again
+    assert np.max(np.abs(corner_colors(bpy.data.objects["Floor DM.005"])[:, :3])) <= 1e-12 * lit.max()
 
 
 def test_smooth_normals_are_corner_normals(empty_scene, dm):
