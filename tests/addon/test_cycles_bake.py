@@ -9,18 +9,27 @@
 2. Agreement: the exact evaluator's ``bake_value`` at the corners of a shadowed floor
    (``box_on_floor.blend``) agrees with a Cycles bake within its measured noise, without bias.
 
-Tolerance derivation (both tests): ``m`` independent bakes (different seeds) of ``N``
-samples each give per-corner values ``b_1..b_m``. Their mean has standard error
-``s_i / sqrt(m)`` with ``s_i`` the per-corner sample standard deviation (``m - 1`` degrees
-of freedom; the seeds randomise Cycles' sampling pattern independently, so this is the
-textbook randomised-QMC error estimate). We require, for every corner,
-``|ours_i - mean_i| <= K * s_i / sqrt(m) + FLOOR`` with ``K = 8`` (the two-sided Student-t
-tail for 7 degrees of freedom at 8 is ~1e-4 per corner, so a correct evaluator passes on a
-~1.6k-corner floor with high probability, while an error of a few per cent in the
-penumbra is dozens of standard errors) and ``FLOOR = 2e-4 * max(bake)``, which covers the
-float32 arithmetic of Cycles and the bias measured for the unoccluded case (mean relative
-error ~+2e-5, up to ~3e-4 right under a light 0.3 m away; it is not a constant factor:
-it changes sign with distance). Bias: ``|mean(ours - bake)| <= 3 * std / sqrt(n) + FLOOR / 10``.
+Where Cycles shades a corner: not exactly at the vertex, but nudged 1e-4 * max(|P|, 1)
+towards the centroid of the corner's first loop triangle (``bake_offset_towards_center`` in
+Cycles' ``init_from_bake.h``). ``tools.cycles_bake.bake_sample_points`` reproduces these
+points and the exact side is evaluated there: evaluating at the vertices instead leaves a
+systematic, face-dependent error of ``|grad F| * 2e-4`` (measured on ``box_on_floor``: up
+to 5e-4 of the maximum, 13 standard errors rms; it vanishes with the nudge).
+
+Tolerance derivation. ``m`` bakes with different seeds give per-corner values
+``b_1..b_m``; their mean has standard error ``se_i = s_i / sqrt(m)`` (``s_i`` the
+per-corner sample standard deviation). We require, for every corner,
+``|ours_i - mean_i| <= K * se_i + FLOOR`` with ``K = 8``, and no bias:
+``|mean(ours - mean)| <= 3 * std / sqrt(n) + FLOOR / 10``. The floor is needed because
+Cycles' seed does not randomise its sampling fully (seeded tabulated Sobol' patterns are a
+finite set, and ``rng = hash(vertex) ^ seed``): with the nudge reproduced, the
+standardised errors have rms 1.2-3 instead of 1 and a heavy tail (|z| up to ~100 on
+~1-3 % of corners), but those errors shrink with the sample count (max |error| 9.9e-4 at
+1024 spp, 1.2e-4 at 4096 spp against a hand-computed exact reference on
+``box_on_floor``) and stay below 8e-4 of the maximum value on all rectangle-light sample
+scenes at 4096 spp. Hence ``FLOOR = 1e-3 * max(bake)`` for the shadowed comparison
+(4096 spp x 4 seeds) and ``2e-4 * max`` for the unoccluded units check, whose measured
+error is below 1e-4 relative (mean +2e-5; up to 3e-4 right under a light 0.3 m away).
 """
 
 from __future__ import annotations
@@ -116,12 +125,12 @@ def _bakes(obj, samples=SAMPLES, seeds=SEEDS):
     return res[0], vals
 
 
-def _check_within_noise(ours, vals, what):
+def _check_within_noise(ours, vals, what, floor_rel=FLOOR_REL):
     """The per-corner and bias criteria of the module docstring; returns stats."""
     m = vals.shape[0]
     mean = vals.mean(axis=0)
     se = vals.std(axis=0, ddof=1) / math.sqrt(m)
-    floor = FLOOR_REL * float(np.max(mean))
+    floor = floor_rel * float(np.max(mean))
     diff = ours - mean
     bad = np.abs(diff) > K * se + floor
     assert not bad.any(), (
@@ -161,7 +170,7 @@ def test_units_unoccluded_floor_matches_closed_form():
         lob.scale = change.get("scale", (1.0, 1.0, 1.0))
         first, vals = _bakes(floor, seeds=SEEDS[:4])
         hw = wscale * w / 2
-        ff = rectangle_form_factor(first.positions, cx - hw, cx + hw, cy - l / 2, cy + l / 2, h)
+        ff = rectangle_form_factor(first.sample_points, cx - hw, cx + hw, cy - l / 2, cy + l / 2, h)
         exact = ff[:, None] * radiance[None, :]
         ratio = vals.mean(axis=0) / exact
         assert np.all(np.abs(ratio - 1) < 1e-3), f"{what}: bake / (L F) in [{ratio.min():.6f}, {ratio.max():.6f}]"
@@ -177,3 +186,31 @@ def test_bake_object_rejects_bad_input():
         cb.bake_object("NoSuchObject", samples=4)
     with pytest.raises(ValueError, match="samples"):
         cb.configure(bpy.context.scene, samples=0)
+
+
+# ------------------------------------------------------------------ 2. agreement with the evaluator
+
+visibility = pytest.importorskip("core.visibility")
+
+
+@pytest.mark.slow
+def test_evaluator_matches_cycles_on_shadowed_floor():
+    """box_on_floor.blend, receiver Floor (1600 corners): the exact bake values at Cycles'
+    shading points agree with 4 x 4096-sample Cycles bakes within noise, unbiased."""
+    import os
+
+    path = os.path.join(os.path.dirname(__file__), "..", "..", "sample_scenes", "box_on_floor.blend")
+    bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path))
+    scene = cb.core_scene(["Floor"])
+    floor = bpy.data.objects["Floor"]
+    first, vals = _bakes(floor, samples=4096, seeds=(104806, 209535, 314264, 418993))
+    assert np.all(first.normals[:, 2] > 0.999)
+    ev = visibility.Evaluator(scene)
+    ours = ev.evaluate(first.sample_points, first.normals).bake_value
+    # The scene really is shadowed: umbra, penumbra and lit corners all occur.
+    mean = vals.mean(axis=0)[:, 0]
+    assert (mean < 1e-6).sum() > 50 and ((mean > 0.05) & (mean < 0.9 * mean.max())).sum() > 100
+    _check_within_noise(ours, vals, "box_on_floor Floor vs Cycles", floor_rel=1e-3)
+    # Culling must not change the values.
+    ours_nc = visibility.Evaluator(scene, cull=False).evaluate(first.sample_points, first.normals).bake_value
+    np.testing.assert_allclose(ours_nc, ours, rtol=0, atol=1e-12)
