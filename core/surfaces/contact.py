@@ -1,0 +1,405 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""D0 (contact) discontinuity curves: where an occluder touches or penetrates a receiver.
+
+Irradiance itself jumps across these curves (paper §1: D0 discontinuities come from
+objects in contact, not from the light), so they are found from geometry alone.
+
+For every receiving face ``R`` (mesh with ``receiver=True``) and every face ``F`` of a
+*different* mesh with ``occluder=True`` that crosses or touches it, the curve on ``R`` is:
+
+* **crossing / touching planes** (``F`` not in ``R``'s plane): the part of the line
+  ``plane(R) ∩ plane(F)`` lying inside *both* closed polygons. This covers penetration
+  (a cube sunk into a floor), a face standing on ``R`` along one of its edges (a box's side
+  face: its bottom edge), and an edge resting on ``R`` (a cube tilted onto an edge).
+  Non-convex faces are handled: the line is cut at every vertex on it and every edge
+  crossing, and each piece is kept when its midpoint is inside both polygons.
+* **coincident faces** (``F`` lies in ``R``'s plane): the boundary of ``F ∩ R``, i.e. the
+  edges of ``F`` clipped to ``R``. Edges of ``F`` whose neighbouring face of the same mesh
+  continues in the plane (a subdivided box bottom) bound no contact region and are
+  skipped; ``R``'s own boundary edges inside ``F`` are mesh edges already and are not
+  emitted.
+
+If both meshes are receivers (and both occluders), each receives its own curve on its own
+face. Self-intersections of one mesh are out of scope.
+
+A box standing on a floor yields the footprint twice (bottom face coincident, side faces
+touching along the bottom edges): per receiving face, collinear segments that overlap or
+abut (within ``tol``) are merged into one, so each piece of contact curve is emitted once;
+a merged curve lists all its generating faces. Curve points are projected onto the
+receiving face's plane (a move of at most ``tol``).
+
+Geometry that is on the unlit side of a receiver is not filtered out: contact is purely
+geometric here, an extra D0 curve only adds an edge to the mesh.
+
+Tolerance policy
+----------------
+``tol`` defaults to :func:`core.surfaces.d1.coplanarity_tolerance` (``1e-5`` times the
+larger of the scene diameter and the largest coordinate). A vertex within ``tol`` of a
+plane is *on* it; a face all of whose vertices are on the other face's plane is
+*coincident*; points within ``tol`` of a polygon (in its plane) are inside it; curve pieces
+not longer than ``tol`` are dropped. So float32-rounded and rigidly rotated inputs (errors
+~1e-7 relative) give the same curves as exact ones: a box resting on a floor stays a
+contact, not a sliver penetration or a miss. Geometry off by more than ``tol`` is treated
+as what it is (a real, shallow penetration or a real gap).
+
+Candidate pairs
+---------------
+Mesh bounding boxes (padded by ``tol``) are tested first; for each overlapping pair the
+faces of the mesh with fewer faces query a ``mathutils`` BVH tree of the other mesh with
+``find_nearest_range`` (a sphere around the face, padded by ``tol``: it reports touching and
+coplanar faces, which ``BVHTree.overlap`` does not), then face bounding boxes are compared.
+No pass over all face pairs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._mathutils import bvhtree
+from ..curves import Curve, CurveKind, face as face_tag
+from ..scene import Scene, SceneError
+from .d1 import coplanarity_tolerance
+from .edges import edge_table
+
+__all__ = ["find_contact_curves"]
+
+
+class _Faces:
+    """Per-face geometry of one mesh: planes, 2D frames, bounds (lazily: edges, BVH)."""
+
+    def __init__(self, mid: int, mesh, tol: float):
+        self.mid = mid
+        self.mesh = mesh
+        self.tol = tol
+        n = mesh.face_count
+        self.normals = mesh.face_normals()
+        off = mesh.face_offsets
+        pts = mesh.vertices[mesh.face_indices]
+        counts = np.diff(off)
+        starts = off[:-1]
+        self.centroids = np.add.reduceat(pts, starts, axis=0) / counts[:, None] if n else np.zeros((0, 3))
+        self.lo = np.minimum.reduceat(pts, starts, axis=0) if n else np.zeros((0, 3))
+        self.hi = np.maximum.reduceat(pts, starts, axis=0) if n else np.zeros((0, 3))
+        cen = np.repeat(self.centroids, counts, axis=0)
+        dist = np.linalg.norm(pts - cen, axis=1)
+        self.radius = np.maximum.reduceat(dist, starts) if n else np.zeros(0)
+        self.valid = np.linalg.norm(self.normals, axis=1) > 0
+        self.offsets = np.einsum("ij,ij->i", self.normals, self.centroids)
+        self._frames: dict = {}
+        self._tree = None
+        self._edges = None
+
+    # -- per-face data -------------------------------------------------------------------
+    def frame(self, f: int):
+        """(points (k,3), normal, offset, origin, e1, e2, polygon (k,2)) of face ``f``."""
+        fr = self._frames.get(f)
+        if fr is None:
+            pts = self.mesh.face_points(f)
+            n = self.normals[f]
+            o = self.centroids[f]
+            axis = np.zeros(3)
+            axis[int(np.argmin(np.abs(n)))] = 1.0
+            e1 = np.cross(n, axis)
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(n, e1)
+            rel = pts - o
+            poly = np.stack([rel @ e1, rel @ e2], axis=1)
+            fr = (pts, n, float(self.offsets[f]), o, e1, e2, poly)
+            self._frames[f] = fr
+        return fr
+
+    def tree(self):
+        if self._tree is None:
+            m = self.mesh
+            polys = [m.face(f).tolist() for f in range(m.face_count)]
+            self._tree = bvhtree.BVHTree.FromPolygons(m.vertices.tolist(), polys)
+        return self._tree
+
+    def neighbours(self, f: int, corner: int):
+        """Other faces of this mesh sharing edge ``corner`` of face ``f``, with the unit
+        interior directions ``(w of f, [w of each neighbour])`` (see ``edges.py``)."""
+        if self._edges is None:
+            t = edge_table(self.mesh, self.mid)
+            edge_of_inc = np.repeat(np.arange(t.count), t.valence())
+            lookup = {(int(fa), int(c)): int(e) for fa, c, e in zip(t.faces, t.corners, edge_of_inc)}
+            self._edges = (t, lookup)
+        t, lookup = self._edges
+        e = lookup.get((f, corner))
+        if e is None:
+            return None, []
+        sl = t.incidences(e)
+        own = None
+        others = []
+        for inc in range(sl.start, sl.stop):
+            if int(t.faces[inc]) == f and int(t.corners[inc]) == corner and own is None:
+                own = t.interior[inc]
+            else:
+                others.append((int(t.faces[inc]), t.interior[inc]))
+        return own, others
+
+
+# -- 2D helpers --------------------------------------------------------------------------
+def _inside(poly: np.ndarray, x: float, y: float, tol: float) -> bool:
+    """Closed point-in-polygon (any simple polygon), boundary thickened by ``tol``."""
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    ab = b - a
+    ap = np.array([x, y]) - a
+    ll = np.einsum("ij,ij->i", ab, ab)
+    t = np.where(ll > 0, np.einsum("ij,ij->i", ap, ab) / np.where(ll > 0, ll, 1.0), 0.0)
+    t = np.clip(t, 0.0, 1.0)
+    d = ap - t[:, None] * ab
+    if np.min(np.einsum("ij,ij->i", d, d)) <= tol * tol:
+        return True
+    ya, yb = a[:, 1], b[:, 1]
+    cross = (ya > y) != (yb > y)
+    if not np.any(cross):
+        return False
+    xa, xb = a[cross, 0], b[cross, 0]
+    xi = xa + (y - ya[cross]) * (xb - xa) / (yb[cross] - ya[cross])
+    return bool(np.count_nonzero(x < xi) % 2)
+
+
+def _breaks(pts: np.ndarray, s: np.ndarray, tol: float) -> list:
+    """Points where the closed polygon ``pts`` meets the zero set of the signed distances
+    ``s``: vertices within ``tol`` and strict crossings of edges."""
+    on = np.abs(s) <= tol
+    out = [p for p in pts[on]]
+    nxt = np.roll(np.arange(len(pts)), -1)
+    pos, neg = s > tol, s < -tol
+    cr = (pos & neg[nxt]) | (neg & pos[nxt])
+    for i in np.flatnonzero(cr):
+        j = nxt[i]
+        w = s[i] / (s[i] - s[j])
+        out.append(pts[i] + w * (pts[j] - pts[i]))
+    return out
+
+
+def _in_face(fr, p: np.ndarray, tol: float) -> bool:
+    _, _, _, o, e1, e2, poly = fr
+    r = p - o
+    return _inside(poly, float(r @ e1), float(r @ e2), tol)
+
+
+def _pieces(points: list, u: np.ndarray, keep, tol: float) -> list:
+    """Sort ``points`` (all on one line of direction ``u``), cut the line there, keep the
+    pieces whose midpoint passes ``keep``, merge consecutive kept pieces."""
+    if len(points) < 2:
+        return []
+    pts = np.array(points)
+    order = np.argsort(pts @ u, kind="stable")
+    pts = pts[order]
+    out = []
+    start = None
+    for i in range(len(pts) - 1):
+        p, q = pts[i], pts[i + 1]
+        ok = keep(0.5 * (p + q)) if np.linalg.norm(q - p) > tol else start is not None
+        if ok:
+            if start is None:
+                start = p
+            end = q
+        elif start is not None:
+            out.append((start, end))
+            start = None
+    if start is not None:
+        out.append((start, end))
+    return [(p, q) for p, q in out if np.linalg.norm(q - p) > tol]
+
+
+# -- the two cases -----------------------------------------------------------------------
+def _crossing(fa, fb, sa_b, sb_a, tol: float) -> list:
+    """Pieces of plane(A) ∩ plane(B) inside both faces (3D point pairs)."""
+    pa, na = fa[0], fa[1]
+    pb, nb = fb[0], fb[1]
+    u = np.cross(na, nb)
+    ul = np.linalg.norm(u)
+    if ul == 0.0:
+        return []
+    u /= ul
+    b_pts = _breaks(pb, sa_b, tol)  # where B meets A's plane
+    if not b_pts:
+        return []
+    a_pts = _breaks(pa, sb_a, tol)  # where A meets B's plane
+    if not a_pts:
+        return []
+    return _pieces(b_pts + a_pts, u, lambda m: _in_face(fa, m, tol) and _in_face(fb, m, tol), tol)
+
+
+def _coincident(frame_r, fg, g: int, tol: float) -> list:
+    """Edges of face ``g`` (data ``fg``: a :class:`_Faces`) clipped to receiving face
+    ``frame_r``, skipping edges where ``g``'s mesh continues in the plane."""
+    pts_r, n, d, o, e1, e2, poly = frame_r
+    pts_g = fg.frame(g)[0]
+    k = len(pts_g)
+    out = []
+    for c in range(k):
+        p, q = pts_g[c], pts_g[(c + 1) % k]
+        dq = q - p
+        length = np.linalg.norm(dq)
+        if length <= tol:
+            continue
+        own, others = fg.neighbours(g, c)
+        flat = False
+        for h, w in others:
+            ph = fg.mesh.face_points(h)
+            if np.all(np.abs(ph @ n - d) <= tol) and (own is None or float(own @ w) < 0.0):
+                flat = True
+                break
+        if flat:
+            continue
+        # Cut the edge at R's vertices on its line and R's edges crossing it (in R's plane).
+        u = dq / length
+        side = np.cross(n, u)  # in-plane normal of the edge's line
+        s = (pts_r - p) @ side
+        cuts = [p, q]
+        for x in _breaks(pts_r, s, tol):
+            t = float((x - p) @ u)
+            if -tol < t < length + tol:
+                cuts.append(p + min(max(t, 0.0), length) * u)
+        out.extend(_pieces(cuts, u, lambda m: _in_face(frame_r, m, tol), tol))
+    return out
+
+
+def _merge(segs: list, tol: float) -> list:
+    """Union collinear segments that overlap or abut within ``tol`` (one receiving face).
+    ``segs`` is a list of ``(p, q, generator)``; returns ``(p, q, generators)``."""
+    k = len(segs)
+    P = np.array([s[0] for s in segs])
+    Q = np.array([s[1] for s in segs])
+    D = Q - P
+    L = np.linalg.norm(D, axis=1)
+    U = D / L[:, None]
+    parent = list(range(k))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(k - 1):
+        w1 = P[i + 1:] - P[i]
+        w2 = Q[i + 1:] - P[i]
+        t1 = w1 @ U[i]
+        t2 = w2 @ U[i]
+        d1 = np.linalg.norm(w1 - t1[:, None] * U[i], axis=1)
+        d2 = np.linalg.norm(w2 - t2[:, None] * U[i], axis=1)
+        lo = np.minimum(t1, t2)
+        hi = np.maximum(t1, t2)
+        hit = (d1 <= tol) & (d2 <= tol) & (lo <= L[i] + tol) & (hi >= -tol)
+        for j in np.flatnonzero(hit):
+            a, b = find(i), find(i + 1 + int(j))
+            if a != b:
+                parent[b] = a
+    groups: dict = {}
+    for i in range(k):
+        groups.setdefault(find(i), []).append(i)
+    out = []
+    for members in groups.values():
+        m = max(members, key=lambda i: L[i])
+        ends = np.concatenate([P[members], Q[members]])
+        t = (ends - P[m]) @ U[m]
+        gens = tuple(sorted({segs[i][2] for i in members}))
+        out.append((ends[int(np.argmin(t))], ends[int(np.argmax(t))], gens))
+    return out
+
+
+# -- driver ------------------------------------------------------------------------------
+def _candidate_pairs(data: dict, pairs_of_meshes: list, tol: float):
+    """Face pairs ``(ma, fa, mb, fb)`` whose faces may touch, via BVH range queries."""
+    pad = 3.0 * tol
+    for ma, mb in pairs_of_meshes:
+        A, B = data[ma], data[mb]
+        small, big = (A, B) if A.mesh.face_count <= B.mesh.face_count else (B, A)
+        blo = big.lo.min(axis=0) - pad
+        bhi = big.hi.max(axis=0) + pad
+        near = np.flatnonzero(
+            small.valid & np.all(small.hi >= blo, axis=1) & np.all(small.lo <= bhi, axis=1)
+        )
+        if not len(near):
+            continue
+        tree = big.tree()
+        for f in near:
+            hits = tree.find_nearest_range(small.centroids[f].tolist(), float(small.radius[f]) * (1 + 1e-6) + pad)
+            if not hits:
+                continue
+            cand = np.unique(np.fromiter((h[2] for h in hits), dtype=np.int64))
+            cand = cand[big.valid[cand]]
+            ok = np.all(big.hi[cand] >= small.lo[f] - pad, axis=1) & np.all(big.lo[cand] <= small.hi[f] + pad, axis=1)
+            for g in cand[ok]:
+                if small is A:
+                    yield ma, int(f), mb, int(g)
+                else:
+                    yield ma, int(g), mb, int(f)
+
+
+def find_contact_curves(scene: Scene, *, tol: float | None = None) -> list[Curve]:
+    """Every D0 contact curve of ``scene`` (see the module docstring).
+
+    Returns :class:`~core.curves.Curve` objects with ``kind=CurveKind.D0``, two points each,
+    ``receiver=(mesh, face)`` and ``generators`` the :func:`~core.curves.face` tags of the
+    occluder faces producing it (one, or several when collinear pieces were merged).
+    """
+    if tol is None:
+        tol = coplanarity_tolerance(scene)
+    tol = float(tol)
+    if not np.isfinite(tol) or tol <= 0.0:
+        raise SceneError(f"contact tolerance must be a positive length, got {tol!r}")
+    meshes = scene.meshes
+    live = [i for i, m in enumerate(meshes) if m.face_count and (m.receiver or m.occluder)]
+    data = {i: _Faces(i, meshes[i], tol) for i in live}
+    # Mesh pairs: one side receives, the other occludes; bounding boxes overlap.
+    pairs = []
+    if live:
+        lo = np.array([data[i].lo.min(axis=0) for i in live]) - tol
+        hi = np.array([data[i].hi.max(axis=0) + tol for i in live])
+        for a in range(len(live)):
+            ov = np.flatnonzero(np.all(hi[a + 1:] >= lo[a], axis=1) & np.all(lo[a + 1:] <= hi[a], axis=1))
+            for b in ov + a + 1:
+                ma, mb = live[a], live[int(b)]
+                A, B = meshes[ma], meshes[mb]
+                if (A.receiver and B.occluder) or (B.receiver and A.occluder):
+                    pairs.append((ma, mb))
+
+    per_face: dict = {}  # (mesh, face) -> [(p, q, generator)]
+
+    def emit(m, f, frame, segs, gen):
+        _, n, d, *_ = frame
+        lst = per_face.setdefault((m, f), [])
+        for p, q in segs:
+            lst.append((p - (p @ n - d) * n, q - (q @ n - d) * n, gen))
+
+    for ma, fa, mb, fb in _candidate_pairs(data, pairs, tol):
+        A, B = data[ma], data[mb]
+        a_gets = meshes[ma].receiver and meshes[mb].occluder
+        b_gets = meshes[mb].receiver and meshes[ma].occluder
+        fra, frb = A.frame(fa), B.frame(fb)
+        sa_b = frb[0] @ fra[1] - fra[2]  # B's vertices against A's plane
+        if np.all(sa_b > tol) or np.all(sa_b < -tol):
+            continue
+        sb_a = fra[0] @ frb[1] - frb[2]
+        if np.all(sb_a > tol) or np.all(sb_a < -tol):
+            continue
+        if np.all(np.abs(sa_b) <= tol) or np.all(np.abs(sb_a) <= tol):
+            if a_gets:
+                emit(ma, fa, fra, _coincident(fra, B, fb, tol), face_tag(mb, fb))
+            if b_gets:
+                emit(mb, fb, frb, _coincident(frb, A, fa, tol), face_tag(ma, fa))
+            continue
+        segs = _crossing(fra, frb, sa_b, sb_a, tol)
+        if not segs:
+            continue
+        if a_gets:
+            emit(ma, fa, fra, segs, face_tag(mb, fb))
+        if b_gets:
+            emit(mb, fb, frb, segs, face_tag(ma, fa))
+
+    curves = []
+    for key in sorted(per_face):
+        segs = [s for s in per_face[key] if np.linalg.norm(s[1] - s[0]) > tol]
+        if not segs:
+            continue
+        for p, q, gens in _merge(segs, tol):
+            if np.linalg.norm(q - p) > tol:
+                curves.append(Curve(CurveKind.D0, np.array([p, q]), key, gens))
+    return curves
