@@ -1,0 +1,740 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The flatland discontinuity-mesh sweep (paper §2.1).
+
+A point p sweeps the source from source[0] (s=0) to source[1] (s=1). Rays from p to every
+scene endpoint on the emit side are kept in radial order (``order``), bracketed by two
+sentinel rays along the source line. Region k lies between ``order[k]`` and
+``order[k+1]``; its *segment stack* ``stacks[k]`` lists the blocking segments crossing it,
+nearest to p first. A heap holds, for adjacent rays, the source parameter where they
+become collinear (the line through the two endpoints meets the source there).
+
+Events and their treatment
+--------------------------
+All heap entries with the same exact parameter s* are processed together. Adjacent
+pairs collinear at s* chain into *blocks*: the endpoints u_1..u_m on one line L through
+p* (m >= 2 means three or more collinear endpoints when m > 2). Each block's rays reverse
+(nearest-first before p*, farthest-first after); that is the paper's swap, generalised.
+The new inner regions' stacks are the paper's update: keep the segments that cross L
+(the "crossing set" C, in their order), remove the edges at u_i on the S0 side
+("left edges at u, right edges at v" for m = 2) and add the edges at u_i on the S1 side
+(and the converse at the farther endpoint), each inserted at its position along L;
+an edge lying on L (u_i to u_{i+1}) fills the region between them.
+
+Deposits (cases i-vii)
+----------------------
+The receiver is the nearest segment X of C (the top of the middle region once the
+edges at the block endpoints are discounted); P = the block endpoints nearer to p* than
+X. A viewpoint on X near L, on either side, sees near p* a *local structure*: each
+endpoint of P with edges on the S1 side blocks source parameters above its threshold,
+with edges on the S0 side those below; an edge on L blocks between its two thresholds;
+point obstacles and grazing endpoints split a visible piece. The thresholds keep their
+order by distance on one side of L and reverse it on the other. A discontinuity point
+is deposited on X iff the two local structures differ. This reproduces cases i-iii
+(same side / opposite sides / joined: one delimiter replaces another or a piece
+appears), and iv-vii give equal structures (a chain crossing L transversally, an
+endpoint with edges on both sides, a segment crossing L above u (X would be that
+segment, with P = {}) or between u and v (P = {u})). The same local structures drive
+the backprojection update of §2.2 (see backprojection.py).
+
+Steps 2 and 4 (rays through the source's own endpoints) are the same test on lines
+through source0 / source1 with the source restricted to s > 0 / s < 1; the tag then
+pairs "source0"/"source1" with the endpoint.
+
+Decisions on degeneracies (tested in tests/flatland)
+----------------------------------------------------
+* Three or more collinear endpoints: one block, one event; the tag is (nearest-to-the-
+  source endpoint of P, farthest endpoint of P) and ``line`` lists all of P.
+* Simultaneous events (different lines through the same p*): independent blocks.
+* Event order is exact: float parameters with a certified error bound, Fraction
+  comparison whenever two bounds overlap.
+* Events at exactly s = 0 or 1 are not swaps: the initial order is the order just after
+  source0, the final one just before source1; those lines are handled by Steps 2/4.
+* Endpoints on the source line (outside the source) and the clipped ends of segments
+  crossing the source line beyond it see p along the source line: they are part of the
+  sentinel rays and never swap. Parts behind the source line receive nothing; a segment
+  crossing the source line gets a discontinuity point there tagged
+  ("source0", "source1").
+* Segments parallel to the source: nothing special (their endpoints' line never meets
+  the source line, so that pair never swaps).
+* Shared endpoints: one endpoint id; its edges are sorted by angle within a stack.
+* Grazing (non-blocking) segments are not in the stacks; at each block they receive a
+  deposit if they cross L nearer than X, with P restricted to the endpoints before them.
+* Fully visible (§2.2): a blocking segment is fully visible iff it is never below the
+  top of a stack it belongs to (checked at the start and for every new stack) and lies
+  wholly on the emit side.
+"""
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+from fractions import Fraction
+from functools import cmp_to_key
+
+from ..predicates import (line_source_param, line_source_param_exact, orient2d,
+                          orient2d_exact, orient_at_line_point)
+
+F0, FPI = -1, -2      # sentinel rays: along +source direction / along -source direction
+
+
+@dataclass
+class Deposit:
+    """A discontinuity point deposited by the sweep on one segment."""
+    seg: int
+    t: float                  # parameter along a->b (float construction)
+    tag: tuple                # (u, v): endpoint ids or "source0"/"source1"
+    line: tuple               # all endpoints of P on the line (nearest to source first)
+    tokens_p1: tuple          # local structure seen from the S0 side of the line
+    tokens_p2: tuple          # ... from the S1 side
+    a_side: str               # 'p1' or 'p2': side of the line containing the segment's a
+    s_star: object            # exact source parameter of the line (Fraction or 0/1)
+    horizon: bool = False     # the source line itself (segment crossing it)
+    L0: tuple = None          # two points of the line (exact construction of t)
+    L1: tuple = None
+
+
+@dataclass
+class SweepResult:
+    deposits: list
+    fully_visible: list       # per segment id
+    events: int               # blocks processed (distinct lines swept over)
+    swaps: int                # adjacent-pair swaps (sum over blocks of m(m-1)/2)
+    rays: int
+
+
+class Sweep:
+    def __init__(self, scene):
+        self.sc = scene
+        S0, S1 = scene.s0, scene.s1
+        self.S0, self.S1 = S0, S1
+        sig = scene.sigma
+        P = scene.endpoints
+        # classify endpoints: +1 emit side (a ray), 0 on the source line, -1 behind
+        self.cls = [sig * orient2d(S0, S1, p) for p in P]
+        self.inc = [[] for _ in P]          # blocking edges at endpoint: (seg, other id | None)
+        self.fixed_start = []               # segments with an F0-fixed end (region 0 initially)
+        self.graz = []                      # grazing segments wholly or partly on the emit side
+        self.seg_ok = [False] * len(scene.segments)   # has a part on the emit side
+        self.clipped = []                   # (seg) crossing the source line
+        self.fixed_side = {}                # seg -> F0 / FPI for its fixed end
+        self.marker = [False] * len(P)
+        for e in scene.point_ids:
+            self.marker[e] = True
+        dx, dy = S1[0] - S0[0], S1[1] - S0[1]
+        self._d2 = dx * dx + dy * dy
+        for sg in scene.segments:
+            ca, cb = self.cls[sg.a_id], self.cls[sg.b_id]
+            if ca <= 0 and cb <= 0:
+                continue
+            self.seg_ok[sg.id] = True
+            if not sg.blocking:
+                self.graz.append(sg.id)
+                self.marker[sg.a_id] = self.marker[sg.b_id] = True
+                if ca < 0 or cb < 0:
+                    self.clipped.append(sg.id)
+                continue
+            if ca > 0 and cb > 0:
+                self.inc[sg.a_id].append((sg.id, sg.b_id))
+                self.inc[sg.b_id].append((sg.id, sg.a_id))
+                continue
+            # one end on or behind the source line: fixed at a sentinel
+            h_id, f_id = (sg.a_id, sg.b_id) if ca > 0 else (sg.b_id, sg.a_id)
+            if self.cls[f_id] < 0:
+                self.clipped.append(sg.id)
+            g = self._line_param_of_segment(sg)
+            side = F0 if g > 1 else FPI
+            self.fixed_side[sg.id] = side
+            self.inc[h_id].append((sg.id, None))
+            if side == F0:
+                self.fixed_start.append((g, sg.id, h_id))
+        self.seg_xy = {sg.id: (sg.a, sg.b) for sg in scene.segments}
+        self.rays = [e for e, c in enumerate(self.cls) if c > 0]
+        self.deposits: list[Deposit] = []
+        self.not_fv = [not ok for ok in self.seg_ok]
+        for sid in self.clipped:
+            self.not_fv[sid] = True
+        self.events = 0
+        self.swaps = 0
+        self._last_blocks = []
+
+    # ----------------------------------------------------------------- helpers
+    def _line_param_of_segment(self, sg) -> Fraction:
+        """Exact source-line parameter where the segment's line meets the source line."""
+        return line_source_param_exact(sg.a, sg.b, self.S0, self.S1)
+
+    def _other_xy(self, seg, e):
+        a, b = self.seg_xy[seg]
+        sg = self.sc.segments[seg]
+        return b if sg.a_id == e else a
+
+    # ------------------------------------------------------------ block logic
+    def _block(self, pts, C, pstar, L0, L1):
+        """Analyse a block: endpoints ``pts`` (nearest to p* first) on line L = L0->L1.
+
+        ``pstar`` is ('event', u, v) or ('src', S) for a source endpoint. Returns a dict
+        with per-point side data, insertion indices into C and helpers.
+        """
+        P = self.sc.endpoints
+        S0, S1 = self.S0, self.S1
+        o1 = orient2d(L0, L1, S1)
+        p2sign = o1 if o1 != 0 else -orient2d(L0, L1, S0)
+        rank = {e: i for i, e in enumerate(pts)}
+        plus, minus, coll = [], [], set()
+        for i, e in enumerate(pts):
+            pl, mi = [], []
+            for seg, other in self.inc[e]:
+                oxy = self._other_xy(seg, e)
+                lr = orient2d(L0, L1, oxy)
+                if lr == 0:
+                    j = rank.get(other)
+                    if j is not None and abs(j - i) == 1:
+                        coll.add(min(i, j))
+                    # else: cannot happen in a valid scene (T-junction on L)
+                    continue
+                (pl if lr == p2sign else mi).append((seg, oxy, lr))
+            plus.append(self._sort_group(e, pl))
+            minus.append(self._sort_group(e, mi))
+        # insertion index of each point in C (number of C segments nearer than it)
+        if pstar[0] == "event":
+            _, u, v = pstar
+            uxy, vxy = P[u], P[v]
+
+            def ps_sign(seg):
+                a, b = self.seg_xy[seg]
+                return orient_at_line_point(a, b, uxy, vxy, S0, S1)
+        else:
+            S = pstar[1]
+
+            def ps_sign(seg):
+                a, b = self.seg_xy[seg]
+                return orient2d(a, b, S)
+        cache = {}
+
+        def sgn_p(seg):
+            r = cache.get(seg)
+            if r is None:
+                r = cache[seg] = ps_sign(seg)
+            return r
+
+        def nearer(seg, e):
+            a, b = self.seg_xy[seg]
+            return orient2d(a, b, P[e]) != sgn_p(seg)
+
+        ins = []
+        for e in pts:
+            lo, hi = 0, len(C)
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if nearer(C[mid], e):
+                    lo = mid + 1
+                else:
+                    hi = mid
+            ins.append(lo)
+        return dict(pts=pts, plus=plus, minus=minus, coll=coll, ins=ins, nearer=nearer,
+                    p2sign=p2sign, L0=L0, L1=L1)
+
+    def _sort_group(self, e, edges):
+        """Edges at endpoint e on one side of L, in the order a nearly-parallel ray meets
+        them: the edge pointing more backward (toward the source) first."""
+        if len(edges) < 2:
+            return [s for s, _, _ in edges]
+        ex = self.sc.endpoints[e]
+
+        def cmp(x, y):
+            o = orient2d(ex, y[1], x[1]) * x[2]
+            return -1 if o > 0 else (1 if o < 0 else 0)
+        return [s for s, _, _ in sorted(edges, key=cmp_to_key(cmp))]
+
+    def _merge(self, C, groups):
+        """Insert groups (list of (ins_index, rank, [segs])) into C."""
+        if not groups:
+            return list(C)
+        groups.sort(key=lambda g: (g[0], g[1]))
+        out = []
+        k = 0
+        for idx, _, segs in groups:
+            if idx > k:
+                out.extend(C[k:idx])
+                k = idx
+            out.extend(segs)
+        out.extend(C[k:])
+        return out
+
+    def _inner_stacks_after(self, B, C):
+        """Stacks of the m-1 new inner regions after p* (S1 side configuration), listed
+        in the new radial order (farthest pair first)."""
+        pts, plus, minus, ins, coll = B["pts"], B["plus"], B["minus"], B["ins"], B["coll"]
+        m = len(pts)
+        res = []
+        for q in range(m - 2, -1, -1):       # region between pts[q+1] (far) and pts[q]
+            groups = []
+            for j in range(m):
+                segs = list(plus[j]) if j <= q else list(minus[j])
+                if j == q and q in coll:
+                    segs = segs + [self._coll_seg(pts[q], pts[q + 1])]
+                if segs:
+                    groups.append((ins[j], j, segs))
+            res.append(self._merge(C, groups))
+        return res
+
+    def _coll_seg(self, e, f):
+        for seg, other in self.inc[e]:
+            if other == f:
+                return seg
+        raise AssertionError("collinear edge not found")
+
+    def _check_tops(self, stack):
+        for seg in stack[1:]:
+            self.not_fv[seg] = True
+
+    # --------------------------------------------------------------- deposits
+    def _point_info(self, B, upto):
+        """Local-structure inputs for the first ``upto`` block points."""
+        info = []
+        for j in range(upto):
+            e = B["pts"][j]
+            info.append((e, bool(B["plus"][j]), bool(B["minus"][j]), self.marker[e]))
+        coll = {q for q in B["coll"] if q + 1 < upto}
+        return info, coll
+
+    def _deposit_block(self, B, C, domain, s_star):
+        """Deposit on the receivers of a block (paper's cases i-vii, generalised)."""
+        pts = B["pts"]
+        L0, L1 = B["L0"], B["L1"]
+        src = {"all": None, "gt": "source0", "lt": "source1"}[domain]
+        receivers = []
+        if C:
+            X = C[0]
+            receivers.append((X, B["ins"].count(0)))
+        # grazing receivers nearer than the first blocking crossing segment
+        for g in self.graz:
+            a, b = self.seg_xy[g]
+            oa, ob = orient2d(L0, L1, a), orient2d(L0, L1, b)
+            if oa * ob >= 0:
+                continue
+            sg = self.sc.segments[g]
+            if sg.a_id in pts or sg.b_id in pts:
+                continue
+            # on the emit side of p*, i.e. the crossing lies on the ray from p*
+            if not self._crosses_ray(B, g):
+                continue
+            if C and not self._graz_before(B, g, C[0]):
+                continue
+            n_before = sum(1 for e in pts if self._graz_after_point(B, g, e))
+            receivers.append((g, n_before))
+        for seg, npts in receivers:
+            n = npts
+            # P = the first n points; for a blocking receiver n = #points with ins == 0
+            info, coll = self._point_info(B, n)
+            if not info and src is None:
+                continue
+            t1 = local_tokens(info, coll, "p1", domain, src)
+            t2 = local_tokens(info, coll, "p2", domain, src)
+            if t1 == t2:
+                continue
+            a, b = self.seg_xy[seg]
+            oa = orient2d(L0, L1, a)
+            a_side = "p2" if oa == B["p2sign"] else "p1"
+            t = _line_seg_param(L0, L1, a, b)
+            if src is None:
+                tag = (info[0][0], info[-1][0])
+            else:
+                tag = (src, info[-1][0])
+            self.deposits.append(Deposit(seg, t, tag, tuple(x[0] for x in info), t1, t2,
+                                         a_side, s_star, L0=L0, L1=L1))
+            self.not_fv[seg] = True
+
+    def _crosses_ray(self, B, g):
+        # the segment crosses line L; make sure it is on the emit side (it is: its crossing
+        # with L is between two emit-side points or beyond) -- test the crossing's side.
+        a, b = self.seg_xy[g]
+        S0, S1 = self.S0, self.S1
+        sig = self.sc.sigma
+        # crossing point of L with segment g on the emit side iff the endpoint(s) of g on the
+        # emit side ... use: p* and the crossing are on the same line; the crossing is in H
+        # iff segment g's emit-side part meets L. Sufficient test: the sub-segment on the
+        # emit side straddles L. For segments wholly in H this is oa*ob<0 (already known).
+        ca = self.cls[self.sc.segments[g].a_id]
+        cb = self.cls[self.sc.segments[g].b_id]
+        if ca > 0 and cb > 0:
+            return True
+        # partly behind: check the crossing with L is on the emit side: sign of the crossing's
+        # height = sign of orient(S0,S1,X) with X = L ∩ g, evaluated exactly.
+        L0, L1 = B["L0"], B["L1"]
+        A = orient2d_exact(L0, L1, a)
+        Bv = orient2d_exact(L0, L1, b)
+        t = A / (A - Bv)
+        X = (Fraction(a[0]) + t * (Fraction(b[0]) - Fraction(a[0])),
+             Fraction(a[1]) + t * (Fraction(b[1]) - Fraction(a[1])))
+        return sig * orient2d_exact(S0, S1, X) > 0
+
+    def _graz_before(self, B, g, X):
+        """Grazing segment g crosses L nearer to p* than segment X."""
+        # g nearer than X iff X does not separate p* from g's crossing; compare via the
+        # points of the block: count is enough for generic cases; exact test below.
+        return _cross_order(B, self, g, X) < 0
+
+    def _graz_after_point(self, B, g, e):
+        """Block point e lies strictly between p* and g's crossing with L."""
+        a, b = self.seg_xy[g]
+        P = self.sc.endpoints
+        return orient2d(a, b, P[e]) == self._pstar_side(B, g)
+
+    def _pstar_side(self, B, g):
+        a, b = self.seg_xy[g]
+        pts = B["pts"]
+        if B.get("pstar")[0] == "event":
+            _, u, v = B["pstar"]
+            P = self.sc.endpoints
+            return orient_at_line_point(a, b, P[u], P[v], self.S0, self.S1)
+        return orient2d(a, b, B["pstar"][1])
+
+    # -------------------------------------------------------------- the sweep
+    def run(self) -> SweepResult:
+        self._initial()
+        self._events()
+        self._final()
+        self._horizon()
+        return SweepResult(self.deposits, [not x for x in self.not_fv], self.events,
+                           self.swaps, len(self.rays))
+
+    def _radial_groups(self, S, near_first: bool):
+        """Rays sorted radially around source endpoint S (sigma-CCW from +d); collinear
+        rays grouped, each group sorted by distance (nearest first)."""
+        P = self.sc.endpoints
+        sig = self.sc.sigma
+        dx, dy = self.S1[0] - self.S0[0], self.S1[1] - self.S0[1]
+
+        def ang(e):
+            x, y = P[e][0] - S[0], P[e][1] - S[1]
+            return math.atan2(sig * (dx * y - dy * x), dx * x + dy * y)
+        rays = sorted(self.rays, key=ang)
+        # repair near-ties exactly
+        out = []
+        i = 0
+        n = len(rays)
+        angs = [ang(e) for e in rays]
+
+        def cmp(a, b):
+            o = sig * orient2d(S, P[a], P[b])
+            return -1 if o > 0 else (1 if o < 0 else 0)
+        while i < n:
+            j = i + 1
+            while j < n and angs[j] - angs[j - 1] <= 1e-9 * (1 + abs(angs[j])):
+                j += 1
+            run = rays[i:j]
+            if len(run) > 1:
+                run.sort(key=cmp_to_key(cmp))
+            out.extend(run)
+            i = j
+        groups = []
+        for e in out:
+            if groups and cmp(groups[-1][-1], e) == 0:
+                groups[-1].append(e)
+            else:
+                groups.append([e])
+        for gr in groups:
+            if len(gr) > 1:
+                gr.sort(key=cmp_to_key(self._cmp_height))
+        return groups
+
+    def _cmp_height(self, a, b):
+        """-1 if a is nearer the source line than b (for points on one ray from it)."""
+        P = self.sc.endpoints
+        sig = self.sc.sigma
+        ha = sig * orient2d_exact(self.S0, self.S1, P[a])
+        hb = sig * orient2d_exact(self.S0, self.S1, P[b])
+        return -1 if ha < hb else (1 if ha > hb else 0)
+
+    def _initial(self):
+        """Step 1 and 2: radial order just after source0, stacks, deposits on lines
+        through source0."""
+        S0 = self.S0
+        P = self.sc.endpoints
+        groups = self._radial_groups(S0, True)
+        # region 0 stack: segments with an F0-fixed end
+        fs = sorted(self.fixed_start, key=cmp_to_key(self._cmp_fixed))
+        active = [sid for _, sid, _ in fs]
+        order = [F0]
+        stacks = [None]
+        stacks[0] = active
+        self._check_tops(active)
+        for gr in groups:
+            m = len(gr)
+            inc_ids = set()
+            for e in gr:
+                for seg, _ in self.inc[e]:
+                    inc_ids.add(seg)
+            C = [s for s in active if s not in inc_ids]
+            L0, L1 = (S0, P[gr[0]]) if m == 1 else (P[gr[0]], P[gr[-1]])
+            B = self._block(gr, C, ("src", S0), L0, L1)
+            B["pstar"] = ("src", S0)
+            self._deposit_block(B, C, "gt", 0)
+            if m > 1:
+                inner = self._inner_stacks_after(B, C)
+            else:
+                inner = []
+            # outer stack after the group: C + S0-side (p1) edges of all points
+            groups_ = []
+            for j in range(m):
+                if B["minus"][j]:
+                    groups_.append((B["ins"][j], j, list(B["minus"][j])))
+            after = self._merge(C, groups_)
+            # new order: farthest first
+            for r in range(m):
+                order.append(gr[m - 1 - r])
+                if r < m - 1:
+                    stacks.append(inner[r])
+                    self._check_tops(inner[r])
+            stacks.append(after)
+            self._check_tops(after)
+            active = after
+        order.append(FPI)
+        self.order = order
+        self.stacks = stacks
+        self.pos = {e: i for i, e in enumerate(order)}
+
+    def _cmp_fixed(self, x, y):
+        gx, sx, hx = x
+        gy, sy, hy = y
+        if gx != gy:
+            # nearer to source0 first
+            return -1 if gx < gy else 1
+        # same fixed point: the edge making the larger angle with +d is met first
+        P = self.sc.endpoints
+        # both leave the common point c0 on the source line; compare directions
+        fx = self._fixed_point(sx)
+        o = self.sc.sigma * orient2d(fx, P[hy], P[hx])
+        return -1 if o > 0 else (1 if o < 0 else 0)
+
+    def _fixed_point(self, sid):
+        sg = self.sc.segments[sid]
+        return sg.a if self.cls[sg.a_id] <= 0 else sg.b
+
+    def _push(self, i):
+        """Schedule the adjacent pair at positions (i, i+1) if it swaps after s_now."""
+        order = self.order
+        a, b = order[i], order[i + 1]
+        if a < 0 or b < 0:
+            return
+        P = self.sc.endpoints
+        r = line_source_param(P[a], P[b], self.S0, self.S1)
+        if r is None:
+            return
+        s, err = r
+        if s + err <= 0 or s - err >= 1:
+            return
+        if s - err <= 0 or s + err >= 1 or abs(s - self.s_now_f) <= err + self.s_now_e:
+            ex = line_source_param_exact(P[a], P[b], self.S0, self.S1)
+            if not (0 < ex < 1) or (self.s_now is not None and ex <= self.s_now):
+                return
+        elif s < self.s_now_f:
+            return
+        heapq.heappush(self.heap, (s, err, a, b))
+
+    def _events(self):
+        """Step 3: process collinearity events in exact order."""
+        self.heap = []
+        self.s_now, self.s_now_f, self.s_now_e = None, -1.0, 0.0
+        n = len(self.order)
+        for i in range(n - 1):
+            self._push(i)
+        P = self.sc.endpoints
+        heap = self.heap
+        pos = self.pos
+        order = self.order
+        while heap:
+            s, err, a, b = heapq.heappop(heap)
+            if pos[b] != pos[a] + 1:
+                continue
+            batch = [(s, err, a, b)]
+            while heap and heap[0][0] - heap[0][1] <= s + err:
+                batch.append(heapq.heappop(heap))
+            batch = [x for x in batch if pos[x[3]] == pos[x[2]] + 1]
+            if len(batch) > 1:
+                ex = {}
+                for x in batch:
+                    ex[(x[2], x[3])] = line_source_param_exact(P[x[2]], P[x[3]], self.S0, self.S1)
+                smin = min(ex.values())
+                now = [x for x in batch if ex[(x[2], x[3])] == smin]
+                for x in batch:
+                    if ex[(x[2], x[3])] != smin:
+                        heapq.heappush(heap, x)
+                s_exact = smin
+            else:
+                now = batch
+                s_exact = None
+            # chain pairs into blocks
+            starts = {}
+            for x in now:
+                starts[pos[x[2]]] = x
+            used = set()
+            for i0 in sorted(starts):
+                if i0 in used:
+                    continue
+                j = i0
+                while j in starts:
+                    used.add(j)
+                    j += 1
+                # block occupies positions i0..j
+                x = starts[i0]
+                self._process_block(i0, j + 1 - i0, (x[2], x[3]), s_exact)
+            self.s_now = s_exact if s_exact is not None else None
+            self.s_now_f, self.s_now_e = s, err
+            if self.s_now is None:
+                self.s_now = line_source_param_exact(P[a], P[b], self.S0, self.S1)
+            # schedule new adjacencies
+            for (i_lo, m) in self._last_blocks:
+                if i_lo - 1 >= 0:
+                    self._push(i_lo - 1)
+                if i_lo + m - 1 < n - 1:
+                    self._push(i_lo + m - 1)
+            self._last_blocks = []
+
+    def _process_block(self, i, m, pair, s_exact):
+        order, stacks, pos = self.order, self.stacks, self.pos
+        P = self.sc.endpoints
+        pts = order[i:i + m]          # nearest first before p*
+        self.events += 1
+        self.swaps += m * (m - 1) // 2
+        inc_ids = set()
+        for e in pts:
+            for seg, _ in self.inc[e]:
+                inc_ids.add(seg)
+        C = [sgid for sgid in stacks[i] if sgid not in inc_ids]
+        u, v = pair
+        B = self._block(pts, C, ("event", u, v), P[pts[0]], P[pts[-1]])
+        B["pstar"] = ("event", u, v)
+        if s_exact is None:
+            s_exact = line_source_param_exact(P[u], P[v], self.S0, self.S1)
+        self._deposit_block(B, C, "all", s_exact)
+        inner = self._inner_stacks_after(B, C)
+        for r in range(m):
+            e = pts[m - 1 - r]
+            order[i + r] = e
+            pos[e] = i + r
+        for r in range(m - 1):
+            stacks[i + r] = inner[r]
+            self._check_tops(inner[r])
+        self._last_blocks = self._last_blocks + [(i, m)]
+
+    def _final(self):
+        """Step 4: lines through source1 (order just before source1)."""
+        S1 = self.S1
+        P = self.sc.endpoints
+        order, stacks = self.order, self.stacks
+        sig = self.sc.sigma
+        i = 1
+        n = len(order)
+        while i < n - 1:
+            j = i + 1
+            while j < n - 1 and orient2d(S1, P[order[i]], P[order[j]]) == 0:
+                j += 1
+            pts = order[i:j]
+            m = len(pts)
+            inc_ids = set()
+            for e in pts:
+                for seg, _ in self.inc[e]:
+                    inc_ids.add(seg)
+            C = [s for s in stacks[i - 1] if s not in inc_ids]
+            L0, L1 = (S1, P[pts[0]]) if m == 1 else (P[pts[0]], P[pts[-1]])
+            B = self._block(pts, C, ("src", S1), L0, L1)
+            B["pstar"] = ("src", S1)
+            self._deposit_block(B, C, "lt", 1)
+            i = j
+
+    def _horizon(self):
+        """Segments crossing the source line (outside the source): a point tagged
+        ("source0", "source1") where they leave the emit side."""
+        for sid in self.clipped:
+            a, b = self.seg_xy[sid]
+            t = _line_seg_param(self.S0, self.S1, a, b)
+            sg = self.sc.segments[sid]
+            a_side = "in" if self.cls[sg.a_id] > 0 else "out"
+            self.deposits.append(Deposit(sid, t, ("source0", "source1"), (), (), (), a_side,
+                                         None, horizon=True, L0=self.S0, L1=self.S1))
+
+
+def _line_seg_param(L0, L1, a, b) -> float:
+    oa = (L1[0] - L0[0]) * (a[1] - L0[1]) - (L1[1] - L0[1]) * (a[0] - L0[0])
+    ob = (L1[0] - L0[0]) * (b[1] - L0[1]) - (L1[1] - L0[1]) * (b[0] - L0[0])
+    return oa / (oa - ob)
+
+
+def _cross_order(B, sw, g, X):
+    """-1 if segment g crosses line L nearer to p* than segment X (both cross L)."""
+    L0, L1 = B["L0"], B["L1"]
+
+    def crossing(seg):
+        a, b = sw.seg_xy[seg]
+        A = orient2d_exact(L0, L1, a)
+        Bv = orient2d_exact(L0, L1, b)
+        t = A / (A - Bv)
+        return (Fraction(a[0]) + t * (Fraction(b[0]) - Fraction(a[0])),
+                Fraction(a[1]) + t * (Fraction(b[1]) - Fraction(a[1])))
+    S0, S1 = sw.S0, sw.S1
+    hg = sw.sc.sigma * orient2d_exact(S0, S1, crossing(g))
+    hx = sw.sc.sigma * orient2d_exact(S0, S1, crossing(X))
+    return -1 if hg < hx else 1
+
+
+def local_tokens(info, coll, side, domain, src):
+    """The local structure of the visible source near p* for a viewpoint just beside the
+    line, on side 'p1' (S0 side) or 'p2' (S1 side).
+
+    ``info``: block points nearest-to-source first, as (label, blocks_above, blocks_below,
+    marker) -- "above" = source parameters greater than the point's threshold (edges on
+    the S1 side). ``coll``: indices q with a blocking edge on L between points q, q+1.
+    ``domain``: 'all' (p* inside the source), 'gt' (p* = source0: only s > 0), 'lt'
+    (p* = source1: only s < 1). Returns a tuple of ('s'|'e', label) tokens in increasing s;
+    label None means the piece continues beyond the local neighbourhood.
+    """
+    n = len(info)
+    # rank of point j in increasing-s threshold order
+    if side == "p1":
+        rank = list(range(n))
+    else:
+        rank = [n - 1 - j for j in range(n)]
+    by_rank = [0] * n
+    for j in range(n):
+        by_rank[rank[j]] = j
+
+    def vis(k):
+        for j in range(n):
+            below = rank[j] < k
+            if below and info[j][1]:
+                return False
+            if not below and info[j][2]:
+                return False
+        for q in coll:
+            if (rank[q] < k) != (rank[q + 1] < k):
+                return False
+        return True
+
+    if domain == "all":
+        k_first, k_last, lab_first, lab_last = 0, n, None, None
+    elif domain == "gt":
+        lab_first, lab_last = src, None
+        k_first, k_last = (n, n) if side == "p2" else (0, n)
+    else:
+        lab_first, lab_last = None, src
+        k_first, k_last = (0, n) if side == "p2" else (0, 0)
+    toks = []
+    prev = vis(k_first)
+    if prev:
+        toks.append(("s", lab_first))
+    for k in range(k_first + 1, k_last + 1):
+        j = by_rank[k - 1]
+        lab = info[j][0]
+        cur = vis(k)
+        if prev and not cur:
+            toks.append(("e", lab))
+        elif cur and not prev:
+            toks.append(("s", lab))
+        elif cur and prev and info[j][3]:
+            toks.append(("e", lab))
+            toks.append(("s", lab))
+        prev = cur
+    if prev:
+        toks.append(("e", lab_last))
+    return tuple(toks)
