@@ -171,8 +171,8 @@ def upper_envelope(lo, hi, alpha, beta):
     win = np.argmax(uM, axis=1)
     any_act = act.any(axis=1)
     rows = np.arange(len(s0))
-    scale = np.maximum(np.abs(uM[rows, win]), 1e-300)
-    tolu = 1e-13 * scale
+    best = uM[rows, win]
+    tolu = 1e-13 * np.where(np.isfinite(best), np.abs(best), 0.0)
     crossing = (np.any(uL > uL[rows, win][:, None] + tolu[:, None], axis=1)
                 | np.any(uR > uR[rows, win][:, None] + tolu[:, None], axis=1))
     pieces = []
