@@ -16,7 +16,9 @@ replace it:
   (CSR ``weight_offsets``; ``weight_corner`` is the corner's position 0..n-1 within the
   origin face, ``weight_value`` the weight; weights of one corner sum to 1). Every
   interpolable corner attribute (UV maps, colours, normals) is the weighted sum; other
-  attributes take the value of the heaviest corner.
+  attributes take the value of the heaviest corner;
+* optionally ``face_cell``: the discontinuity-mesh cell (paper §1) of every output face,
+  an id numbered over the whole mesh, or ``None`` when unknown (e.g. :func:`identity`).
 
 :func:`identity` is the trivial subdivision (every face maps to itself); it is what the
 add-on writes until the face-splitting stage lands.
@@ -43,6 +45,7 @@ class Subdivision:
     weight_offsets: np.ndarray  # (C + 1,) int64
     weight_corner: np.ndarray  # (W,) int64, corner position within the origin face
     weight_value: np.ndarray  # (W,) float64
+    face_cell: np.ndarray | None = None  # (F,) int64 cell id per output face, optional
 
     @property
     def face_count(self) -> int:
@@ -98,6 +101,10 @@ class Subdivision:
         sums = np.add.reduceat(self.weight_value, w[:-1]) if len(w) > 1 else np.zeros(0)
         if not np.allclose(sums, 1.0, rtol=0, atol=1e-9):
             raise ValueError("subdivision: corner weights must sum to 1")
+        if self.face_cell is not None:
+            cell = np.asarray(self.face_cell)
+            if cell.shape != (self.face_count,) or (cell.size and cell.min() < 0):
+                raise ValueError("subdivision: face_cell must be one non-negative id per output face")
 
 
 def identity(mesh) -> Subdivision:

@@ -1,0 +1,776 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Split receiving faces along discontinuity curves (the face-splitting stage).
+
+The *discontinuity mesh* is "a set of maximal cells on the faces of the scene such that
+the backprojection is constant for all viewpoints within each cell. Adjacent cells on a
+face are divided by discontinuity curves, which are the intersection of the face with
+discontinuity surfaces" (Ghali & Stewart 1996, §1). This module turns a receiver
+:class:`~core.scene.Mesh` plus the :class:`~core.curves.Curve` objects found on its faces
+into a :class:`~core.subdivision.Subdivision` whose output faces never straddle a curve,
+and labels every output face with the *cell* (connected region of its face's
+arrangement, curves being the separators) it belongs to.
+
+Per face with curves:
+
+1. The face is projected to its plane: origin at the corner centroid, orthonormal axes
+   ``(u, v)`` with ``u x v`` = the face's Newell normal (so counter-clockwise in 2D is the
+   face's orientation), coordinates divided by the face radius ``s`` (the largest
+   centroid-corner distance) so that they lie in [-1, 1].
+2. Every curve segment is clipped to the face polygon (convex or not). Parts within the
+   snap distance of the boundary are dropped; their ends, and every point where a curve
+   ends on, touches or crosses the boundary, become *boundary points*: snapped to the
+   nearest corner, or to a parameter on the nearest face edge.
+3. Boundary points are collected per *original mesh edge* from every face (a curve on
+   face A that ends on the edge A shares with B splits B's boundary too), merged along
+   the edge, and become shared output vertices: the mesh stays conforming (no
+   T-junctions, no cracks).
+4. The face is triangulated with ``mathutils.geometry.delaunay_2d_cdt`` with output type
+   1 ("triangles inside constraints"): the input face (its boundary loop including the
+   inserted boundary points) bounds the result and every clipped curve piece is a
+   constrained edge; the CDT computes the curve-curve intersections. Types 0 and 2 also
+   return triangles but include the convex hull; 3-5 return polygons, not triangles.
+   The CDT works in float32 internally (``mathutils`` parses coordinates as float), hence
+   the face-relative normalisation and the face-relative floor on the snap distance;
+   the CDT decides the combinatorics only, and every output position is then recomputed
+   in float64 (input points are taken as given, curve-curve intersections are
+   re-intersected from the float64 input segments).
+
+Faces without curves are passed through as they are. If a neighbour's curve ends on one
+of their edges, that boundary point is inserted into the polygon (still one polygon, not
+triangulated), which is what conformity demands.
+
+Snapping policy. ``tol`` (world units, default ``DEFAULT_RELATIVE_TOL`` = 1e-7 times the
+mesh's bounding-box diagonal: Blender stores float32 coordinates, relative spacing
+6e-8, so points closer than that cannot stay distinct in the written mesh). On a face of
+radius ``s`` the snap distance is ``max(tol, FACE_RELATIVE_EPS * s)`` (the float32 CDT
+cannot resolve less); points along one mesh edge merge within the largest snap distance
+of the faces using it.
+
+Interpolation weights (the :class:`~core.subdivision.Subdivision` contract): an output
+vertex that is an original vertex has one-hot weight on its own corner (UVs there are
+unchanged exactly); a point on an original edge has the two linear weights of that
+edge; any other point of a triangle face has its exact barycentric coordinates, of an
+n-gon its mean value coordinates (Floater 2003; Hormann & Floater 2006 for non-convex
+polygons) in the face's 2D projection, which are exact at corners and linear on edges.
+New vertex positions: the 2D point lifted to the face plane; for a non-planar face
+(corners farther than the snap distance from the plane) the weighted sum of its corner
+positions instead.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._mathutils import geometry
+from .subdivision import Subdivision
+
+__all__ = [
+    "DEFAULT_RELATIVE_TOL",
+    "FACE_RELATIVE_EPS",
+    "ArrangementError",
+    "SplitStats",
+    "split_mesh",
+    "split_receivers",
+    "mean_value_weights",
+]
+
+#: Default snap distance, relative to the mesh's bounding-box diagonal.
+DEFAULT_RELATIVE_TOL = 1e-7
+#: Floor of the snap distance relative to the face radius (float32 inside the CDT).
+FACE_RELATIVE_EPS = 2.0**-20
+#: A CDT output triangle whose float64 doubled area is below this (normalised units)
+#: is degenerate.
+_AREA_EPS = 1e-13
+
+# Boundary-point references produced by clipping (see _clip_face).
+_CORNER, _EDGE, _INTERIOR = 0, 1, 2
+
+
+class ArrangementError(RuntimeError):
+    """The arrangement of a face could not be built consistently (says which face)."""
+
+
+@dataclass
+class SplitStats:
+    """What :func:`split_mesh` did."""
+
+    faces_split: int = 0  # faces with curves, replaced by triangles
+    faces_touched: int = 0  # faces without curves that got boundary points inserted
+    vertices_added: int = 0  # new output vertices (on edges and inside faces)
+    triangles: int = 0  # output triangles made by splitting
+    curves_used: int = 0  # curves whose receiver mesh is this mesh
+    cells: int = 0  # number of cells (every output face has one)
+    tol: float = 0.0  # snap distance used (world units)
+    max_off_plane: float = 0.0  # largest distance of a curve point from its face plane
+    seconds: float = 0.0
+    notes: list = field(default_factory=list)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _cross2(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def mean_value_weights(poly: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Mean value coordinates of points ``x`` (N, 2) in polygon ``poly`` (k, 2).
+
+    Floater's formula with signed angles, so it is valid inside non-convex polygons
+    (Hormann & Floater 2006): ``w_i = (tan(a_{i-1}/2) + tan(a_i/2)) / r_i`` normalised,
+    with ``tan(a_i/2) = A_i / (r_i r_{i+1} + D_i)``. Exact at corners (one-hot) and
+    linear on edges (handled explicitly). For a triangle these are the barycentric
+    coordinates. Returns (N, k), rows summing to 1.
+    """
+    poly = np.asarray(poly, dtype=np.float64)
+    x = np.atleast_2d(np.asarray(x, dtype=np.float64))
+    k = len(poly)
+    N = len(x)
+    out = np.zeros((N, k))
+    if k == 3:
+        a, b, c = poly
+        det = _cross2(b - a, c - a)
+        l1 = _cross2(c - b, x - b) / det
+        l2 = _cross2(a - c, x - c) / det
+        out[:, 0] = l1
+        out[:, 1] = l2
+        out[:, 2] = 1.0 - l1 - l2
+        return out
+    size = float(np.max(np.ptp(poly, axis=0)))
+    s = poly[None, :, :] - x[:, None, :]  # (N, k, 2)
+    r = np.linalg.norm(s, axis=2)
+    s1 = np.roll(s, -1, axis=1)
+    r1 = np.roll(r, -1, axis=1)
+    A = _cross2(s, s1)
+    D = np.sum(s * s1, axis=2)
+    tiny = 1e-14 * size
+    done = np.zeros(N, dtype=bool)
+    # At a corner: one-hot.
+    at_vertex = r <= tiny
+    rows = np.nonzero(at_vertex.any(axis=1))[0]
+    if len(rows):
+        out[rows, np.argmax(at_vertex[rows], axis=1)] = 1.0
+        done[rows] = True
+    # On an edge (angle pi): linear.
+    on_edge = (np.abs(A) <= 1e-13 * r * r1) & (D < 0) & ~done[:, None]
+    rows = np.nonzero(on_edge.any(axis=1))[0]
+    if len(rows):
+        j = np.argmax(on_edge[rows], axis=1)
+        ra, rb = r[rows, j], r1[rows, j]
+        out[rows, j] = rb / (ra + rb)
+        out[rows, (j + 1) % k] = ra / (ra + rb)
+        done[rows] = True
+    rest = np.nonzero(~done)[0]
+    if len(rest):
+        t = A[rest] / (r[rest] * r1[rest] + D[rest])  # tan(a_i / 2)
+        w = (np.roll(t, 1, axis=1) + t) / r[rest]
+        out[rest] = w / np.sum(w, axis=1, keepdims=True)
+    return out
+
+
+def _point_segment(X, A, B):
+    """Distances (N, k) from points X (N, 2) to segments A->B (k, 2) and params u."""
+    E = B - A
+    ee = np.sum(E * E, axis=1)
+    ee = np.where(ee > 0, ee, 1.0)
+    u = np.sum((X[:, None, :] - A[None]) * E[None], axis=2) / ee
+    u = np.clip(u, 0.0, 1.0)
+    P = A[None] + u[..., None] * E[None]
+    return np.linalg.norm(X[:, None, :] - P, axis=2), u
+
+
+def _inside(X, A, B):
+    """Even-odd point-in-polygon for points X (N, 2); polygon edges A->B."""
+    ay, by = A[None, :, 1], B[None, :, 1]
+    y = X[:, 1:2]
+    straddle = (ay > y) != (by > y)
+    dy = np.where(by != ay, by - ay, 1.0)
+    xc = A[None, :, 0] + (y - ay) * (B[None, :, 0] - A[None, :, 0]) / dy
+    hit = straddle & (X[:, 0:1] < xc)
+    return (np.sum(hit, axis=1) % 2) == 1
+
+
+class _Frame:
+    """2D frame of one face (see the module docstring, step 1)."""
+
+    def __init__(self, P: np.ndarray):
+        self.P = P
+        self.c = P.mean(axis=0)
+        w = np.roll(P, -1, axis=0)
+        n = np.array(
+            [
+                np.sum((P[:, 1] - w[:, 1]) * (P[:, 2] + w[:, 2])),
+                np.sum((P[:, 2] - w[:, 2]) * (P[:, 0] + w[:, 0])),
+                np.sum((P[:, 0] - w[:, 0]) * (P[:, 1] + w[:, 1])),
+            ]
+        )
+        ln = np.linalg.norm(n)
+        if ln == 0:
+            raise ArrangementError("face has zero area")
+        n = n / ln
+        # u: the longest corner offset, orthogonalised against n.
+        d = P - self.c
+        i = int(np.argmax(np.sum(d * d, axis=1)))
+        u = d[i] - (d[i] @ n) * n
+        u = u / np.linalg.norm(u)
+        self.n, self.u, self.v = n, u, np.cross(n, u)
+        self.s = float(np.sqrt(np.max(np.sum(d * d, axis=1))))
+        self.q = self.to2d(P)
+        self.off_plane = float(np.max(np.abs(d @ n)))
+
+    def to2d(self, X):
+        d = np.asarray(X) - self.c
+        return np.stack([d @ self.u, d @ self.v], axis=-1) / self.s
+
+    def to3d(self, x):
+        x = np.asarray(x)
+        return self.c + self.s * (x[..., 0:1] * self.u + x[..., 1:2] * self.v)
+
+
+def _clip_face(q: np.ndarray, polylines: list, eps: float):
+    """Clip polylines (each (m, 2), normalised face coordinates) to polygon ``q``.
+
+    Returns ``(pieces, contacts)``: ``pieces`` is a list of ``(ref0, ref1)`` constrained
+    segments inside the face, ``contacts`` a list of boundary refs that must be vertices
+    even if no piece ends there (ends of parts lying along the boundary). A ref is
+    ``(_CORNER, j)``, ``(_EDGE, j, u)`` (point ``q[j] + u (q[j+1] - q[j])``) or
+    ``(_INTERIOR, x, y)``.
+    """
+    k = len(q)
+    A = q
+    B = np.roll(q, -1, axis=0)
+    E = B - A
+    elen = np.linalg.norm(E, axis=1)
+    if not polylines:
+        return [], []
+    segs = np.concatenate([np.stack([p[:-1], p[1:]], axis=1) for p in polylines], axis=0)
+    p0, p1 = segs[:, 0], segs[:, 1]
+    d = p1 - p0
+    L = np.linalg.norm(d, axis=1)
+    keep = L > eps
+    p0, p1, d, L = p0[keep], p1[keep], d[keep], L[keep]
+    S = len(p0)
+    if S == 0:
+        return [], []
+    # Candidate parameters along each segment: ends, crossings with edges, projections
+    # of corners lying within eps of the segment.
+    den = _cross2(d[:, None, :], E[None])  # (S, k)
+    ap = A[None] - p0[:, None, :]  # (S, k, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_cross = _cross2(ap, E[None]) / den
+        u_cross = _cross2(ap, d[:, None, :]) / den
+    par = np.abs(den) <= 1e-12 * L[:, None] * elen[None]  # (near) parallel: no crossing
+    ok = ~par & (u_cross >= 0) & (u_cross <= 1) & (t_cross > 0) & (t_cross < 1)
+    t_cross = np.where(ok, t_cross, np.nan)
+    t_corner = np.sum(ap * d[:, None, :], axis=2) / (L * L)[:, None]
+    foot = p0[:, None, :] + t_corner[..., None] * d[:, None, :]
+    dist_c = np.linalg.norm(foot - A[None], axis=2)
+    t_corner = np.where((dist_c <= eps) & (t_corner > 0) & (t_corner < 1), t_corner, np.nan)
+    T = np.concatenate([np.zeros((S, 1)), np.ones((S, 1)), t_cross, t_corner], axis=1)
+    T.sort(axis=1)  # NaNs last
+    pieces, contacts = [], []
+    for si in range(S):
+        t = T[si]
+        t = t[~np.isnan(t)]
+        # merge parameters closer than eps along the segment
+        sel = np.concatenate([[True], np.diff(t) * L[si] > eps])
+        t = t[sel]
+        if t[-1] != 1.0:
+            t[-1] = 1.0  # the last kept is within eps of the end: use the end
+        X = p0[si] + t[:, None] * d[si]
+        M = 0.5 * (X[:-1] + X[1:])
+        dX, uX = _point_segment(X, A, B)
+        dM, _ = _point_segment(M, A, B)
+        on_X = dX.min(axis=1) <= eps
+        on_M = dM.min(axis=1) <= eps
+        in_M = _inside(M, A, B) & ~on_M
+        refs = []
+        for i in range(len(t)):
+            if on_X[i]:
+                j = int(np.argmin(dX[i]))
+                u = float(uX[i, j])
+                if u * elen[j] <= eps:
+                    refs.append((_CORNER, j))
+                elif (1.0 - u) * elen[j] <= eps:
+                    refs.append((_CORNER, (j + 1) % k))
+                else:
+                    refs.append((_EDGE, j, u))
+            else:
+                refs.append((_INTERIOR, float(X[i, 0]), float(X[i, 1])))
+        for i in range(len(t) - 1):
+            if in_M[i]:
+                if refs[i] != refs[i + 1]:
+                    pieces.append((refs[i], refs[i + 1]))
+            elif on_M[i]:
+                # ends of a maximal run along the boundary must be vertices
+                if i == 0 or not on_M[i - 1]:
+                    contacts.append(refs[i])
+                if i == len(t) - 2 or not on_M[i + 1]:
+                    contacts.append(refs[i + 1])
+    return pieces, contacts
+
+
+# ------------------------------------------------------------------------------- main
+
+
+def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
+    """Split the faces of receiver ``mesh`` (object id ``mesh_id``) along ``curves``.
+
+    Only curves with ``curve.receiver[0] == mesh_id`` are used; each lies on face
+    ``curve.receiver[1]`` (points are projected to that face's plane; parts outside the
+    face are clipped away). ``tol`` is the snap distance in world units (default
+    ``DEFAULT_RELATIVE_TOL`` times the mesh's bounding-box diagonal; the pipeline should
+    pass ``1e-7 * scene.scale``).
+
+    Returns ``(subdivision, stats)``: a :class:`~core.subdivision.Subdivision` with
+    ``face_cell`` set (cell ids numbered 0.. over the whole mesh, in face order), and a
+    :class:`SplitStats`. Raises ``ValueError`` for a curve naming a missing face and
+    :class:`ArrangementError` if a face's arrangement cannot be made consistent.
+    """
+    t_start = time.perf_counter()
+    V0 = np.asarray(mesh.vertices, dtype=np.float64)
+    off = np.asarray(mesh.face_offsets, dtype=np.int64)
+    idx = np.asarray(mesh.face_indices, dtype=np.int64)
+    F = len(off) - 1
+    nV = len(V0)
+    sizes = np.diff(off)
+    if tol is None:
+        diag = float(np.linalg.norm(np.ptp(V0, axis=0))) if nV else 1.0
+        tol = DEFAULT_RELATIVE_TOL * (diag if diag > 0 else 1.0)
+    tol = float(tol)
+    if not (tol > 0 and np.isfinite(tol)):
+        raise ValueError(f"split_mesh: tol must be a positive finite distance, got {tol}")
+    stats = SplitStats(tol=tol)
+
+    by_face: dict[int, list] = {}
+    for c in curves:
+        if c.receiver[0] != mesh_id:
+            continue
+        f = c.receiver[1]
+        if not 0 <= f < F:
+            raise ValueError(f"split_mesh: a curve lies on face {f} of mesh {mesh_id}, which has {F} faces")
+        by_face.setdefault(f, []).append(np.asarray(c.points, dtype=np.float64))
+        stats.curves_used += 1
+
+    # Original edges: canonical (small, large) vertex pairs, one id per pair.
+    nxt = np.arange(len(idx)) + 1
+    nxt[off[1:] - 1] = off[:-1]
+    a, b = idx, idx[nxt]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    ekeys = lo * (nV + 1) + hi
+    uniq, corner_edge = np.unique(ekeys, return_inverse=True)
+    edge_v0 = uniq // (nV + 1)
+    edge_v1 = uniq % (nV + 1)
+    edge_len = np.linalg.norm(V0[edge_v1] - V0[edge_v0], axis=1)
+    nE = len(uniq)
+
+    # ---- pass 1: clip curves on every face with curves
+    faces = {}
+    bp_edge, bp_t, bp_eps, bp_owner = [], [], [], []  # boundary points on edges
+    for f in sorted(by_face):
+        Pf = V0[idx[off[f] : off[f + 1]]]
+        try:
+            fr = _Frame(Pf)
+        except ArrangementError:
+            stats.notes.append(f"face {f}: zero area, curves ignored")
+            continue
+        eps_w = max(tol, FACE_RELATIVE_EPS * fr.s)
+        eps = eps_w / fr.s
+        polys = []
+        for pts in by_face[f]:
+            off_plane = float(np.max(np.abs((pts - fr.c) @ fr.n)))
+            stats.max_off_plane = max(stats.max_off_plane, off_plane)
+            polys.append(fr.to2d(pts))
+        pieces, contacts = _clip_face(fr.q, polys, eps)
+        faces[f] = (fr, eps, pieces)
+        for ref in [r for pc in pieces for r in pc] + contacts:
+            if ref[0] == _EDGE:
+                j, u = ref[1], ref[2]
+                ge = corner_edge[off[f] + j]
+                forward = idx[off[f] + j] == edge_v0[ge]
+                bp_edge.append(ge)
+                bp_t.append(u if forward else 1.0 - u)
+                bp_eps.append(eps_w)
+                bp_owner.append(f)
+
+    # ---- pass 2: merge boundary points per original edge -> shared vertices
+    new_pos = []  # positions of new vertices (global id nV + i)
+    edge_points: dict[int, list] = {}  # edge id -> [(t, vid)] increasing t (vid may be a corner)
+    bp_vid = np.zeros(len(bp_edge), dtype=np.int64)
+    if bp_edge:
+        be = np.asarray(bp_edge, dtype=np.int64)
+        bt = np.asarray(bp_t)
+        beps = np.asarray(bp_eps)
+        merge = np.zeros(nE)
+        np.maximum.at(merge, be, beps)
+        order = np.lexsort((bt, be))
+        i = 0
+        n = len(order)
+        while i < n:
+            e = be[order[i]]
+            j = i
+            while j < n and be[order[j]] == e:
+                j += 1
+            ts = bt[order[i:j]]
+            m = merge[e] / edge_len[e] if edge_len[e] > 0 else np.inf
+            # clusters of consecutive parameters closer than the merge distance
+            starts = np.concatenate([[0], np.nonzero(np.diff(ts) > m)[0] + 1, [len(ts)]])
+            lst = []
+            for s0, s1 in zip(starts[:-1], starts[1:]):
+                tc = float(np.mean(ts[s0:s1]))
+                if tc <= m:
+                    vid = int(edge_v0[e])
+                elif 1.0 - tc <= m:
+                    vid = int(edge_v1[e])
+                else:
+                    vid = nV + len(new_pos)
+                    P0, P1 = V0[edge_v0[e]], V0[edge_v1[e]]
+                    new_pos.append(P0 + tc * (P1 - P0))
+                    lst.append((tc, vid))
+                bp_vid[order[i + s0 : i + s1]] = vid
+            if lst:
+                edge_points[int(e)] = lst
+            i = j
+
+    # Faces whose boundary gets points: the faces around those edges.
+    touched = set()
+    if edge_points:
+        has_pts = np.zeros(nE, dtype=bool)
+        has_pts[list(edge_points)] = True
+        touched = set(np.unique(np.repeat(np.arange(F), sizes)[has_pts[corner_edge]]).tolist())
+
+    # Lookup from a face's (face, edge ref) boundary point to its vertex id.
+    bp_lookup = {}
+    for r in range(len(bp_edge)):
+        bp_lookup.setdefault(bp_owner[r], []).append(bp_vid[r])
+    bp_cursor = {f: 0 for f in bp_lookup}
+
+    # ---- pass 3: build every affected face
+    out = {}  # f -> (face_sizes, face_vids, w_counts, w_corner, w_value, cell_local, ncells)
+    for f in sorted(set(faces) | touched):
+        k = int(sizes[f])
+        vids = idx[off[f] : off[f + 1]]
+        # boundary loop: corners with inserted edge points (in local edge direction)
+        loop_vid, loop_w = [], []  # loop_w: (corners, values)
+        loop_t = []  # (edge j, u) for 2D positions
+        for j in range(k):
+            loop_vid.append(int(vids[j]))
+            loop_w.append(((j,), (1.0,)))
+            loop_t.append((j, 0.0))
+            ge = corner_edge[off[f] + j]
+            pts = edge_points.get(int(ge))
+            if pts:
+                forward = vids[j] == edge_v0[ge]
+                seq = pts if forward else [(1.0 - t, v) for t, v in reversed(pts)]
+                for u, v in seq:
+                    loop_vid.append(v)
+                    loop_w.append(((j, (j + 1) % k), (1.0 - u, u)))
+                    loop_t.append((j, u))
+        if f not in faces or not faces[f][2]:
+            out[f] = _polygon_output(loop_vid, loop_w)
+            stats.faces_touched += 1
+            continue
+        fr, eps, pieces = faces[f]
+        out[f], added = _triangulate_face(
+            f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_lookup.get(f, []), bp_cursor, new_pos, nV
+        )
+        stats.faces_split += 1
+        stats.triangles += len(out[f][0])
+
+    # ---- assemble
+    Vn = len(new_pos)
+    vertex_origin = np.concatenate([np.arange(nV, dtype=np.int64), np.full(Vn, -1, dtype=np.int64)])
+    vertex_position = np.concatenate([V0, np.asarray(new_pos, dtype=np.float64).reshape(-1, 3)])
+    stats.vertices_added = Vn
+    parts = {k: [] for k in ("sizes", "vids", "wcount", "wcorner", "wvalue", "origin", "cell")}
+    cell_base = 0
+    affected = sorted(out)
+    local_all = np.arange(len(idx), dtype=np.int64) - np.repeat(off[:-1], sizes)
+    prev = 0
+    for f in affected + [F]:
+        if f > prev:  # untouched faces prev..f-1, as they are
+            a0, a1 = off[prev], off[f]
+            nf = f - prev
+            parts["sizes"].append(sizes[prev:f])
+            parts["vids"].append(idx[a0:a1])
+            parts["wcount"].append(np.ones(a1 - a0, dtype=np.int64))
+            parts["wcorner"].append(local_all[a0:a1])
+            parts["wvalue"].append(np.ones(a1 - a0))
+            parts["origin"].append(np.arange(prev, f, dtype=np.int64))
+            parts["cell"].append(cell_base + np.arange(nf, dtype=np.int64))
+            cell_base += nf
+        if f == F:
+            break
+        fs, fv, wc, wk, wv, cl, nc = out[f]
+        parts["sizes"].append(fs)
+        parts["vids"].append(fv)
+        parts["wcount"].append(wc)
+        parts["wcorner"].append(wk)
+        parts["wvalue"].append(wv)
+        parts["origin"].append(np.full(len(fs), f, dtype=np.int64))
+        parts["cell"].append(cell_base + cl)
+        cell_base += nc
+        prev = f + 1
+    cat = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in parts.items()}
+    fsz = cat["sizes"].astype(np.int64)
+    face_offsets = np.zeros(len(fsz) + 1, dtype=np.int64)
+    face_offsets[1:] = np.cumsum(fsz)
+    wcount = cat["wcount"].astype(np.int64)
+    weight_offsets = np.zeros(len(wcount) + 1, dtype=np.int64)
+    weight_offsets[1:] = np.cumsum(wcount)
+    sub = Subdivision(
+        vertex_origin=vertex_origin,
+        vertex_position=vertex_position,
+        face_offsets=face_offsets,
+        face_indices=cat["vids"].astype(np.int64),
+        face_origin=cat["origin"].astype(np.int64),
+        weight_offsets=weight_offsets,
+        weight_corner=cat["wcorner"].astype(np.int64),
+        weight_value=cat["wvalue"].astype(np.float64),
+        face_cell=cat["cell"].astype(np.int64),
+    )
+    stats.cells = cell_base
+    stats.seconds = time.perf_counter() - t_start
+    return sub, stats
+
+
+def _polygon_output(loop_vid, loop_w):
+    """One output polygon (the face with inserted boundary points), one cell."""
+    wc = np.array([len(w[0]) for w in loop_w], dtype=np.int64)
+    wk = np.array([c for w in loop_w for c in w[0]], dtype=np.int64)
+    wv = np.array([x for w in loop_w for x in w[1]], dtype=np.float64)
+    return (
+        np.array([len(loop_vid)], dtype=np.int64),
+        np.asarray(loop_vid, dtype=np.int64),
+        wc,
+        wk,
+        wv,
+        np.zeros(1, dtype=np.int64),
+        1,
+    )
+
+
+def _cluster_points(X: np.ndarray, eps: float) -> np.ndarray:
+    """Representative (smallest index) of every point, points within ``eps`` of each
+    other (transitively) sharing one."""
+    n = len(X)
+    parent = np.arange(n)
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    order = np.argsort(X[:, 0], kind="stable")
+    xs = X[order, 0]
+    for ii in range(n):
+        jj = ii + 1
+        while jj < n and xs[jj] - xs[ii] <= eps:
+            a, b = order[ii], order[jj]
+            if np.hypot(*(X[a] - X[b])) <= eps:
+                ra, rb = find(a), find(b)
+                if ra != rb:
+                    parent[max(ra, rb)] = min(ra, rb)
+            jj += 1
+    return np.array([find(i) for i in range(n)], dtype=np.int64)
+
+
+def _line_intersection(p, r, q, s):
+    """Intersection of lines p + t r and q + u s (float64); None if parallel."""
+    den = r[0] * s[1] - r[1] * s[0]
+    if abs(den) <= 1e-14 * np.linalg.norm(r) * np.linalg.norm(s):
+        return None
+    t = ((q[0] - p[0]) * s[1] - (q[1] - p[1]) * s[0]) / den
+    return p + t * r
+
+
+def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, bp_cursor, new_pos, nV):
+    """CDT of one face with its clipped curve pieces (module docstring, step 4)."""
+    q = fr.q
+    k = len(q)
+    L = len(loop_vid)
+    # 2D positions of the loop vertices (edge points linear along the 2D edge).
+    loop_xy = np.empty((L, 2))
+    for i, (j, u) in enumerate(loop_t):
+        a, b = q[j], q[(j + 1) % k]
+        loop_xy[i] = a + u * (b - a) if u else a
+    loop_index = {}
+    for i, v in enumerate(loop_vid):
+        loop_index.setdefault(v, i)
+    # corner j -> loop index
+    corner_pos = [i for i, (j, u) in enumerate(loop_t) if u == 0.0]
+
+    # Resolve refs to CDT input indices. _EDGE refs are resolved in the order they were
+    # recorded in pass 1 (pieces then contacts, same order here).
+    interior_xy = []
+    interior_index = {}
+
+    def resolve(ref):
+        kind = ref[0]
+        if kind == _CORNER:
+            return corner_pos[ref[1]]
+        if kind == _EDGE:
+            c = bp_cursor[f]
+            bp_cursor[f] = c + 1
+            return loop_index[int(bp_vids[c])]
+        key = (ref[1], ref[2])
+        i = interior_index.get(key)
+        if i is None:
+            i = L + len(interior_xy)
+            interior_index[key] = i
+            interior_xy.append(key)
+        return i
+
+    edges = []
+    for r0, r1 in pieces:
+        edges.append((resolve(r0), resolve(r1)))
+    # merge interior points closer than the snap distance (first one wins)
+    if interior_xy:
+        ixy = np.asarray(interior_xy, dtype=np.float64)
+        rep = _cluster_points(ixy, eps)
+        keep = np.unique(rep)
+        new_index = np.arange(L + len(ixy))
+        new_index[L + np.arange(len(ixy))] = L + np.searchsorted(keep, rep)
+        interior_xy = [interior_xy[i] for i in keep]
+        edges = [(int(new_index[a]), int(new_index[b])) for a, b in edges]
+    edges = list(dict.fromkeys((a, b) for a, b in edges if a != b))
+    # (contacts are recorded after the pieces in pass 1, so the cursor stays aligned;
+    # they are loop vertices already)
+    in_xy = np.concatenate([loop_xy, np.asarray(interior_xy, dtype=np.float64).reshape(-1, 2)])
+    verts = [tuple(p) for p in in_xy]
+    nin_e = len(edges)
+    res = geometry.delaunay_2d_cdt(verts, edges, [list(range(L))], 1, 0.5 * eps)
+    out_xy, out_edges, out_faces, orig_v, orig_e, _ = res
+    nO = len(out_xy)
+    xy = np.array([tuple(v) for v in out_xy], dtype=np.float64).reshape(-1, 2)
+    gvid = np.full(nO, -1, dtype=np.int64)  # global vertex id
+    kind = np.zeros(nO, dtype=np.int64)  # 0 boundary, 1 interior/new
+    loop_of = np.full(nO, -1, dtype=np.int64)
+    unrefined = []
+    for o in range(nO):
+        ov = orig_v[o]
+        bnd = sorted({i for i in ov if i < L})
+        if len(bnd) > 1:
+            raise ArrangementError(f"face {f}: boundary points {bnd} merged by the triangulation")
+        if bnd:
+            loop_of[o] = bnd[0]
+            xy[o] = loop_xy[bnd[0]]
+            gvid[o] = loop_vid[bnd[0]]
+        elif ov:
+            xy[o] = in_xy[ov[0]]
+            kind[o] = 1
+        else:
+            kind[o] = 1
+            unrefined.append(o)
+    if unrefined:
+        # Curve-curve intersections: re-intersect the float64 input segments.
+        inc = {o: set() for o in unrefined}
+        for (e0, e1), oe in zip(out_edges, orig_e):
+            cons = [i for i in oe if i < nin_e]
+            if not cons:
+                continue
+            for o in (e0, e1):
+                if o in inc:
+                    inc[o].update(cons)
+        for o, cons in inc.items():
+            cons = sorted(cons)
+            best, best_sin = None, 0.0
+            for ii in range(len(cons)):
+                for jj in range(ii + 1, len(cons)):
+                    a0, a1 = in_xy[edges[cons[ii]][0]], in_xy[edges[cons[ii]][1]]
+                    b0, b1 = in_xy[edges[cons[jj]][0]], in_xy[edges[cons[jj]][1]]
+                    r, s = a1 - a0, b1 - b0
+                    sn = abs(_cross2(r, s)) / (np.linalg.norm(r) * np.linalg.norm(s))
+                    if sn > best_sin:
+                        x = _line_intersection(a0, r, b0, s)
+                        if x is not None:
+                            best, best_sin = x, sn
+            if best is not None and np.linalg.norm(best - xy[o]) <= 8 * eps:
+                xy[o] = best
+    # triangles, oriented, non-degenerate (float64)
+    tri = np.array(out_faces, dtype=np.int64).reshape(-1, 3)
+    area2 = _cross2(xy[tri[:, 1]] - xy[tri[:, 0]], xy[tri[:, 2]] - xy[tri[:, 0]])
+    if np.any(area2 <= _AREA_EPS):
+        bad = int(np.sum(area2 <= _AREA_EPS))
+        raise ArrangementError(f"face {f}: {bad} degenerate or flipped triangle(s) after triangulation")
+    # boundary check: the triangulation's boundary edges must be exactly the loop's
+    te = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    key = np.minimum(te[:, 0], te[:, 1]) * nO + np.maximum(te[:, 0], te[:, 1])
+    ukey, cnt = np.unique(key, return_counts=True)
+    if np.any(cnt > 2):
+        raise ArrangementError(f"face {f}: non-manifold triangulation")
+    bkey = ukey[cnt == 1]
+    bu, bv = bkey // nO, bkey % nO
+    okb = (loop_of[bu] >= 0) & (loop_of[bv] >= 0)
+    dl = np.abs(loop_of[bu] - loop_of[bv])
+    okb &= (dl == 1) | (dl == L - 1)
+    if not np.all(okb) or len(bkey) != L:
+        raise ArrangementError(f"face {f}: the triangulation changed the face boundary")
+    # positions and weights of interior vertices
+    inter = np.nonzero(kind == 1)[0]
+    Pf = fr.P
+    planar = fr.off_plane <= eps * fr.s
+    W_int = mean_value_weights(q, xy[inter]) if len(inter) else np.zeros((0, k))
+    for n_, o in enumerate(inter):
+        gvid[o] = nV + len(new_pos)
+        if planar:
+            new_pos.append(fr.to3d(xy[o]))
+        else:
+            new_pos.append(W_int[n_] @ Pf)
+    w_of = {}
+    for n_, o in enumerate(inter):
+        w = W_int[n_]
+        nz = np.nonzero(np.abs(w) > 0)[0]
+        w_of[o] = (tuple(nz.tolist()), tuple(w[nz].tolist()))
+    for o in np.nonzero(kind == 0)[0]:
+        w_of[o] = loop_w[loop_of[o]]
+    # cells: triangles connected across non-constraint edges
+    cons_key = set()
+    for (e0, e1), oe in zip(out_edges, orig_e):
+        if any(i < nin_e for i in oe):
+            cons_key.add(min(e0, e1) * nO + max(e0, e1))
+    T = len(tri)
+    parent = np.arange(T)
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    tri_of_edge = {}
+    for t_ in range(T):
+        for m in range(3):
+            u_, v_ = tri[t_, m], tri[t_, (m + 1) % 3]
+            kk = min(u_, v_) * nO + max(u_, v_)
+            if kk in cons_key:
+                continue
+            other = tri_of_edge.get(kk)
+            if other is None:
+                tri_of_edge[kk] = t_
+            else:
+                ra, rb = find(t_), find(other)
+                if ra != rb:
+                    parent[ra] = rb
+    roots = np.array([find(t_) for t_ in range(T)])
+    _, cell = np.unique(roots, return_inverse=True)
+    ncell = int(cell.max()) + 1 if T else 0
+    # corners
+    corners = tri.reshape(-1)
+    wc = np.array([len(w_of[o][0]) for o in corners], dtype=np.int64)
+    wk = np.array([c for o in corners for c in w_of[o][0]], dtype=np.int64)
+    wv = np.array([x for o in corners for x in w_of[o][1]], dtype=np.float64)
+    res = (np.full(T, 3, dtype=np.int64), gvid[corners], wc, wk, wv, cell.astype(np.int64), ncell)
+    return res, len(inter)
+
+
+def split_receivers(scene, curves: list, *, tol: float | None = None) -> dict:
+    """:func:`split_mesh` for every receiver of ``scene``: ``{mesh id: (subdivision,
+    stats)}``. ``tol`` defaults to ``DEFAULT_RELATIVE_TOL * scene.scale``."""
+    if tol is None:
+        tol = DEFAULT_RELATIVE_TOL * scene.scale
+    return {i: split_mesh(m, i, curves, tol=tol) for i, m in scene.receivers()}
