@@ -2,7 +2,8 @@
 """Headless command line.
 
     python addon/cli.py INPUT.blend --out OUTPUT.blend [--light NAME]
-        [--receivers A,B,...] [--png PREVIEW.png] [--stats STATS.json] [--disk-segments N]
+        [--receivers A,B,...] [--png PREVIEW.png] [--stats STATS.json] [--curves]
+        [--disk-segments N]
 
     blender -b INPUT.blend --python addon/cli.py -- --out OUTPUT.blend ...
 
@@ -35,6 +36,8 @@ def _parser():
     p.add_argument("--receivers", help="comma-separated receiver object names (default: all mesh objects)")
     p.add_argument("--png", help="write a PNG preview of the result")
     p.add_argument("--stats", help="write timing and size statistics as JSON")
+    p.add_argument("--curves", action="store_true",
+                   help='also write the discontinuity curves as "<name> DM curves" edge objects')
     p.add_argument("--disk-segments", type=int, default=None, help="polygon sides for disk/ellipse lights")
     return p
 
@@ -110,7 +113,8 @@ def run(args) -> int:
         segments = args.disk_segments if args.disk_segments is not None else getattr(
             scene, "dm_disk_segments", properties.DEFAULT_DISK_SEGMENTS
         )
-        job = jobmod.start(scene, view_layer, bpy.context.evaluated_depsgraph_get(), light, receivers, segments)
+        job = jobmod.start(scene, view_layer, bpy.context.evaluated_depsgraph_get(), light, receivers, segments,
+                           write_curves=args.curves)
         job.run()
         objects, stats, warnings = job.finish(scene)
     except DMError as e:

@@ -25,11 +25,13 @@ OUTPUT_SUFFIX = " DM"
 class BakeJob:
     """Evaluate direct light at every output corner of every receiver."""
 
-    def __init__(self, prepared: Prepared, *, chunk_size: int = 1024):
-        from ..core import visibility  # the exact evaluator
+    def __init__(self, prepared: Prepared, *, chunk_size: int = 1024, write_curves: bool = False):
+        from ..core import pipeline, visibility  # curves, and the exact evaluator
 
         self.prepared = prepared
         self.chunk_size = int(chunk_size)
+        self.write_curves = bool(write_curves)
+        self.curves = pipeline.find_curves(prepared.scene)
         t0 = time.perf_counter()
         self.evaluator = visibility.Evaluator(prepared.scene)
         self.setup_seconds = time.perf_counter() - t0
@@ -94,6 +96,7 @@ class BakeJob:
         if not self.finished:
             raise RuntimeError("finish() before every corner was evaluated")
         made_objects, made_meshes, warnings = [], [], []
+        self.curve_objects = curve_objects = []
         stats = {"receivers": {}, "seconds": 0.0}
         try:
             for it in self.items:
@@ -120,7 +123,22 @@ class BakeJob:
                         linked = True
                 if not linked:
                     bpy_scene.collection.objects.link(obj)
+                if self.write_curves:
+                    from .write_curves import CURVES_SUFFIX, build_curves_object
+
+                    cobj = build_curves_object(r.obj_name + CURVES_SUFFIX, self.curves.for_mesh(r.mesh_id))
+                    made_meshes.append(cobj.data)
+                    curve_objects.append(cobj)
+                    cobj["dm_source"] = r.obj_name
+                    cobj.dm_exclude_occluder = True
+                    for key in r.snapshot.collections or [None]:
+                        coll = bpy_scene.collection if key is None else bpy.data.collections.get(key)
+                        if coll is not None and cobj.name not in coll.objects:
+                            coll.objects.link(cobj)
+                    if not cobj.users_collection:
+                        bpy_scene.collection.objects.link(cobj)
                 stats["receivers"][r.obj_name] = {
+                    **self.curves.receiver_stats(r.mesh_id),
                     "output_object": obj.name,
                     "input_faces": r.snapshot.face_count,
                     "output_faces": sub.face_count,
@@ -128,12 +146,13 @@ class BakeJob:
                     "output_triangles": sub.triangle_count,
                     "seconds": {
                         "read": r.read_seconds,
+                        **self.curves.seconds,
                         "evaluate": it["evaluate"],
                         "write": time.perf_counter() - t0,
                     },
                 }
         except BaseException as e:
-            for obj in made_objects:
+            for obj in made_objects + curve_objects:
                 bpy.data.objects.remove(obj)
             for me in made_meshes:
                 if me.users == 0:
@@ -162,11 +181,12 @@ def place(obj, snap) -> None:
         obj.matrix_world = [list(row) for row in snap.matrix]
 
 
-def start(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments: int, *, chunk_size: int = 1024) -> BakeJob:
+def start(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments: int, *, chunk_size: int = 1024,
+          write_curves: bool = False) -> BakeJob:
     """Read everything and build the evaluator (may raise DMError)."""
     t0 = time.perf_counter()
     prepared = prepare(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments)
-    job = BakeJob(prepared, chunk_size=chunk_size)
+    job = BakeJob(prepared, chunk_size=chunk_size, write_curves=write_curves)
     job.prepare_seconds = job.started - t0
     return job
 

@@ -93,7 +93,8 @@ def _seg_hits(p, q, a, b) -> bool:
 
 
 def cast_d1_surface(scene: Scene, surface: D1Surface, *, tol: float | None = None,
-                    grid: FaceGrid | None = None, stats: CastStats | None = None) -> list:
+                    grid: FaceGrid | None = None, stats: CastStats | None = None,
+                    index: int = -1) -> list:
     """Cast one D1 surface; returns its D1 :class:`Curve` segments on receiving faces."""
     if tol is None:
         tol = coplanarity_tolerance(scene)
@@ -189,7 +190,7 @@ def cast_d1_surface(scene: Scene, surface: D1Surface, *, tol: float | None = Non
             p1 = fr.to3d((a[0] + t1 * (b[0] - a[0]), a[1] + t1 * (b[1] - a[1])))
             gens = tuple(sorted(tags))
             for rec in receivers:
-                out.append(Curve(CurveKind.D1, np.array([p0, p1]), rec, gens))
+                out.append(Curve(CurveKind.D1, np.array([p0, p1]), rec, gens, index))
     stats.curves += len(out)
     return out
 
@@ -223,7 +224,7 @@ def cast_d1_surfaces(scene: Scene, surfaces, *, tol: float | None = None):
     curves = []
     for k, s in enumerate(surfaces):
         try:
-            got = cast_d1_surface(scene, s, tol=tol, grid=grid, stats=stats)
+            got = cast_d1_surface(scene, s, tol=tol, grid=grid, stats=stats, index=k)
         except flatland.FlatlandError as e:
             stats.failures.append((k, str(e)))
             continue

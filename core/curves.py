@@ -14,6 +14,7 @@ without knowing their kind.
 * ``generators``: a hashable tuple naming the scene features that generate the surface,
   made of :func:`light_edge`, :func:`light_vertex`, :func:`edge`, :func:`vertex` and
   :func:`face` tags, so that curves of the same surface can be grouped and compared.
+* ``surface``: the index of the generating surface in its producer's list, or -1.
 """
 
 from __future__ import annotations
@@ -62,6 +63,7 @@ class Curve:
     points: np.ndarray
     receiver: tuple
     generators: tuple = ()
+    surface: int = -1  # index of the generating surface in its producer's list (stats)
 
     def __post_init__(self):
         pts = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
