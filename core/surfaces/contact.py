@@ -91,7 +91,7 @@ class _Faces:
 
     # -- per-face data -------------------------------------------------------------------
     def frame(self, f: int):
-        """(points (k,3), normal, offset, origin, e1, e2, polygon (k,2)) of face ``f``."""
+        """(points (k,3), normal, offset, origin, e1, e2, polygon as (x, y) list) of ``f``."""
         fr = self._frames.get(f)
         if fr is None:
             pts = self.mesh.face_points(f)
@@ -99,11 +99,11 @@ class _Faces:
             o = self.centroids[f]
             axis = np.zeros(3)
             axis[int(np.argmin(np.abs(n)))] = 1.0
-            e1 = np.cross(n, axis)
+            e1 = _cross(n, axis)
             e1 /= np.linalg.norm(e1)
-            e2 = np.cross(n, e1)
+            e2 = _cross(n, e1)
             rel = pts - o
-            poly = np.stack([rel @ e1, rel @ e2], axis=1)
+            poly = list(zip((rel @ e1).tolist(), (rel @ e2).tolist()))
             fr = (pts, n, float(self.offsets[f]), o, e1, e2, poly)
             self._frames[f] = fr
         return fr
@@ -138,26 +138,31 @@ class _Faces:
         return own, others
 
 
+def _cross(a, b) -> np.ndarray:
+    """3-vector cross product (``np.cross`` costs ~10x more on single vectors)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 # -- 2D helpers --------------------------------------------------------------------------
-def _inside(poly: np.ndarray, x: float, y: float, tol: float) -> bool:
-    """Closed point-in-polygon (any simple polygon), boundary thickened by ``tol``."""
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    ab = b - a
-    ap = np.array([x, y]) - a
-    ll = np.einsum("ij,ij->i", ab, ab)
-    t = np.where(ll > 0, np.einsum("ij,ij->i", ap, ab) / np.where(ll > 0, ll, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    d = ap - t[:, None] * ab
-    if np.min(np.einsum("ij,ij->i", d, d)) <= tol * tol:
-        return True
-    ya, yb = a[:, 1], b[:, 1]
-    cross = (ya > y) != (yb > y)
-    if not np.any(cross):
-        return False
-    xa, xb = a[cross, 0], b[cross, 0]
-    xi = xa + (y - ya[cross]) * (xb - xa) / (yb[cross] - ya[cross])
-    return bool(np.count_nonzero(x < xi) % 2)
+def _inside(poly: list, x: float, y: float, tol: float) -> bool:
+    """Closed point-in-polygon (any simple polygon, a list of ``(x, y)``), boundary
+    thickened by ``tol``. Plain floats: the polygons are tiny."""
+    tol2 = tol * tol
+    odd = False
+    xa, ya = poly[-1]
+    for xb, yb in poly:
+        dx, dy = xb - xa, yb - ya
+        px, py = x - xa, y - ya
+        ll = dx * dx + dy * dy
+        t = (px * dx + py * dy) / ll if ll > 0.0 else 0.0
+        t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+        ex, ey = px - t * dx, py - t * dy
+        if ex * ex + ey * ey <= tol2:
+            return True
+        if (ya > y) != (yb > y) and x < xa + (y - ya) * dx / dy:
+            odd = not odd
+        xa, ya = xb, yb
+    return odd
 
 
 def _breaks(pts: np.ndarray, s: np.ndarray, tol: float) -> list:
@@ -165,7 +170,7 @@ def _breaks(pts: np.ndarray, s: np.ndarray, tol: float) -> list:
     ``s``: vertices within ``tol`` and strict crossings of edges."""
     on = np.abs(s) <= tol
     out = [p for p in pts[on]]
-    nxt = np.roll(np.arange(len(pts)), -1)
+    nxt = np.arange(1, len(pts) + 1) % len(pts)
     pos, neg = s > tol, s < -tol
     cr = (pos & neg[nxt]) | (neg & pos[nxt])
     for i in np.flatnonzero(cr):
@@ -211,7 +216,7 @@ def _crossing(fa, fb, sa_b, sb_a, tol: float) -> list:
     """Pieces of plane(A) ∩ plane(B) inside both faces (3D point pairs)."""
     pa, na = fa[0], fa[1]
     pb, nb = fb[0], fb[1]
-    u = np.cross(na, nb)
+    u = _cross(na, nb)
     ul = np.linalg.norm(u)
     if ul == 0.0:
         return []
@@ -249,7 +254,7 @@ def _coincident(frame_r, fg, g: int, tol: float) -> list:
             continue
         # Cut the edge at R's vertices on its line and R's edges crossing it (in R's plane).
         u = dq / length
-        side = np.cross(n, u)  # in-plane normal of the edge's line
+        side = _cross(n, u)  # in-plane normal of the edge's line
         s = (pts_r - p) @ side
         cuts = [p, q]
         for x in _breaks(pts_r, s, tol):
