@@ -143,10 +143,14 @@ def test_box_standing_on_floor_footprint_once():
 def test_box_standing_on_floor_after_float32_and_rotation(seed):
     rng = np.random.default_rng(seed)
     n = 1 if seed % 2 == 0 else 4
-    scene = Scene(light(), [grid_floor(n, occluder=False), box("b", (0.3, -0.2, 0), (1.7, 0.9, 0.8), receiver=False)])
-    R = rotation(rng)
+    yaw = 0.0 if seed < 6 else rng.uniform(0, 2 * np.pi)  # footprint edges cross grid lines
+    Z = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    b = box("b", (0.3, -0.2, 0), (1.7, 0.9, 0.8), rot=Z, center=(0, 0, 0), receiver=False)
+    scene = Scene(light(), [grid_floor(n, occluder=False), b])
+    Rs = rotation(rng)
     t = rng.uniform(-20, 20, size=3)
-    moved = transform(scene, R, t, f32=True)
+    moved = transform(scene, Rs, t, f32=True)
+    R = Rs @ Z  # the footprint square(...) is yawed by Z, then moved by (Rs, t)
     tol = coplanarity_tolerance(moved)
     curves = find_contact_curves(moved)
     assert total(curves) == pytest.approx(5.0, abs=20 * tol)
@@ -161,6 +165,49 @@ def test_box_standing_on_floor_after_float32_and_rotation(seed):
         probe = a + np.linspace(0, 1, 101)[:, None] * (b - a)
         best = np.min([seg_dist(probe, c.points[0], c.points[1]) for c in curves], axis=0)
         assert best.max() <= 2 * tol
+
+
+def test_box_on_grid_lines_marks_each_adjacent_quad():
+    # Box bottom exactly covers floor quad [0,1]^2 (face 21 of a 6x6 grid of unit quads).
+    # That quad gets its whole boundary; each edge-neighbour gets the shared edge (the jump
+    # lies on its boundary); diagonal neighbours touch at a point only and get nothing.
+    scene = Scene(light(), [grid_floor(6, occluder=False), box("b", (0, 0, 0), (1, 1, 1), receiver=False)])
+    curves = find_contact_curves(scene)
+    by = {}
+    for c in curves:
+        by.setdefault(c.receiver[1], []).append(c)
+    assert sorted(by) == [15, 20, 21, 22, 27]
+    assert_segments(by[21], square(0, 0, 1, 1), 1e-12)
+    assert_segments(by[15], [((0, 0, 0), (1, 0, 0))], 1e-12)
+    assert_segments(by[27], [((0, 1, 0), (1, 1, 0))], 1e-12)
+    assert_segments(by[20], [((0, 0, 0), (0, 1, 0))], 1e-12)
+    assert_segments(by[22], [((1, 0, 0), (1, 1, 0))], 1e-12)
+
+
+def test_box_covering_a_whole_quad_leaves_it_without_curves():
+    # 6x6 unit grid; the box bottom [-0.5, 1.5]^2 contains quad [0,1]^2 (face 21) entirely.
+    scene = Scene(light(), [grid_floor(6, occluder=False), box("b", (-.5, -.5, 0), (1.5, 1.5, 1), receiver=False)])
+    curves = find_contact_curves(scene)
+    assert 21 not in {c.receiver[1] for c in curves}
+    assert total(curves) == pytest.approx(8.0, abs=1e-12)  # the footprint, split over 8 quads
+    assert len({c.receiver for c in curves}) == 8
+
+
+def test_point_contact_gives_no_curve():
+    # A tetrahedron standing on one vertex; another resting on a face (triangle footprint).
+    up = Mesh.from_faces("tip", [[0, 0, 0], [1, 0, 1], [0, 1, 1], [-1, -1, 1]],
+                         [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]], receiver=False)
+    flat = Mesh.from_faces("flat", [[3, 0, 0], [4, 0, 0], [3, 1, 0], [3.2, 0.2, 1]],
+                           [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]], receiver=False)
+    curves = find_contact_curves(Scene(light(), [grid_floor(size=5, occluder=False), up, flat]))
+    assert_segments(curves, [((3, 0, 0), (4, 0, 0)), ((4, 0, 0), (3, 1, 0)), ((3, 1, 0), (3, 0, 0))], 1e-12)
+
+
+def test_explicit_tolerance_is_used():
+    scene = Scene(light(), [grid_floor(occluder=False), box("b", (-.5, -.5, 0.01), (.5, .5, 1), receiver=False)])
+    assert find_contact_curves(scene) == []  # a real 1 cm gap at the default tolerance
+    curves = find_contact_curves(scene, tol=0.02)
+    assert total(curves) == pytest.approx(4.0, abs=1e-9)
 
 
 def test_box_across_two_floor_quads_splits_per_face():
