@@ -1,8 +1,10 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """D0 (contact) discontinuity curves: where an occluder touches or penetrates a receiver.
 
-Irradiance itself jumps across these curves (paper §1: D0 discontinuities come from
-objects in contact, not from the light), so they are found from geometry alone.
+Irradiance itself jumps across these curves: they are the zeroth-order (D0) class of
+Heckbert's discontinuity meshing [Hec91, Hec92a], cited in paper §1 (the paper itself
+treats D1). They come from objects in contact, not from the light, so they are found from
+geometry alone.
 
 For every receiving face ``R`` (mesh with ``receiver=True``) and every face ``F`` of a
 *different* mesh with ``occluder=True`` that crosses or touches it, the curve on ``R`` is:
@@ -28,6 +30,10 @@ abut (within ``tol``) are merged into one, so each piece of contact curve is emi
 a merged curve lists all its generating faces. Curve points are projected onto the
 receiving face's plane (a move of at most ``tol``).
 
+Pieces lying along the receiving face's own boundary (a box edge exactly on a grid line
+of a subdivided floor) are kept, on each face sharing that edge: the jump is there, and a
+consumer that shares vertices across the edge needs to know it.
+
 Geometry that is on the unlit side of a receiver is not filtered out: contact is purely
 geometric here, an extra D0 curve only adds an edge to the mesh.
 
@@ -40,7 +46,10 @@ plane is *on* it; a face all of whose vertices are on the other face's plane is
 not longer than ``tol`` are dropped. So float32-rounded and rigidly rotated inputs (errors
 ~1e-7 relative) give the same curves as exact ones: a box resting on a floor stays a
 contact, not a sliver penetration or a miss. Geometry off by more than ``tol`` is treated
-as what it is (a real, shallow penetration or a real gap).
+as what it is (a real, shallow penetration or a real gap). Faces tilted against each
+other by just over ``tol`` across their extent meet along a line that is ill-defined
+across the sliver; the curve then runs within ``tol`` of both planes, but its position
+inside that sliver is not otherwise specified.
 
 Candidate pairs
 ---------------
