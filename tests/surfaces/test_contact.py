@@ -262,7 +262,8 @@ def test_receiver_and_occluder_flags():
     assert {c.receiver[0] for c in only_floor} == {0}
     blind = find_contact_curves(Scene(light(), [grid_floor(occluder=False),
                                                 box("c", (-.5, -.5, -.5), (.5, .5, .5), occluder=False)]))
-    assert blind == []  # the floor occludes nothing, the cube receives nothing... and vice versa
+    # ... and the floor would receive from the cube, but the cube occludes nothing.
+    assert blind == []  # the cube would receive from the floor, but the floor occludes nothing
 
 
 def test_tolerance_boundary_gap_contact_penetration():
