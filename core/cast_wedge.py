@@ -300,6 +300,7 @@ class _Caster:
                 hi = np.clip(np.maximum(sa, sb)[good], 0.0, 1.0)
                 blocked = _merge([(a, b) for a, b in zip(lo.tolist(), hi.tolist()) if b - a > _EPS_S])
                 allowed = _complement(blocked)
+        allowed = _intersect(allowed, [tuple(r) for r in w.s_ranges])
         if not allowed:
             return []
 

@@ -16,11 +16,16 @@ Which features count (silhouette / extremality conditions)
 A point ``x`` on the wedge plane sees the generator *edge-on*; the backprojection changes
 topology across the plane only when the occluder near the generator lies on one side of it:
 
-* EV: every face corner at ``V`` must lie on one side of the plane (faces lying in it are
-  allowed). A *convex* corner lies on one side when its two edges do; a *reflex* corner
-  (interior angle > 180 degrees) covers more than a half-plane of its face plane and so
-  always crosses a plane through ``V`` other than its own. This contains the rule "all
-  incident edges on one side", and is exact for non-convex faces too.
+* EV: the silhouette condition depends on the ray. In the wedge plane each face corner at
+  ``V`` that crosses the plane leaves a *ray* from ``V`` (its cross-section); the line from
+  the light point ``y(s)`` through ``V`` is a silhouette line exactly when all these rays lie
+  on one side of it (the flatland rule of §2, case v: segments of ``u`` on opposite sides
+  mean the line passes through the solid). Each ray's side is an affine function of ``s``,
+  so the silhouette part of the light edge is at most two intervals, stored in
+  :attr:`Wedge.s_ranges`. When every corner lies on one side of the plane (the classical
+  "all incident edges on one side" rule) there are no rays and the whole edge counts. A
+  *reflex* corner lying on one side of the plane still crosses it twice (two opposite
+  rays): never a silhouette.
 * VE: the faces incident to ``PQ`` must lie on one side of the plane, tested with their
   interior directions ``w`` (``edges.py``: independent of face winding), scaled by how far
   each face reaches from the edge, exactly as for D1 grazing edges.
@@ -76,6 +81,7 @@ class Wedge:
     normal: np.ndarray
     offset: float
     faces: tuple
+    s_ranges: tuple = ((0.0, 1.0),)  # EV: parts of the light edge where V is a silhouette
 
     @property
     def generators(self) -> tuple:
@@ -129,6 +135,8 @@ def _find_ev(scene, mid, mesh, tol, front_h, out, counts):
     sel = np.isin(vc, cand_v)
     vc, vp, vn, reflex = vc[sel], vp[sel], vn[sel], reflex[sel]
     nvert = len(X)
+    dp = X[vp] - X[vc]
+    dn = X[vn] - X[vc]
     for i in range(k):
         a, b = lv[i], lv[(i + 1) % k]
         counts["ev_candidates"] += len(cand_v)
@@ -136,24 +144,49 @@ def _find_ev(scene, mid, mesh, tol, front_h, out, counts):
         ln = np.linalg.norm(nrm, axis=1)
         ln[ln == 0] = 1.0
         nrm /= ln[:, None]
-        s_p = np.einsum("ij,ij->i", nrm[vc], X[vp] - X[vc])
-        s_n = np.einsum("ij,ij->i", nrm[vc], X[vn] - X[vc])
-        on_p = np.abs(s_p) <= tol
-        on_n = np.abs(s_n) <= tol
-        pos = ((s_p > tol) | (s_n > tol))
-        neg = ((s_p < -tol) | (s_n < -tol))
-        bad_corner = reflex & ~(on_p & on_n)
-        has_pos = np.zeros(nvert, dtype=bool)
-        has_neg = np.zeros(nvert, dtype=bool)
+        nc = nrm[vc]
+        s_p = np.einsum("ij,ij->i", nc, dp)
+        s_n = np.einsum("ij,ij->i", nc, dn)
+        sp_ = np.where(np.abs(s_p) <= tol, 0.0, np.sign(s_p))
+        sn_ = np.where(np.abs(s_n) <= tol, 0.0, np.sign(s_n))
+        opposite = sp_ * sn_ < 0
+        same = sp_ * sn_ > 0
+        # Cross-section of each face corner with the plane: rays from V (flatland view).
+        r0 = np.abs(s_n)[:, None] * dp + np.abs(s_p)[:, None] * dn  # in the convex cone
+        ray = np.where(reflex[:, None], -r0, r0)
+        has_ray = opposite
         bad = np.zeros(nvert, dtype=bool)
-        np.logical_or.at(has_pos, vc, pos)
-        np.logical_or.at(has_neg, vc, neg)
-        np.logical_or.at(bad, vc, bad_corner)
-        sil = ~(has_pos & has_neg) & ~bad
-        for v in cand_v[sil[cand_v]].tolist():
+        np.logical_or.at(bad, vc, reflex & same)  # two opposite rays: never one-sided
+        # Side of ray r relative to the line through V with direction V - y(s), y(s) on ab:
+        # f(s) = n . ((V - a - s (b - a)) x r) = c0 - s c1.
+        c0 = np.einsum("ij,ij->i", nc, np.cross(X[vc] - a, ray))
+        c1 = np.einsum("ij,ij->i", nc, np.cross(np.broadcast_to(b - a, ray.shape), ray))
+        lo_p = np.zeros(nvert)
+        hi_p = np.ones(nvert)
+        lo_m = np.zeros(nvert)
+        hi_m = np.ones(nvert)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = np.where(c1 != 0, c0 / c1, 0.0)
+        hr = np.flatnonzero(has_ray)
+        for sign, lo_, hi_ in ((1.0, lo_p, hi_p), (-1.0, lo_m, hi_m)):
+            # sign * (c0 - s c1) >= 0
+            C0, C1 = sign * c0[hr], sign * c1[hr]
+            up = C1 > 0  # s <= root
+            dn_ = C1 < 0  # s >= root
+            never = (C1 == 0) & (C0 < 0)
+            np.minimum.at(hi_, vc[hr][up], root[hr][up])
+            np.maximum.at(lo_, vc[hr][dn_], root[hr][dn_])
+            np.minimum.at(hi_, vc[hr][never], -1.0)
+        for v in cand_v[~bad[cand_v]].tolist():
+            ranges = [(max(0.0, lo_[v]), min(1.0, hi_[v])) for lo_, hi_ in ((lo_p, hi_p), (lo_m, hi_m))]
+            ranges = sorted(r for r in ranges if r[1] - r[0] > 1e-12)
+            if len(ranges) == 2 and ranges[1][0] <= ranges[0][1]:
+                ranges = [(ranges[0][0], max(ranges[0][1], ranges[1][1]))]
+            if not ranges:
+                continue
             n = nrm[v]
             out.append(Wedge(CurveKind.EV, i, mid, (v,), X[v].copy(), np.array([a, b]),
-                             n.copy(), float(n @ X[v]), tuple(sorted(faces_of[v]))))
+                             n.copy(), float(n @ X[v]), tuple(sorted(faces_of[v])), tuple(ranges)))
 
 
 def _find_ve(scene, mid, mesh, tol, front_h, out, counts):
