@@ -81,9 +81,6 @@ __all__ = [
 DEFAULT_RELATIVE_TOL = 1e-7
 #: Floor of the snap distance relative to the face radius (float32 inside the CDT).
 FACE_RELATIVE_EPS = 2.0**-20
-#: A CDT output triangle whose float64 doubled area is below this (normalised units)
-#: is degenerate.
-_AREA_EPS = 1e-13
 
 # Boundary-point references produced by clipping (see _clip_face).
 _CORNER, _EDGE, _INTERIOR = 0, 1, 2
@@ -200,24 +197,20 @@ class _Frame:
         self.P = P
         self.c = P.mean(axis=0)
         w = np.roll(P, -1, axis=0)
-        n = np.array(
-            [
-                np.sum((P[:, 1] - w[:, 1]) * (P[:, 2] + w[:, 2])),
-                np.sum((P[:, 2] - w[:, 2]) * (P[:, 0] + w[:, 0])),
-                np.sum((P[:, 0] - w[:, 0]) * (P[:, 1] + w[:, 1])),
-            ]
-        )
-        ln = np.linalg.norm(n)
+        n = np.cross(P - self.c, w - self.c).sum(axis=0)  # twice the vector area
+        ln = float(np.sqrt(n @ n))
         if ln == 0:
             raise ArrangementError("face has zero area")
         n = n / ln
-        # u: the longest corner offset, orthogonalised against n.
+        # u: along the longest edge (edges of axis-aligned faces stay axis-aligned in
+        # 2D, so collinear points stay collinear after the CDT's float32 rounding)
         d = P - self.c
-        i = int(np.argmax(np.sum(d * d, axis=1)))
-        u = d[i] - (d[i] @ n) * n
-        u = u / np.linalg.norm(u)
+        e = w - P
+        i = int(np.argmax(np.einsum("ij,ij->i", e, e)))
+        u = e[i] - (e[i] @ n) * n
+        u = u / np.sqrt(u @ u)
         self.n, self.u, self.v = n, u, np.cross(n, u)
-        self.s = float(np.sqrt(np.max(np.sum(d * d, axis=1))))
+        self.s = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
         self.q = self.to2d(P)
         self.off_plane = float(np.max(np.abs(d @ n)))
 
@@ -230,23 +223,26 @@ class _Frame:
         return self.c + self.s * (x[..., 0:1] * self.u + x[..., 1:2] * self.v)
 
 
-def _clip_face(q: np.ndarray, polylines: list, eps: float):
-    """Clip polylines (each (m, 2), normalised face coordinates) to polygon ``q``.
+def _clip_face(q: np.ndarray, segs: np.ndarray, eps: float):
+    """Clip curve segments ``segs`` (S, 2, 2), normalised face coordinates, to polygon ``q``.
 
     Returns ``(pieces, contacts)``: ``pieces`` is a list of ``(ref0, ref1)`` constrained
     segments inside the face, ``contacts`` a list of boundary refs that must be vertices
     even if no piece ends there (ends of parts lying along the boundary). A ref is
     ``(_CORNER, j)``, ``(_EDGE, j, u)`` (point ``q[j] + u (q[j+1] - q[j])``) or
     ``(_INTERIOR, x, y)``.
+
+    Along every segment the candidate split parameters are its ends, its crossings with
+    the face edges and the feet of the corners within ``eps`` of it (the ends of an
+    overlap with an edge); candidates closer than ``eps`` merge. Each candidate point is
+    a boundary point if within ``eps`` of the boundary, and each interval between
+    candidates is kept if its midpoint is inside the face by more than ``eps``.
     """
     k = len(q)
     A = q
     B = np.roll(q, -1, axis=0)
     E = B - A
     elen = np.linalg.norm(E, axis=1)
-    if not polylines:
-        return [], []
-    segs = np.concatenate([np.stack([p[:-1], p[1:]], axis=1) for p in polylines], axis=0)
     p0, p1 = segs[:, 0], segs[:, 1]
     d = p1 - p0
     L = np.linalg.norm(d, axis=1)
@@ -255,60 +251,78 @@ def _clip_face(q: np.ndarray, polylines: list, eps: float):
     S = len(p0)
     if S == 0:
         return [], []
-    # Candidate parameters along each segment: ends, crossings with edges, projections
-    # of corners lying within eps of the segment.
     den = _cross2(d[:, None, :], E[None])  # (S, k)
     ap = A[None] - p0[:, None, :]  # (S, k, 2)
     with np.errstate(divide="ignore", invalid="ignore"):
         t_cross = _cross2(ap, E[None]) / den
         u_cross = _cross2(ap, d[:, None, :]) / den
     par = np.abs(den) <= 1e-12 * L[:, None] * elen[None]  # (near) parallel: no crossing
-    ok = ~par & (u_cross >= 0) & (u_cross <= 1) & (t_cross > 0) & (t_cross < 1)
+    ok = ~par & (u_cross >= 0) & (u_cross <= 1)
     t_cross = np.where(ok, t_cross, np.nan)
     t_corner = np.sum(ap * d[:, None, :], axis=2) / (L * L)[:, None]
     foot = p0[:, None, :] + t_corner[..., None] * d[:, None, :]
     dist_c = np.linalg.norm(foot - A[None], axis=2)
-    t_corner = np.where((dist_c <= eps) & (t_corner > 0) & (t_corner < 1), t_corner, np.nan)
-    T = np.concatenate([np.zeros((S, 1)), np.ones((S, 1)), t_cross, t_corner], axis=1)
+    t_corner = np.where(dist_c <= eps, t_corner, np.nan)
+    T = np.concatenate([t_cross, t_corner], axis=1)
+    el = eps / L[:, None]
+    with np.errstate(invalid="ignore"):
+        T[~((T > el) & (T < 1.0 - el))] = np.nan  # near the ends: the end itself
+    T.sort(axis=1)
+    with np.errstate(invalid="ignore"):
+        dup = np.diff(T, axis=1) <= el
+    T[:, 1:][dup] = np.nan
+    T = np.concatenate([np.zeros((S, 1)), T, np.ones((S, 1))], axis=1)
     T.sort(axis=1)  # NaNs last
+    M = T.shape[1]
+    valid = ~np.isnan(T)
+    nvalid = valid.sum(axis=1)
+    # move the end (1.0) to the last valid slot: after sorting NaNs are last, 1.0 is
+    # the largest valid value, so it already is.
+    X = p0[:, None, :] + np.nan_to_num(T)[..., None] * d[:, None, :]  # (S, M, 2)
+    Mid = 0.5 * (X[:, :-1] + X[:, 1:])
+    Xf = X.reshape(-1, 2)
+    Mf = Mid.reshape(-1, 2)
+    dX, uX = _point_segment(Xf, A, B)
+    dM, _ = _point_segment(Mf, A, B)
+    jX = np.argmin(dX, axis=1)
+    on_X = dX[np.arange(len(Xf)), jX] <= eps
+    uj = uX[np.arange(len(Xf)), jX]
+    on_M = dM.min(axis=1) <= eps
+    in_M = _inside(Mf, A, B) & ~on_M
+    on_X = on_X.reshape(S, M).tolist()
+    jX = jX.reshape(S, M).tolist()
+    uj = uj.reshape(S, M).tolist()
+    Xl = X.tolist()
+    on_M = on_M.reshape(S, M - 1).tolist()
+    in_M = in_M.reshape(S, M - 1).tolist()
+    elen_l = elen.tolist()
     pieces, contacts = [], []
     for si in range(S):
-        t = T[si]
-        t = t[~np.isnan(t)]
-        # merge parameters closer than eps along the segment
-        sel = np.concatenate([[True], np.diff(t) * L[si] > eps])
-        t = t[sel]
-        if t[-1] != 1.0:
-            t[-1] = 1.0  # the last kept is within eps of the end: use the end
-        X = p0[si] + t[:, None] * d[si]
-        M = 0.5 * (X[:-1] + X[1:])
-        dX, uX = _point_segment(X, A, B)
-        dM, _ = _point_segment(M, A, B)
-        on_X = dX.min(axis=1) <= eps
-        on_M = dM.min(axis=1) <= eps
-        in_M = _inside(M, A, B) & ~on_M
+        n = int(nvalid[si])
         refs = []
-        for i in range(len(t)):
-            if on_X[i]:
-                j = int(np.argmin(dX[i]))
-                u = float(uX[i, j])
-                if u * elen[j] <= eps:
+        for i in range(n):
+            if on_X[si][i]:
+                j = jX[si][i]
+                u = uj[si][i]
+                if u * elen_l[j] <= eps:
                     refs.append((_CORNER, j))
-                elif (1.0 - u) * elen[j] <= eps:
+                elif (1.0 - u) * elen_l[j] <= eps:
                     refs.append((_CORNER, (j + 1) % k))
                 else:
                     refs.append((_EDGE, j, u))
             else:
-                refs.append((_INTERIOR, float(X[i, 0]), float(X[i, 1])))
-        for i in range(len(t) - 1):
-            if in_M[i]:
+                x = Xl[si][i]
+                refs.append((_INTERIOR, x[0], x[1]))
+        inm, onm = in_M[si], on_M[si]
+        for i in range(n - 1):
+            if inm[i]:
                 if refs[i] != refs[i + 1]:
                     pieces.append((refs[i], refs[i + 1]))
-            elif on_M[i]:
+            elif onm[i]:
                 # ends of a maximal run along the boundary must be vertices
-                if i == 0 or not on_M[i - 1]:
+                if i == 0 or not onm[i - 1]:
                     contacts.append(refs[i])
-                if i == len(t) - 2 or not on_M[i + 1]:
+                if i == n - 2 or not onm[i + 1]:
                     contacts.append(refs[i + 1])
     return pieces, contacts
 
@@ -379,12 +393,16 @@ def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
             continue
         eps_w = max(tol, FACE_RELATIVE_EPS * fr.s)
         eps = eps_w / fr.s
-        polys = []
-        for pts in by_face[f]:
-            off_plane = float(np.max(np.abs((pts - fr.c) @ fr.n)))
-            stats.max_off_plane = max(stats.max_off_plane, off_plane)
-            polys.append(fr.to2d(pts))
-        pieces, contacts = _clip_face(fr.q, polys, eps)
+        pl = by_face[f]
+        allp = np.concatenate(pl, axis=0)
+        stats.max_off_plane = max(stats.max_off_plane, float(np.max(np.abs((allp - fr.c) @ fr.n))))
+        x2 = fr.to2d(allp)
+        ends = np.cumsum([len(p) for p in pl])
+        start = np.ones(len(allp), dtype=bool)
+        start[ends - 1] = False  # no segment starts at the last point of a curve
+        si = np.nonzero(start)[0]
+        segs = np.stack([x2[si], x2[si + 1]], axis=1)
+        pieces, contacts = _clip_face(fr.q, segs, eps)
         faces[f] = (fr, eps, pieces)
         for ref in [r for pc in pieces for r in pc] + contacts:
             if ref[0] == _EDGE:
@@ -553,6 +571,58 @@ def _polygon_output(loop_vid, loop_w):
     )
 
 
+def _heights(tri, xy):
+    """Per triangle: signed height over its longest side, and that side's position."""
+    P = xy[tri]  # (T, 3, 2)
+    E = np.roll(P, -1, axis=1) - P  # side m runs from corner m to m + 1
+    le = np.linalg.norm(E, axis=2)
+    m = np.argmax(le, axis=1)
+    area2 = _cross2(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0])
+    return area2 / np.maximum(le[np.arange(len(tri)), m], 1e-300), m
+
+
+def _repair_slivers(f, tri, xy, cons_key, nO, hmin):
+    """Remove triangles whose height is below ``hmin`` (float32 rounding inside the CDT
+    can make nearly collinear points into a sliver, or flip one) by flipping their
+    longest side: for a sliver (p, q, r) with r almost on pq and neighbour (q, p, x),
+    the pair becomes (p, r, x) and (r, q, x). If pq was a curve edge, pr and rq are.
+    Raises ArrangementError when a sliver cannot be removed."""
+    tri = tri.copy()
+    h, m = _heights(tri, xy)
+    for _ in range(4 * len(tri) + 8):
+        bad = int(np.argmin(h)) if len(h) else -1
+        if bad < 0 or h[bad] > hmin:
+            return tri
+        j = int(m[bad])
+        p, q, r = tri[bad, j], tri[bad, (j + 1) % 3], tri[bad, (j + 2) % 3]
+        # neighbour across pq (it runs q -> p)
+        nb = np.nonzero(
+            ((tri[:, 0] == q) & (tri[:, 1] == p)) | ((tri[:, 1] == q) & (tri[:, 2] == p)) | ((tri[:, 2] == q) & (tri[:, 0] == p))
+        )[0]
+        nb = [int(x) for x in nb if x != bad]
+        if len(nb) != 1:
+            raise ArrangementError(f"face {f}: a degenerate triangle lies on the face boundary")
+        t2 = tri[nb[0]]
+        x = int([v for v in t2 if v != p and v != q][0])
+        new = []
+        for a, b, c in ((p, r, x), (r, q, x)):
+            ar = _cross2(xy[b] - xy[a], xy[c] - xy[a])
+            if ar < 0:
+                b, c = c, b
+            new.append((a, b, c))
+        tri[bad] = new[0]
+        tri[nb[0]] = new[1]
+        kpq = min(p, q) * nO + max(p, q)
+        if kpq in cons_key:
+            cons_key.discard(kpq)
+            cons_key.add(min(p, r) * nO + max(p, r))
+            cons_key.add(min(r, q) * nO + max(r, q))
+        hh, mm = _heights(tri[[bad, nb[0]]], xy)
+        h[[bad, nb[0]]] = hh
+        m[[bad, nb[0]]] = mm
+    raise ArrangementError(f"face {f}: could not remove degenerate triangles")
+
+
 def _cluster_points(X: np.ndarray, eps: float) -> np.ndarray:
     """Representative (smallest index) of every point, points within ``eps`` of each
     other (transitively) sharing one."""
@@ -691,12 +761,14 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, bp_
                             best, best_sin = x, sn
             if best is not None and np.linalg.norm(best - xy[o]) <= 8 * eps:
                 xy[o] = best
-    # triangles, oriented, non-degenerate (float64)
+    # constrained (curve) edges, as undirected keys
+    cons_key = set()
+    for (e0, e1), oe in zip(out_edges, orig_e):
+        if any(i < nin_e for i in oe):
+            cons_key.add(min(e0, e1) * nO + max(e0, e1))
+    # triangles, oriented, non-degenerate in float64: repair the CDT's float32 slivers
     tri = np.array(out_faces, dtype=np.int64).reshape(-1, 3)
-    area2 = _cross2(xy[tri[:, 1]] - xy[tri[:, 0]], xy[tri[:, 2]] - xy[tri[:, 0]])
-    if np.any(area2 <= _AREA_EPS):
-        bad = int(np.sum(area2 <= _AREA_EPS))
-        raise ArrangementError(f"face {f}: {bad} degenerate or flipped triangle(s) after triangulation")
+    tri = _repair_slivers(f, tri, xy, cons_key, nO, 0.05 * eps)
     # boundary check: the triangulation's boundary edges must be exactly the loop's
     te = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
     key = np.minimum(te[:, 0], te[:, 1]) * nO + np.maximum(te[:, 0], te[:, 1])
@@ -729,10 +801,6 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, bp_
     for o in np.nonzero(kind == 0)[0]:
         w_of[o] = loop_w[loop_of[o]]
     # cells: triangles connected across non-constraint edges
-    cons_key = set()
-    for (e0, e1), oe in zip(out_edges, orig_e):
-        if any(i < nin_e for i in oe):
-            cons_key.add(min(e0, e1) * nO + max(e0, e1))
     T = len(tri)
     parent = np.arange(T)
 

@@ -218,10 +218,11 @@ def check_subdivision(mesh, mesh_id, curves, sub, tol, *, closed=False, rel=1e-9
         Q = pos[f]
         nn = np.cross(Q - Q[0], np.roll(Q, -1, axis=0) - Q[0]).sum(axis=0) * 0.5
         area = float(nn @ fnorm[of])
-        assert area > 1e-12 * scale * scale, f"output face {i} (of {of}) degenerate or flipped: {area}"
-        if len(f) == 3:
-            # a triangle: the only sign that matters
-            pass
+        # degenerate = some corner closer to the opposite side than a fraction of the snap
+        # distance (the splitter never keeps points that close apart)
+        longest = max(np.linalg.norm(np.roll(Q, -1, axis=0) - Q, axis=1))
+        height = 2 * area / longest
+        assert height > 0.05 * tol, f"output face {i} (of {of}) degenerate or flipped: height {height}"
         # no repeated vertex in a polygon
         assert len(set(int(x) for x in f)) == len(f), f"output face {i} repeats a vertex"
 
