@@ -21,7 +21,13 @@ def _F(x: float) -> Fraction:
 
 
 def orient2d_exact(a, b, c) -> Fraction:
-    """Exact value of (b-a) x (c-a) as a Fraction."""
+    """Exact value of (b-a) x (c-a) as a Fraction (floats: scaled-integer arithmetic)."""
+    xs = (a[0], a[1], b[0], b[1], c[0], c[1])
+    if all(type(x) is float for x in xs):
+        r = [x.as_integer_ratio() for x in xs]
+        D = max(d for _, d in r)          # denominators are powers of two
+        ax, ay, bx, by, cx, cy = [n * (D // d) for n, d in r]
+        return Fraction((bx - ax) * (cy - ay) - (by - ay) * (cx - ax), D * D)
     ax, ay = _F(a[0]), _F(a[1])
     return (_F(b[0]) - ax) * (_F(c[1]) - ay) - (_F(b[1]) - ay) * (_F(c[0]) - ax)
 

@@ -144,7 +144,7 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
                 continue
             groups.append(([d], _exact_t(d, sg.a, sg.b)))
         groups.sort(key=lambda g: g[1])
-        fv = bool(res.fully_visible[sg.id]) and not deps if sg.blocking else False
+        fv = bool(res.fully_visible[sg.id]) if sg.blocking else False
         pts = []
         for ds, te in groups:
             t = float(te)
@@ -173,7 +173,7 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
                 cells.append(Cell(t0, t1, [], ()))
                 continue
             if toks is None:
-                if fv:
+                if fv and not markers:
                     toks = WHOLE
                 else:
                     tm = 0.5 * (t0 + t1)
@@ -201,13 +201,24 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
                 del groups[k]
                 continue
             k += 1
-        if sg.blocking is False or not sw.seg_ok[sg.id]:
-            fv = (len(cells) == 1 and cells[0].tokens == WHOLE)
+        if not sg.blocking:
+            fv = all(strip_markers(c.tokens) == WHOLE for c in cells)
         n_pts += len(pts)
         n_cells += len(cells)
         out.append(SegmentMesh(sg.id, sg.a, sg.b, sg.a_id, sg.b_id, sg.kind, sg.blocking, fv,
                                pts, cells))
     return FlatlandMesh(scene, out, res.events, res.swaps, res.rays, n_pts, n_cells)
+
+
+def strip_markers(tokens):
+    """Tokens with the splits made by point obstacles / grazing endpoints removed."""
+    out = []
+    for tk in tokens:
+        if tk[0] == "s" and out and out[-1][0] == "e" and out[-1][1] == tk[1]:
+            out.pop()
+            continue
+        out.append(tk)
+    return tuple(out)
 
 
 def _insert_pos(geom, scene, w, toks, dep):

@@ -71,8 +71,8 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cmp_to_key
 
-from ..predicates import (line_source_param, line_source_param_exact, orient2d,
-                          orient2d_exact, orient_at_line_point)
+from ..predicates import (_EPS, line_source_param, line_source_param_exact, orient2d,
+                          orient2d_exact, orient2d_val, orient_at_line_point)
 
 F0, FPI = -1, -2      # sentinel rays: along +source direction / along -source direction
 
@@ -148,6 +148,8 @@ class Sweep:
             if side == F0:
                 self.fixed_start.append((g, sg.id, h_id))
         self.seg_xy = {sg.id: (sg.a, sg.b) for sg in scene.segments}
+        self.seg_orients = {sg.id: orient2d_val(sg.a, sg.b, S0) + orient2d_val(sg.a, sg.b, S1)
+                            for sg in scene.segments}
         self.rays = [e for e, c in enumerate(self.cls) if c > 0]
         self.deposits: list[Deposit] = []
         self.not_fv = [not ok for ok in self.seg_ok]
@@ -198,8 +200,24 @@ class Sweep:
         if pstar[0] == "event":
             _, u, v = pstar
             uxy, vxy = P[u], P[v]
+            A, eA = orient2d_val(uxy, vxy, S0)
+            Bv, eB = orient2d_val(uxy, vxy, S1)
+            D = A - Bv
+            eD = eA + eB + _EPS * abs(D)
+            sD = 1 if D > 0 else -1
+            good_D = abs(D) > 2.0 * eD
+            so = self.seg_orients
 
             def ps_sign(seg):
+                # sign of orient(seg, p*) = sign(A*O1 - B*O0) * sign(A - B)
+                O0, e0, O1, e1 = so[seg]
+                p1 = A * O1
+                p2 = Bv * O0
+                N = p1 - p2
+                eN = (eA * abs(O1) + abs(A) * e1 + eA * e1 + eB * abs(O0) + abs(Bv) * e0
+                      + eB * e0 + 4 * _EPS * (abs(p1) + abs(p2)))
+                if good_D and abs(N) > 2.0 * eN:
+                    return sD if N > 0 else -sD
                 a, b = self.seg_xy[seg]
                 return orient_at_line_point(a, b, uxy, vxy, S0, S1)
         else:
@@ -340,9 +358,10 @@ class Sweep:
                 tag = (info[0][0], info[-1][0])
             else:
                 tag = (src, info[-1][0])
+            if callable(s_star):
+                s_star = s_star()
             self.deposits.append(Deposit(seg, t, tag, tuple(x[0] for x in info), t1, t2,
                                          a_side, s_star, L0=L0, L1=L1))
-            self.not_fv[seg] = True
 
     def _crosses_ray(self, B, g):
         # the segment crosses line L; make sure it is on the emit side (it is: its crossing
@@ -526,7 +545,7 @@ class Sweep:
             return
         if s - err <= 0 or s + err >= 1 or abs(s - self.s_now_f) <= err + self.s_now_e:
             ex = line_source_param_exact(P[a], P[b], self.S0, self.S1)
-            if not (0 < ex < 1) or (self.s_now is not None and ex <= self.s_now):
+            if not (0 < ex < 1) or (self.s_now_pair is not None and ex <= self._s_now_exact()):
                 return
         elif s < self.s_now_f:
             return
@@ -535,7 +554,8 @@ class Sweep:
     def _events(self):
         """Step 3: process collinearity events in exact order."""
         self.heap = []
-        self.s_now, self.s_now_f, self.s_now_e = None, -1.0, 0.0
+        self.s_now_pair, self.s_now_f, self.s_now_e = None, -1.0, 0.0
+        self._s_now_cache = None
         n = len(self.order)
         for i in range(n - 1):
             self._push(i)
@@ -550,7 +570,9 @@ class Sweep:
             batch = [(s, err, a, b)]
             while heap and heap[0][0] - heap[0][1] <= s + err:
                 batch.append(heapq.heappop(heap))
-            batch = [x for x in batch if pos[x[3]] == pos[x[2]] + 1]
+            seen = set()
+            batch = [x for x in batch if pos[x[3]] == pos[x[2]] + 1
+                     and not ((x[2], x[3]) in seen or seen.add((x[2], x[3])))]
             if len(batch) > 1:
                 ex = {}
                 for x in batch:
@@ -579,10 +601,9 @@ class Sweep:
                 # block occupies positions i0..j
                 x = starts[i0]
                 self._process_block(i0, j + 1 - i0, (x[2], x[3]), s_exact)
-            self.s_now = s_exact if s_exact is not None else None
+            self.s_now_pair = (a, b)
+            self._s_now_cache = s_exact
             self.s_now_f, self.s_now_e = s, err
-            if self.s_now is None:
-                self.s_now = line_source_param_exact(P[a], P[b], self.S0, self.S1)
             # schedule new adjacencies
             for (i_lo, m) in self._last_blocks:
                 if i_lo - 1 >= 0:
@@ -590,6 +611,13 @@ class Sweep:
                 if i_lo + m - 1 < n - 1:
                     self._push(i_lo + m - 1)
             self._last_blocks = []
+
+    def _s_now_exact(self):
+        if self._s_now_cache is None:
+            a, b = self.s_now_pair
+            P = self.sc.endpoints
+            self._s_now_cache = line_source_param_exact(P[a], P[b], self.S0, self.S1)
+        return self._s_now_cache
 
     def _process_block(self, i, m, pair, s_exact):
         order, stacks, pos = self.order, self.stacks, self.pos
@@ -605,9 +633,8 @@ class Sweep:
         u, v = pair
         B = self._block(pts, C, ("event", u, v), P[pts[0]], P[pts[-1]])
         B["pstar"] = ("event", u, v)
-        if s_exact is None:
-            s_exact = line_source_param_exact(P[u], P[v], self.S0, self.S1)
-        self._deposit_block(B, C, "all", s_exact)
+        self._deposit_block(B, C, "all", s_exact if s_exact is not None
+                            else (lambda: line_source_param_exact(P[u], P[v], self.S0, self.S1)))
         inner = self._inner_stacks_after(B, C)
         for r in range(m):
             e = pts[m - 1 - r]
