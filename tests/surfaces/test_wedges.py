@@ -337,19 +337,32 @@ def test_absorption_threshold(angle_factor, absorbed):
 
 # --------------------------------------------------------------------------- silhouettes
 def test_silhouette_rules_reflex_corner_and_behind_light():
-    """An L-shaped (non-convex) horizontal face: its reflex vertex crosses every plane
-    through it, so it never generates EV; its convex vertices do. A vertex behind the
-    light plane generates nothing."""
+    """An L-shaped (non-convex) horizontal face. At its reflex vertex the face covers more
+    than a half-plane: a plane through the vertex with both edges on one side cuts the face
+    in two opposite rays (the line through V passes through the face): no EV. With the edges
+    on opposite sides it leaves one ray, on one side of every line through V: EV over the
+    whole light edge. A face behind the light plane generates nothing."""
     h = 1.0
     L = np.array([[0, 0, h], [1, 0, h], [1, 0.4, h], [0.4, 0.4, h], [0.4, 1, h], [0, 1, h]]) - [0.5, 0.5, 0]
     L = L @ rot_z(0.2).T
     behind = np.array([[0, 0, 5.0], [0.3, 0, 5.0], [0, 0.3, 5.2]])
-    scene = Scene(square_light(), [Mesh.from_faces("L", L, [[0, 1, 2, 3, 4, 5]]),
-                                   Mesh.from_faces("behind", behind, [[0, 1, 2]])])
+    light = square_light()
+    scene = Scene(light, [Mesh.from_faces("L", L, [[0, 1, 2, 3, 4, 5]]),
+                          Mesh.from_faces("behind", behind, [[0, 1, 2]])])
     ws = find_wedges(scene, d1_surfaces=[])
-    ev_vertices = {w.feature[0] for w in ws if w.kind == CurveKind.EV and w.mesh == 0}
-    assert 3 not in ev_vertices  # the reflex corner
-    assert ev_vertices  # some convex corners are extreme for some light edge
+    reflex = {w.light_index: w for w in ws if w.kind == CurveKind.EV and w.mesh == 0 and w.feature == (3,)}
+    lv = light.vertices
+    kinds = set()
+    for i in range(4):
+        a, b = lv[i], lv[(i + 1) % 4]
+        n = np.cross(b - a, L[3] - a)
+        same = np.sign(n @ (L[2] - L[3])) == np.sign(n @ (L[4] - L[3]))
+        kinds.add(bool(same))
+        if same:
+            assert i not in reflex
+        else:
+            assert i in reflex and reflex[i].s_ranges == ((0.0, 1.0),)
+    assert kinds == {True, False}  # both situations occur in this scene
     assert not [w for w in ws if w.mesh == 1]
 
 
@@ -429,7 +442,10 @@ def floor_changes(ev, scene, rng, n_lines=6, n_samples=400):
                     lo = mid
                 else:
                     hi = mid
-            out.append(a + 0.5 * (lo + hi) * (b - a))
+            # a crossing, not an isolated point: the two sides differ
+            step = 1e-7 * scene.scale / np.linalg.norm(b - a)
+            if topo(a + (lo - step) * (b - a)) != topo(a + (hi + step) * (b - a)):
+                out.append(a + 0.5 * (lo + hi) * (b - a))
     return out
 
 
@@ -447,7 +463,9 @@ def test_single_object_complete(seed):
     tol = 1e-6 * scene.scale
     for x in changes:
         dmin = min(point_segment_distance(x, s[0], s[1]) for s in segs) if len(segs) else np.inf
-        on_d1 = any(abs(x @ s.normal - s.offset) < tol for s in d1)
+        # the evaluator drops faces whose plane passes within 1e-6 R of the point, which moves
+        # face-plane events by up to that much: allow a few times it for D1 planes
+        on_d1 = any(abs(x @ s.normal - s.offset) < 5 * tol for s in d1)
         assert dmin < tol or on_d1, f"topology change at {x} not on any curve (nearest {dmin:.3g})"
 
 
@@ -502,6 +520,6 @@ def test_two_objects_complete_up_to_eee(seed):
 
     for x in changes:
         dmin = min(point_segment_distance(x, s[0], s[1]) for s in segs) if len(segs) else np.inf
-        if dmin < tol or any(abs(x @ s.normal - s.offset) < tol for s in d1):
+        if dmin < tol or any(abs(x @ s.normal - s.offset) < 5 * tol for s in d1):
             continue
         assert eee(x), f"topology change at {x} not explained (nearest EV/VE {dmin:.3g})"
