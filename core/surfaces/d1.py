@@ -224,8 +224,15 @@ class _Occluders:
         return out
 
 
-def find_d1_surfaces(scene: Scene, *, tol: float | None = None) -> list[D1Surface]:
-    """Every D1 candidate plane of ``scene``, merged per plane (see the module docstring)."""
+def find_d1_surfaces(scene: Scene, *, tol: float | None = None, stats: dict | None = None) -> list[D1Surface]:
+    """Every D1 candidate plane of ``scene``, merged per plane (see the module docstring).
+
+    ``stats`` (optional dict) receives the candidate counts: ``face_planes`` tested,
+    ``light_edge_pairs`` and ``parallel_pairs`` examined, ``planes`` distinct."""
+    if stats is None:
+        stats = {}
+    for key in ("face_planes", "light_edge_pairs", "parallel_pairs"):
+        stats.setdefault(key, 0)
     if tol is None:
         tol = coplanarity_tolerance(scene)
     occ = _Occluders(scene, tol)
@@ -251,6 +258,7 @@ def find_d1_surfaces(scene: Scene, *, tol: float | None = None) -> list[D1Surfac
             pts = mesh.face_points(f)
             if not np.any(occ.front(pts)) or not np.any(normals[f]):
                 continue
+            stats["face_planes"] += 1
             n = normals[f]
             d = float(np.mean(pts @ n))
             s = add(n, d, pts)
@@ -267,6 +275,7 @@ def find_d1_surfaces(scene: Scene, *, tol: float | None = None) -> list[D1Surfac
         if not len(cand):
             continue
         p, q = table.p[cand], table.q[cand]
+        stats["light_edge_pairs"] += k * len(cand)
         for i in range(k):
             a, u = lv[i], lv[(i + 1) % k] - lv[i]
             m1 = np.cross(u, p - a)
@@ -318,8 +327,11 @@ def find_d1_surfaces(scene: Scene, *, tol: float | None = None) -> list[D1Surfac
             group = sorted(group)
             if len(group) < 2:
                 continue
+            stats["parallel_pairs"] += len(group) * (len(group) - 1) // 2
             _pair_parallel(occ, index, items, group, seen, add)
-    return [s for s in index.planes if s.faces or len(s.edges) + len(s.light_edges) >= 2]
+    out = [s for s in index.planes if s.faces or len(s.edges) + len(s.light_edges) >= 2]
+    stats["planes"] = len(out)
+    return out
 
 
 def _pair_parallel(occ, index, items, group, seen, add):
