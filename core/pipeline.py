@@ -1,16 +1,21 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The discontinuity mesh pipeline: find and cast every critical surface, per receiver.
+"""The discontinuity mesh pipeline: find and cast every critical surface, split, shade.
 
-Phases (each timed, each reporting progress through ``progress(phase, done, total)``):
+Phases (each timed; ``progress(phase, done, total)`` is called as they go and may raise
+:class:`Cancelled`):
 
-1. **finding**: D1 surfaces (``surfaces/d1.py``, §3) and, where available, D0 contacts and
-   EV/VE wedges;
-2. **casting**: each surface's visible part on the receivers (``cast.py`` for D1 by
-   flatland meshing, §3.1);
+1. **finding**: D1 surfaces (``surfaces/d1.py``, §3), EV/VE wedges (``surfaces/wedges.py``;
+   wedges lying in a D1 plane are absorbed by it, never emitted twice);
+2. **casting**: the visible part of each surface on the receivers: D1 by flatland meshing
+   (``cast.py``, §3.1), EV/VE by a 1D visibility sweep in the wedge plane
+   (``cast_wedge.py``); D0 contact curves (``surfaces/contact.py``) are found directly;
+3. **splitting**: every receiving face is cut along its curves (``arrangement.py``),
+   conforming across shared edges; faces without curves are left alone;
+4. **shading** (by the caller, e.g. the add-on): the exact evaluator at every output corner.
 
-The result is a flat list of :class:`~core.curves.Curve` plus statistics that the add-on
-puts into ``--stats``. Core knows nothing of Blender; the callback may raise
-:class:`Cancelled` to stop between surfaces.
+"Skip what a scene doesn't need": faces that no surface reaches get no vertices; wedges
+and D1 planes are culled by silhouette and light-side tests before any casting.
+Core knows nothing of Blender.
 """
 
 from __future__ import annotations
@@ -19,11 +24,17 @@ import time
 from dataclasses import dataclass, field
 
 from .cast import cast_d1_surfaces
+from .cast_wedge import cast_wedges
 from .curves import CurveKind
 from .scene import Scene
+from .slicing import FaceGrid
+from .surfaces.contact import find_contact_curves
 from .surfaces.d1 import coplanarity_tolerance, find_d1_surfaces
+from .surfaces.wedges import find_wedges
 
-__all__ = ["Cancelled", "CurveResult", "find_curves"]
+__all__ = ["ALL_KINDS", "Cancelled", "CurveResult", "MeshResult", "find_curves", "build_mesh"]
+
+ALL_KINDS = ("D0", "D1", "EV", "VE")
 
 
 class Cancelled(Exception):
@@ -36,6 +47,8 @@ class CurveResult:
     seconds: dict = field(default_factory=dict)  # phase -> seconds
     d1_surfaces_found: int = 0
     d1_failures: list = field(default_factory=list)
+    wedges_found: int = 0
+    wedges_absorbed: int = 0
     faces_tested: int = 0
 
     def for_mesh(self, mesh_id: int) -> list:
@@ -53,25 +66,85 @@ class CurveResult:
             "d1_surfaces_found": self.d1_surfaces_found,
             "d1_surfaces_cast": len({c.surface for c in d1}),
             "d1_segments_cast": len(d1),
+            "wedges_found": self.wedges_found,
+            "wedges_absorbed_by_d1": self.wedges_absorbed,
         }
 
 
-def find_curves(scene: Scene, *, kinds=("D1",), progress=None) -> CurveResult:
+@dataclass
+class MeshResult:
+    curves: CurveResult
+    subdivisions: dict  # mesh id -> Subdivision (with face_cell)
+    split_stats: dict  # mesh id -> arrangement.SplitStats
+    seconds: dict = field(default_factory=dict)
+
+
+def _noop(phase, done, total):
+    return None
+
+
+def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
     """Every discontinuity curve of the requested kinds on the scene's receivers."""
+    kinds = set(kinds)
+    unknown = kinds - set(ALL_KINDS)
+    if unknown:
+        raise ValueError(f"unknown curve kinds {sorted(unknown)}; choose from {ALL_KINDS}")
     tol = coplanarity_tolerance(scene)
     res = CurveResult(curves=[])
-    report = progress or (lambda phase, done, total: None)
+    report = progress or _noop
+
     t0 = time.perf_counter()
-    surfaces = find_d1_surfaces(scene, tol=tol) if "D1" in kinds else []
+    # D1 planes are needed to absorb wedges even when D1 curves are not requested.
+    need_d1 = bool(kinds & {"D1", "EV", "VE"})
+    surfaces = find_d1_surfaces(scene, tol=tol) if need_d1 else []
     res.d1_surfaces_found = len(surfaces)
+    wedges = []
+    if kinds & {"EV", "VE"}:
+        wst: dict = {}
+        wedges = [w for w in find_wedges(scene, d1_surfaces=surfaces, tol=tol, stats=wst)
+                  if CurveKind(w.kind).name in kinds]
+        res.wedges_found = len(wedges)
+        res.wedges_absorbed = int(wst.get("absorbed", 0))
     res.seconds["finding"] = time.perf_counter() - t0
     report("finding", 1, 1)
+
     t0 = time.perf_counter()
-    if surfaces:
+    grid = FaceGrid(scene)
+    if "D0" in kinds:
+        res.curves.extend(find_contact_curves(scene, tol=tol))
+    if "D1" in kinds and surfaces:
         curves, st = cast_d1_surfaces(scene, surfaces, tol=tol)
         res.curves.extend(curves)
         res.d1_failures = st.failures
         res.faces_tested += st.faces_tested
+    report("casting", 1, 3)
+    if wedges:
+        def wedge_progress(done, total):
+            report("casting", done, total)
+            return True
+
+        res.curves.extend(cast_wedges(scene, wedges, grid=grid, tol=tol, progress=wedge_progress))
     res.seconds["casting"] = time.perf_counter() - t0
     report("casting", 1, 1)
     return res
+
+
+def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> MeshResult:
+    """Curves, then every receiver split along them (phases 1-3 of the module docstring)."""
+    from .arrangement import DEFAULT_RELATIVE_TOL, split_mesh
+
+    curves = find_curves(scene, kinds=kinds, progress=progress)
+    report = progress or _noop
+    t0 = time.perf_counter()
+    subs, stats = {}, {}
+    receivers = scene.receivers()
+    tol = DEFAULT_RELATIVE_TOL * scene.scale
+    by_mesh: dict = {}
+    for c in curves.curves:
+        by_mesh.setdefault(c.receiver[0], []).append(c)
+    for k, (mid, mesh) in enumerate(receivers):
+        subs[mid], stats[mid] = split_mesh(mesh, mid, by_mesh.get(mid, []), tol=tol)
+        report("splitting", k + 1, len(receivers))
+    seconds = dict(curves.seconds)
+    seconds["splitting"] = time.perf_counter() - t0
+    return MeshResult(curves, subs, stats, seconds)
