@@ -81,6 +81,8 @@ __all__ = [
 DEFAULT_RELATIVE_TOL = 1e-7
 #: Floor of the snap distance relative to the face radius (float32 inside the CDT).
 FACE_RELATIVE_EPS = 2.0**-20
+#: Rounds of snapping near-boundary curve intersections before giving up.
+_MAX_ROUNDS = 4
 
 # Boundary-point references produced by clipping (see _clip_face).
 _CORNER, _EDGE, _INTERIOR = 0, 1, 2
@@ -383,7 +385,6 @@ def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
 
     # ---- pass 1: clip curves on every face with curves
     faces = {}
-    bp_edge, bp_t, bp_eps, bp_owner = [], [], [], []  # boundary points on edges
     for f in sorted(by_face):
         Pf = V0[idx[off[f] : off[f + 1]]]
         try:
@@ -403,100 +404,23 @@ def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
         si = np.nonzero(start)[0]
         segs = np.stack([x2[si], x2[si + 1]], axis=1)
         pieces, contacts = _clip_face(fr.q, segs, eps)
-        faces[f] = (fr, eps, pieces)
-        for ref in [r for pc in pieces for r in pc] + contacts:
-            if ref[0] == _EDGE:
-                j, u = ref[1], ref[2]
-                ge = corner_edge[off[f] + j]
-                forward = idx[off[f] + j] == edge_v0[ge]
-                bp_edge.append(ge)
-                bp_t.append(u if forward else 1.0 - u)
-                bp_eps.append(eps_w)
-                bp_owner.append(f)
+        faces[f] = (fr, eps, eps_w, pieces, contacts)
 
-    # ---- pass 2: merge boundary points per original edge -> shared vertices
-    new_pos = []  # positions of new vertices (global id nV + i)
-    edge_points: dict[int, list] = {}  # edge id -> [(t, vid)] increasing t (vid may be a corner)
-    bp_vid = np.zeros(len(bp_edge), dtype=np.int64)
-    if bp_edge:
-        be = np.asarray(bp_edge, dtype=np.int64)
-        bt = np.asarray(bp_t)
-        beps = np.asarray(bp_eps)
-        merge = np.zeros(nE)
-        np.maximum.at(merge, be, beps)
-        order = np.lexsort((bt, be))
-        i = 0
-        n = len(order)
-        while i < n:
-            e = be[order[i]]
-            j = i
-            while j < n and be[order[j]] == e:
-                j += 1
-            ts = bt[order[i:j]]
-            m = merge[e] / edge_len[e] if edge_len[e] > 0 else np.inf
-            # clusters of consecutive parameters closer than the merge distance
-            starts = np.concatenate([[0], np.nonzero(np.diff(ts) > m)[0] + 1, [len(ts)]])
-            lst = []
-            for s0, s1 in zip(starts[:-1], starts[1:]):
-                tc = float(np.mean(ts[s0:s1]))
-                if tc <= m:
-                    vid = int(edge_v0[e])
-                elif 1.0 - tc <= m:
-                    vid = int(edge_v1[e])
-                else:
-                    vid = nV + len(new_pos)
-                    P0, P1 = V0[edge_v0[e]], V0[edge_v1[e]]
-                    new_pos.append(P0 + tc * (P1 - P0))
-                    lst.append((tc, vid))
-                bp_vid[order[i + s0 : i + s1]] = vid
-            if lst:
-                edge_points[int(e)] = lst
-            i = j
-
-    # Faces whose boundary gets points: the faces around those edges.
-    touched = set()
-    if edge_points:
-        has_pts = np.zeros(nE, dtype=bool)
-        has_pts[list(edge_points)] = True
-        touched = set(np.unique(np.repeat(np.arange(F), sizes)[has_pts[corner_edge]]).tolist())
-
-    # Lookup from a face's (face, edge ref) boundary point to its vertex id.
-    bp_lookup = {}
-    for r in range(len(bp_edge)):
-        bp_lookup.setdefault(bp_owner[r], []).append(bp_vid[r])
-    bp_cursor = {f: 0 for f in bp_lookup}
-
-    # ---- pass 3: build every affected face
-    out = {}  # f -> (face_sizes, face_vids, w_counts, w_corner, w_value, cell_local, ncells)
-    for f in sorted(set(faces) | touched):
-        k = int(sizes[f])
-        vids = idx[off[f] : off[f + 1]]
-        # boundary loop: corners with inserted edge points (in local edge direction)
-        loop_vid, loop_w = [], []  # loop_w: (corners, values)
-        loop_t = []  # (edge j, u) for 2D positions
-        for j in range(k):
-            loop_vid.append(int(vids[j]))
-            loop_w.append(((j,), (1.0,)))
-            loop_t.append((j, 0.0))
-            ge = corner_edge[off[f] + j]
-            pts = edge_points.get(int(ge))
-            if pts:
-                forward = vids[j] == edge_v0[ge]
-                seq = pts if forward else [(1.0 - t, v) for t, v in reversed(pts)]
-                for u, v in seq:
-                    loop_vid.append(v)
-                    loop_w.append(((j, (j + 1) % k), (1.0 - u, u)))
-                    loop_t.append((j, u))
-        if f not in faces or not faces[f][2]:
-            out[f] = _polygon_output(loop_vid, loop_w)
-            stats.faces_touched += 1
-            continue
-        fr, eps, pieces = faces[f]
-        out[f], added = _triangulate_face(
-            f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_lookup.get(f, []), bp_cursor, new_pos, nV
+    # Passes 2 and 3 run again if a face's triangulation finds a curve-curve
+    # intersection within the snap distance of its boundary: that point becomes a
+    # boundary point too (shared with the neighbour), and the faces are redone.
+    extra: dict[int, list] = {}
+    for _round in range(_MAX_ROUNDS):
+        new_pos, out, requests = _passes_2_3(
+            faces, extra, stats, V0, off, idx, sizes, corner_edge, edge_v0, edge_v1, edge_len, nE, nV, F
         )
-        stats.faces_split += 1
-        stats.triangles += len(out[f][0])
+        if not requests:
+            break
+        for f, refs in requests.items():
+            extra.setdefault(f, []).extend(refs)
+        stats.notes.append(f"round {_round + 1}: {sum(map(len, requests.values()))} intersection(s) snapped to face boundaries")
+    else:
+        raise ArrangementError(f"faces {sorted(requests)[:5]}: curve intersections on the boundary did not settle")
 
     # ---- assemble
     Vn = len(new_pos)
@@ -555,6 +479,102 @@ def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
     return sub, stats
 
 
+def _passes_2_3(faces, extra, stats, V0, off, idx, sizes, corner_edge, edge_v0, edge_v1, edge_len, nE, nV, F):
+    """Pass 2 (merge boundary points per original edge into shared vertices) and pass 3
+    (build every affected face). Returns ``(new_pos, out, requests)``; ``requests`` maps
+    a face to boundary refs its triangulation needs (then ``out`` is incomplete)."""
+    # boundary points on edges, in the order each face will consume them
+    bp_edge, bp_t, bp_eps, bp_owner = [], [], [], []
+    for f, (fr, eps, eps_w, pieces, contacts) in faces.items():
+        for ref in [r for pc in pieces for r in pc] + contacts + extra.get(f, []):
+            if ref[0] == _EDGE:
+                j, u = ref[1], ref[2]
+                ge = corner_edge[off[f] + j]
+                forward = idx[off[f] + j] == edge_v0[ge]
+                bp_edge.append(ge)
+                bp_t.append(u if forward else 1.0 - u)
+                bp_eps.append(eps_w)
+                bp_owner.append(f)
+
+    new_pos = []  # positions of new vertices (global id nV + i)
+    edge_points: dict[int, list] = {}  # edge id -> [(t, vid)], increasing t
+    bp_vid = np.zeros(len(bp_edge), dtype=np.int64)
+    if bp_edge:
+        be = np.asarray(bp_edge, dtype=np.int64)
+        bt = np.asarray(bp_t)
+        merge = np.zeros(nE)
+        np.maximum.at(merge, be, np.asarray(bp_eps))
+        order = np.lexsort((bt, be))
+        bounds = np.concatenate([[0], np.nonzero(np.diff(be[order]))[0] + 1, [len(order)]])
+        for i, j in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+            e = int(be[order[i]])
+            ts = bt[order[i:j]]
+            m = merge[e] / edge_len[e] if edge_len[e] > 0 else np.inf
+            # clusters of consecutive parameters closer than the merge distance
+            starts = np.concatenate([[0], np.nonzero(np.diff(ts) > m)[0] + 1, [len(ts)]])
+            lst = []
+            P0, P1 = V0[edge_v0[e]], V0[edge_v1[e]]
+            for s0, s1 in zip(starts[:-1].tolist(), starts[1:].tolist()):
+                tc = float(np.mean(ts[s0:s1]))
+                if tc <= m:
+                    vid = int(edge_v0[e])
+                elif 1.0 - tc <= m:
+                    vid = int(edge_v1[e])
+                else:
+                    vid = nV + len(new_pos)
+                    new_pos.append(P0 + tc * (P1 - P0))
+                    lst.append((tc, vid))
+                bp_vid[order[i + s0 : i + s1]] = vid
+            if lst:
+                edge_points[e] = lst
+
+    # faces whose boundary gets points: the faces around those edges
+    touched = set()
+    if edge_points:
+        has_pts = np.zeros(nE, dtype=bool)
+        has_pts[list(edge_points)] = True
+        touched = set(np.unique(np.repeat(np.arange(F), sizes)[has_pts[corner_edge]]).tolist())
+    bp_lookup: dict[int, list] = {}
+    for r in range(len(bp_edge)):
+        bp_lookup.setdefault(bp_owner[r], []).append(int(bp_vid[r]))
+
+    out = {}  # f -> (face_sizes, face_vids, w_counts, w_corner, w_value, cell_local, ncells)
+    requests = {}
+    stats.faces_split = stats.faces_touched = stats.triangles = 0
+    for f in sorted(set(faces) | touched):
+        k = int(sizes[f])
+        vids = idx[off[f] : off[f + 1]]
+        # boundary loop: corners with inserted edge points (in local edge direction)
+        loop_vid, loop_w, loop_t = [], [], []  # loop_w: (corners, values); loop_t: (edge j, u)
+        for j in range(k):
+            loop_vid.append(int(vids[j]))
+            loop_w.append(((j,), (1.0,)))
+            loop_t.append((j, 0.0))
+            ge = corner_edge[off[f] + j]
+            pts = edge_points.get(int(ge))
+            if pts:
+                forward = vids[j] == edge_v0[ge]
+                seq = pts if forward else [(1.0 - t, v) for t, v in reversed(pts)]
+                for u, v in seq:
+                    loop_vid.append(v)
+                    loop_w.append(((j, (j + 1) % k), (1.0 - u, u)))
+                    loop_t.append((j, u))
+        if f not in faces or not faces[f][3]:
+            if len(loop_vid) > k:
+                out[f] = _polygon_output(loop_vid, loop_w)
+                stats.faces_touched += 1
+            continue
+        fr, eps, eps_w, pieces, contacts = faces[f]
+        res, req = _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_lookup.get(f, []), new_pos, nV)
+        if req:
+            requests[f] = req
+            continue
+        out[f] = res
+        stats.faces_split += 1
+        stats.triangles += len(res[0])
+    return new_pos, out, requests
+
+
 def _polygon_output(loop_vid, loop_w):
     """One output polygon (the face with inserted boundary points), one cell."""
     wc = np.array([len(w[0]) for w in loop_w], dtype=np.int64)
@@ -585,23 +605,32 @@ def _repair_slivers(f, tri, xy, cons_key, nO, hmin):
     """Remove triangles whose height is below ``hmin`` (float32 rounding inside the CDT
     can make nearly collinear points into a sliver, or flip one) by flipping their
     longest side: for a sliver (p, q, r) with r almost on pq and neighbour (q, p, x),
-    the pair becomes (p, r, x) and (r, q, x). If pq was a curve edge, pr and rq are.
+    the pair becomes (p, r, x) and (r, q, x). If pq was a curve edge, pr and rq are. A
+    sliver without a neighbour across pq is a fold over the boundary and is dropped.
     Raises ArrangementError when a sliver cannot be removed."""
     tri = tri.copy()
+    alive = np.ones(len(tri), dtype=bool)
     h, m = _heights(tri, xy)
     for _ in range(4 * len(tri) + 8):
         bad = int(np.argmin(h)) if len(h) else -1
         if bad < 0 or h[bad] > hmin:
-            return tri
+            return tri[alive]
         j = int(m[bad])
         p, q, r = tri[bad, j], tri[bad, (j + 1) % 3], tri[bad, (j + 2) % 3]
         # neighbour across pq (it runs q -> p)
         nb = np.nonzero(
             ((tri[:, 0] == q) & (tri[:, 1] == p)) | ((tri[:, 1] == q) & (tri[:, 2] == p)) | ((tri[:, 2] == q) & (tri[:, 0] == p))
         )[0]
-        nb = [int(x) for x in nb if x != bad]
+        nb = [int(x) for x in nb if x != bad and alive[x]]
+        if not nb:
+            # a zero-area fold lying on the boundary (p, r, q consecutive boundary points
+            # that the float32 CDT saw as not collinear): drop it; the boundary check
+            # afterwards proves the rest is still a triangulation of the face
+            alive[bad] = False
+            h[bad] = np.inf
+            continue
         if len(nb) != 1:
-            raise ArrangementError(f"face {f}: a degenerate triangle lies on the face boundary")
+            raise ArrangementError(f"face {f}: non-manifold edge at a degenerate triangle")
         t2 = tri[nb[0]]
         x = int([v for v in t2 if v != p and v != q][0])
         new = []
@@ -658,7 +687,7 @@ def _line_intersection(p, r, q, s):
     return p + t * r
 
 
-def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, bp_cursor, new_pos, nV):
+def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, new_pos, nV):
     """CDT of one face with its clipped curve pieces (module docstring, step 4)."""
     q = fr.q
     k = len(q)
@@ -668,6 +697,9 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, bp_
     for i, (j, u) in enumerate(loop_t):
         a, b = q[j], q[(j + 1) % k]
         loop_xy[i] = a + u * (b - a) if u else a
+    loop_W = np.zeros((L, k))
+    for i, (cs, vs) in enumerate(loop_w):
+        loop_W[i, list(cs)] = vs
     loop_index = {}
     for i, v in enumerate(loop_vid):
         loop_index.setdefault(v, i)
@@ -678,15 +710,16 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, bp_
     # recorded in pass 1 (pieces then contacts, same order here).
     interior_xy = []
     interior_index = {}
+    cursor = [0]
 
     def resolve(ref):
         kind = ref[0]
         if kind == _CORNER:
             return corner_pos[ref[1]]
         if kind == _EDGE:
-            c = bp_cursor[f]
-            bp_cursor[f] = c + 1
-            return loop_index[int(bp_vids[c])]
+            c = cursor[0]
+            cursor[0] = c + 1
+            return loop_index[bp_vids[c]]
         key = (ref[1], ref[2])
         i = interior_index.get(key)
         if i is None:
@@ -761,6 +794,26 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, bp_
                             best, best_sin = x, sn
             if best is not None and np.linalg.norm(best - xy[o]) <= 8 * eps:
                 xy[o] = best
+    # a curve-curve intersection (almost) on the boundary must be a boundary point, shared
+    # with the neighbour: ask for it and let the caller redo the faces
+    if unrefined:
+        A_, B_ = q, np.roll(q, -1, axis=0)
+        dq, uq = _point_segment(xy[unrefined], A_, B_)
+        jn = np.argmin(dq, axis=1)
+        elen = np.linalg.norm(B_ - A_, axis=1)
+        req = []
+        for r_, o in enumerate(unrefined):
+            j = int(jn[r_])
+            if dq[r_, j] > 0.25 * eps:
+                continue
+            u = float(uq[r_, j])
+            if u * elen[j] <= eps or (1.0 - u) * elen[j] <= eps:
+                continue  # at a corner: nothing to insert
+            if np.min(np.linalg.norm(loop_xy - xy[o], axis=1)) <= eps:
+                continue  # at a boundary point already
+            req.append((_EDGE, j, u))
+        if req:
+            return None, req
     # constrained (curve) edges, as undirected keys
     cons_key = set()
     for (e0, e1), oe in zip(out_edges, orig_e):
@@ -782,58 +835,47 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, bp_
     okb &= (dl == 1) | (dl == L - 1)
     if not np.all(okb) or len(bkey) != L:
         raise ArrangementError(f"face {f}: the triangulation changed the face boundary")
-    # positions and weights of interior vertices
+    # positions and weights (dense over the face's k corners)
     inter = np.nonzero(kind == 1)[0]
-    Pf = fr.P
-    planar = fr.off_plane <= eps * fr.s
-    W_int = mean_value_weights(q, xy[inter]) if len(inter) else np.zeros((0, k))
-    for n_, o in enumerate(inter):
-        gvid[o] = nV + len(new_pos)
-        if planar:
-            new_pos.append(fr.to3d(xy[o]))
-        else:
-            new_pos.append(W_int[n_] @ Pf)
-    w_of = {}
-    for n_, o in enumerate(inter):
-        w = W_int[n_]
-        nz = np.nonzero(np.abs(w) > 0)[0]
-        w_of[o] = (tuple(nz.tolist()), tuple(w[nz].tolist()))
-    for o in np.nonzero(kind == 0)[0]:
-        w_of[o] = loop_w[loop_of[o]]
-    # cells: triangles connected across non-constraint edges
+    W = np.zeros((nO, k))
+    bo = np.nonzero(kind == 0)[0]
+    W[bo] = loop_W[loop_of[bo]]
+    if len(inter):
+        W[inter] = mean_value_weights(q, xy[inter])
+        gvid[inter] = nV + len(new_pos) + np.arange(len(inter))
+        if fr.off_plane <= eps * fr.s:  # planar: lift the 2D point to the plane
+            new_pos.extend(fr.to3d(xy[inter]))
+        else:  # non-planar: the weighted corner positions
+            new_pos.extend(W[inter] @ fr.P)
+    # cells: triangles connected across non-constraint edges (label propagation)
     T = len(tri)
-    parent = np.arange(T)
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    tri_of_edge = {}
-    for t_ in range(T):
-        for m in range(3):
-            u_, v_ = tri[t_, m], tri[t_, (m + 1) % 3]
-            kk = min(u_, v_) * nO + max(u_, v_)
-            if kk in cons_key:
-                continue
-            other = tri_of_edge.get(kk)
-            if other is None:
-                tri_of_edge[kk] = t_
-            else:
-                ra, rb = find(t_), find(other)
-                if ra != rb:
-                    parent[ra] = rb
-    roots = np.array([find(t_) for t_ in range(T)])
-    _, cell = np.unique(roots, return_inverse=True)
+    te = np.stack([tri, np.roll(tri, -1, axis=1)], axis=2).reshape(-1, 2)  # (3T, 2)
+    ek = np.minimum(te[:, 0], te[:, 1]) * nO + np.maximum(te[:, 0], te[:, 1])
+    owner = np.repeat(np.arange(T), 3)
+    free = ~np.isin(ek, np.fromiter(cons_key, dtype=np.int64, count=len(cons_key)))
+    order = np.argsort(ek[free], kind="stable")
+    ekf, of_ = ek[free][order], owner[free][order]
+    same = np.nonzero(ekf[1:] == ekf[:-1])[0]
+    pa, pb = of_[same], of_[same + 1]
+    label = np.arange(T)
+    while len(pa):
+        lo = np.minimum(label[pa], label[pb])
+        changed = (label[pa] != lo) | (label[pb] != lo)
+        if not changed.any():
+            break
+        np.minimum.at(label, pa, lo)
+        np.minimum.at(label, pb, lo)
+        label = label[label]  # pointer jumping
+    _, cell = np.unique(label, return_inverse=True)
     ncell = int(cell.max()) + 1 if T else 0
-    # corners
+    # corners: nonzero weights of every triangle corner
     corners = tri.reshape(-1)
-    wc = np.array([len(w_of[o][0]) for o in corners], dtype=np.int64)
-    wk = np.array([c for o in corners for c in w_of[o][0]], dtype=np.int64)
-    wv = np.array([x for o in corners for x in w_of[o][1]], dtype=np.float64)
-    res = (np.full(T, 3, dtype=np.int64), gvid[corners], wc, wk, wv, cell.astype(np.int64), ncell)
-    return res, len(inter)
+    Wc = W[corners]
+    nz = Wc != 0.0
+    wc = nz.sum(axis=1).astype(np.int64)
+    rows, cols = np.nonzero(nz)
+    res = (np.full(T, 3, dtype=np.int64), gvid[corners], wc, cols.astype(np.int64), Wc[rows, cols], cell.astype(np.int64), ncell)
+    return res, None
 
 
 def split_receivers(scene, curves: list, *, tol: float | None = None) -> dict:

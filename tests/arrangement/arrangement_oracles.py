@@ -81,20 +81,25 @@ def polygon_contains(poly2, x, margin):
 
 
 def clip_to_polygon(poly2, p, q):
-    """Parts [(t0, t1)] of segment p->q inside the polygon (exact-ish float, no
-    tolerance): split at every crossing with an edge, keep sub-intervals whose midpoint is
-    inside."""
+    """Parts [(t0, t1)] of segment p->q inside the closed polygon (boundary included):
+    split at every proper crossing with an edge and at every corner lying on the
+    segment, keep sub-intervals whose midpoint is inside or on the boundary (to 1e-12
+    relative)."""
     d = q - p
+    size = float(np.max(np.ptp(poly2, axis=0)))
     ts = [0.0, 1.0]
     A, B = poly2, np.roll(poly2, -1, axis=0)
+    dd = float(d @ d)
     for a, b in zip(A, B):
         e = b - a
         den = d[0] * e[1] - d[1] * e[0]
-        if den == 0:
-            continue
-        t = ((a[0] - p[0]) * e[1] - (a[1] - p[1]) * e[0]) / den
-        u = ((a[0] - p[0]) * d[1] - (a[1] - p[1]) * d[0]) / den
-        if 0 < t < 1 and 0 <= u <= 1:
+        if abs(den) > 1e-9 * np.sqrt(dd * (e @ e)):
+            t = ((a[0] - p[0]) * e[1] - (a[1] - p[1]) * e[0]) / den
+            u = ((a[0] - p[0]) * d[1] - (a[1] - p[1]) * d[0]) / den
+            if 0 < t < 1 and 0 <= u <= 1:
+                ts.append(t)
+        t = float((a - p) @ d) / dd
+        if 0 < t < 1 and np.linalg.norm(p + t * d - a) <= 1e-12 * size:
             ts.append(t)
     ts = sorted(ts)
     out = []
@@ -102,7 +107,7 @@ def clip_to_polygon(poly2, p, q):
         if t1 - t0 < 1e-15:
             continue
         mid = p + 0.5 * (t0 + t1) * d
-        if polygon_contains(poly2, mid, 0.0):
+        if polygon_contains(poly2, mid, 1e-12 * size):
             if out and abs(out[-1][1] - t0) < 1e-15:
                 out[-1] = (out[-1][0], t1)
             else:
