@@ -42,6 +42,10 @@ class OccluderParts:
     light_side: np.ndarray  # (P,) +1 / -1: whole light strictly on that side of the plane; 0: straddles
     mesh: np.ndarray  # (P,) object id
     face: np.ndarray  # (P,) face index
+    closed: np.ndarray  # (P,) +1/-1: part of a closed outward/inward oriented mesh wholly in front of the light; 0: no
+    convex_group: np.ndarray  # (P,) mesh id if that closed mesh bounds a convex solid, else -1
+    center: np.ndarray  # (P, 3) bounding-sphere centre
+    radius: np.ndarray  # (P,) bounding-sphere radius
     feat_mesh: np.ndarray  # (K,) feature table: mesh, face, edge of feature id
     feat_face: np.ndarray
     feat_edge: np.ndarray
@@ -107,12 +111,67 @@ def _ear_clip(pts2):
     return tris
 
 
+def _closed_orientation(mesh, a, b, light_verts, tol) -> int:
+    """+1 (outward) / -1 (inward) if ``mesh`` is a closed, consistently oriented surface
+    (every directed edge a->b used once and its reverse once) lying wholly in front of
+    the light plane; else 0.
+
+    For such a mesh only its *back* faces (``x`` behind the outward face plane) need to
+    be projected: a segment from ``x`` to the light that meets the solid must leave it
+    (the light is outside), crossing a face from inside to outside, i.e. a face whose
+    outward side faces away from ``x``. This holds for ``x`` outside and inside the
+    solid alike, and halves the work for closed objects while making the projections of
+    convex ones disjoint."""
+    nv = len(mesh.vertices) + 1
+    fwd = a * nv + b
+    rev = b * nv + a
+    if len(np.unique(fwd)) != len(fwd) or not np.array_equal(np.sort(fwd), np.sort(rev)):
+        return 0
+    nL = _newell(light_verts)
+    nL = nL / np.linalg.norm(nL)
+    if np.min((mesh.vertices - light_verts[0]) @ nL) <= tol:
+        return 0
+    # signed volume (divergence theorem over fan triangles of each face)
+    V = mesh.vertices
+    off = mesh.face_offsets
+    idx = mesh.face_indices
+    sizes = np.diff(off)
+    first = np.repeat(idx[off[:-1]], sizes)
+    vol = np.einsum("ij,ij->i", V[first], np.cross(V[a], V[b])).sum() / 6.0
+    ext = float(np.max(np.ptp(V, axis=0)))
+    if abs(vol) <= 1e-9 * ext**3:
+        return 0
+    return 1 if vol > 0 else -1
+
+
+def _is_convex_solid(mesh, sign, tol, max_work=4_000_000) -> bool:
+    """Every vertex on the inner side (within ``tol``) of every face plane. For a closed
+    mesh that means it bounds a convex solid: a ray crosses it at most once inwards and
+    once outwards, so the projections of its back faces never overlap. Meshes too big
+    for this O(F V) check count as non-convex (only slower, never wrong)."""
+    F = mesh.face_count
+    V = mesh.vertices
+    if F * len(V) > max_work:
+        return False
+    N = mesh.face_normals() * sign  # outward
+    if np.any(np.linalg.norm(N, axis=1) == 0):
+        return False
+    first = V[mesh.face_indices[mesh.face_offsets[:-1]]]
+    d = np.einsum("fk,fk->f", N, first)
+    # planar faces only (a non-planar face's Newell plane says little)
+    corner_face = np.repeat(np.arange(F), np.diff(mesh.face_offsets))
+    off = np.einsum("ck,ck->c", V[mesh.face_indices], N[corner_face]) - d[corner_face]
+    if np.max(np.abs(off)) > tol:
+        return False
+    return bool(np.max(V @ N.T - d[None, :]) <= tol)
+
+
 def build_parts(scene, light_verts, tol: float) -> OccluderParts:
     """Convex planar parts of all occluder faces (see the module docstring).
 
     ``tol`` is the plane-distance tolerance (planarity, coplanarity, light sidedness).
     """
-    p_verts, p_tags, p_pierce, p_mesh, p_face = [], [], [], [], []
+    p_verts, p_tags, p_pierce, p_mesh, p_face, p_closed, p_group = [], [], [], [], [], [], []
     fm, ff, fe = [], [], []
     nfeat = 0
 
@@ -144,6 +203,8 @@ def build_parts(scene, light_verts, tol: float) -> OccluderParts:
         fe.extend(local[first].tolist())
         nfeat += len(uniq)
         corner_tag = base + inv.reshape(-1)
+        closed_sign = _closed_orientation(mesh, a, b, light_verts, tol)
+        cgroup = m if (closed_sign != 0 and _is_convex_solid(mesh, closed_sign, tol)) else -1
         pierce_base = nfeat
         fm.extend([m] * F)
         ff.extend(range(F))
@@ -175,6 +236,8 @@ def build_parts(scene, light_verts, tol: float) -> OccluderParts:
                 p_pierce.append(pierce_base + faces[g])
                 p_mesh.append(m)
                 p_face.append(faces[g])
+                p_closed.append(closed_sign)
+                p_group.append(cgroup)
             for g in np.nonzero(ok & ~good)[0]:
                 # non-convex or non-planar: ear-clip in the Newell projection
                 u = unit[g]
@@ -207,6 +270,9 @@ def build_parts(scene, light_verts, tol: float) -> OccluderParts:
                     p_pierce.append(pierce_base + f)
                     p_mesh.append(m)
                     p_face.append(f)
+                    p_closed.append(closed_sign)
+                    p_group.append(cgroup)
+                p_group.append(cgroup)
 
     P = len(p_verts)
     W = max([len(v) for v in p_verts], default=3)
@@ -229,7 +295,11 @@ def build_parts(scene, light_verts, tol: float) -> OccluderParts:
         light_side = np.where(np.all(sd > tol, axis=0), 1, np.where(np.all(sd < -tol, axis=0), -1, 0))
         lo = verts.min(axis=1)
         hi = verts.max(axis=1)
+        center = 0.5 * (lo + hi)
+        radius = np.linalg.norm(verts - center[:, None, :], axis=2).max(axis=1)
     else:
+        center = np.zeros((0, 3))
+        radius = np.zeros(0)
         normal = np.zeros((0, 3))
         offset = np.zeros(0)
         light_side = np.zeros(0, dtype=np.int64)
@@ -246,6 +316,10 @@ def build_parts(scene, light_verts, tol: float) -> OccluderParts:
         light_side=light_side.astype(np.int64),
         mesh=np.array(p_mesh, dtype=np.int64),
         face=np.array(p_face, dtype=np.int64),
+        closed=np.array(p_closed, dtype=np.int64),
+        convex_group=np.array(p_group, dtype=np.int64),
+        center=center,
+        radius=radius,
         feat_mesh=np.array(fm, dtype=np.int64),
         feat_face=np.array(ff, dtype=np.int64),
         feat_edge=np.array(fe, dtype=np.int64),
@@ -317,20 +391,36 @@ class UniformGrid:
         return np.unique(self.items[pos])
 
 
-def _pair_tests(parts, X, pi, fi, llo, lhi, tol):
+def _pair_tests(parts, X, Nrm, H, light_verts, pi, fi, llo, lhi, tol):
     """Conservative per-pair tests (identical in both culling modes)."""
+    dx = np.einsum("mk,mk->m", parts.normal[fi], X[pi]) - parts.offset[fi]
+    ls = parts.light_side[fi]
+    cl = parts.closed[fi]
+    keep = (np.abs(dx) > tol) & ~((ls != 0) & (np.sign(dx) == ls)) & ~((cl != 0) & (cl * dx > 0))
+    pi, fi = pi[keep], fi[keep]
     plo = np.minimum(X[pi], llo)
     phi = np.maximum(X[pi], lhi)
     keep = np.all(parts.lo[fi] <= phi + tol, axis=1) & np.all(parts.hi[fi] >= plo - tol, axis=1)
     pi, fi = pi[keep], fi[keep]
-    dx = np.einsum("mk,mk->m", parts.normal[fi], X[pi]) - parts.offset[fi]
-    ls = parts.light_side[fi]
-    keep = (np.abs(dx) > tol) & ~((ls != 0) & (np.sign(dx) == ls))
+    # bounding sphere wholly outside the horizon, the light plane or a side plane
+    x = X[pi]
+    c = parts.center[fi] - x
+    r = parts.radius[fi] + tol
+    keep = np.einsum("mk,mk->m", c, Nrm[pi]) >= -r
+    nL = _newell(light_verts)
+    nL = nL / np.linalg.norm(nL)
+    keep &= H[pi] + c @ nL >= -r
+    k = len(light_verts)
+    for i in range(k):
+        Ni = np.cross(light_verts[(i + 1) % k] - x, light_verts[i] - x)
+        Ni /= np.linalg.norm(Ni, axis=1)[:, None]
+        keep &= np.einsum("mk,mk->m", c, Ni) >= -r
     return pi[keep], fi[keep]
 
 
-def candidate_pairs(parts, grid, X, light_verts, tol, tile: int = 64):
-    """(point index, part index) pairs that may occlude, for points ``X`` (N, 3).
+def candidate_pairs(parts, grid, X, Nrm, H, light_verts, tol, tile: int = 64):
+    """(point index, part index) pairs that may occlude, for points ``X`` (N, 3) with
+    unit normals ``Nrm`` and heights ``H`` above the light plane.
 
     With ``grid`` (a :class:`UniformGrid`) the parts are found per spatial tile of
     ``tile`` points; with ``grid=None`` every part is paired with every point (full
@@ -342,6 +432,7 @@ def candidate_pairs(parts, grid, X, light_verts, tol, tile: int = 64):
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     llo, lhi = light_verts.min(axis=0), light_verts.max(axis=0)
     if grid is not None:
+        tile = int(np.clip(200_000 // max(P, 1), tile, 4096))
         lo, hi = X.min(axis=0), X.max(axis=0)
         q = np.floor((X - lo) / np.maximum(hi - lo, 1e-300) * 15.999).astype(np.int64)
         order = np.lexsort((q[:, 0], q[:, 1], q[:, 2]))
@@ -353,16 +444,28 @@ def candidate_pairs(parts, grid, X, light_verts, tol, tile: int = 64):
     for s in range(0, N, tile):
         pts = order[s : s + tile]
         if grid is not None:
-            blo = np.minimum(X[pts].min(axis=0), llo) - tol
-            bhi = np.maximum(X[pts].max(axis=0), lhi) + tol
-            cand = grid.query(blo, bhi)
+            tlo, thi = X[pts].min(axis=0), X[pts].max(axis=0)
+            cand = grid.query(np.minimum(tlo, llo) - tol, np.maximum(thi, lhi) + tol)
+            if len(cand):
+                # tile-level version of the plane tests: the signed distance is linear,
+                # so its range over the tile's box is spanned by the 8 corners; cull a
+                # part only when every point of the tile would be culled per pair
+                corners = np.array([[a, b, c] for a in (tlo[0], thi[0]) for b in (tlo[1], thi[1]) for c in (tlo[2], thi[2])])
+                dxc = corners @ parts.normal[cand].T - parts.offset[cand][None, :]  # (8, c)
+                dmin, dmax = dxc.min(axis=0), dxc.max(axis=0)
+                ls = parts.light_side[cand]
+                cl = parts.closed[cand]
+                gone = ((ls > 0) & (dmin > tol)) | ((ls < 0) & (dmax < -tol))
+                gone |= ((cl > 0) & (dmin > tol)) | ((cl < 0) & (dmax < -tol))
+                gone |= (dmax < tol) & (dmin > -tol)
+                cand = cand[~gone]
         else:
             cand = allp
         if len(cand) == 0:
             continue
         pi = np.repeat(pts, len(cand))
         fi = np.tile(cand, len(pts))
-        pi, fi = _pair_tests(parts, X, pi, fi, llo, lhi, tol)
+        pi, fi = _pair_tests(parts, X, Nrm, H, light_verts, pi, fi, llo, lhi, tol)
         out_p.append(pi)
         out_f.append(fi)
     if not out_p:
@@ -435,8 +538,25 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag):
 
     def step(fvals, tag):
         nonlocal Q, T, cnt, rows, x, h, nrm
-        Q, T, cnt = clip_padded(Q, T, cnt, fvals, tag)
-        alive = cnt >= 3
+        valid = np.arange(fvals.shape[1])[None, :] < cnt[:, None]
+        some_out = np.any((fvals < 0) & valid, axis=1)
+        some_in = np.any((fvals >= 0) & valid, axis=1)
+        alive = some_in
+        cr = np.nonzero(some_out & some_in)[0]
+        if len(cr):
+            Qc, Tc, cc = clip_padded(Q[cr], T[cr], cnt[cr], fvals[cr], tag[cr])
+            Wn = max(Q.shape[1], Qc.shape[1])
+            if Wn > Q.shape[1]:
+                Q = np.concatenate([Q, np.repeat(Q[:, :1], Wn - Q.shape[1], axis=1)], axis=1)
+                T = np.concatenate([T, np.repeat(T[:, :1], Wn - T.shape[1], axis=1)], axis=1)
+            if Qc.shape[1] < Wn:
+                Qc = np.concatenate([Qc, np.repeat(Qc[:, :1], Wn - Qc.shape[1], axis=1)], axis=1)
+                Tc = np.concatenate([Tc, np.repeat(Tc[:, :1], Wn - Tc.shape[1], axis=1)], axis=1)
+            Q = Q.copy()
+            T = T.copy()
+            cnt = cnt.copy()
+            Q[cr], T[cr], cnt[cr] = Qc, Tc, cc
+            alive = alive & (cnt >= 3)
         if not np.all(alive):
             Q, T, cnt, rows, x, h, nrm = Q[alive], T[alive], cnt[alive], rows[alive], x[alive], h[alive], nrm[alive]
 

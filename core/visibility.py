@@ -161,6 +161,8 @@ def _ccw_tagged(pts, tags):
 class Evaluator:
     """Exact direct irradiance for one scene; builds the culling structure once."""
 
+    _CHUNK = 4096  # points processed together inside evaluate()
+
     def __init__(self, scene: Scene, *, cull: bool = True):
         if not isinstance(scene, Scene):
             raise SceneError("Evaluator needs a core.scene.Scene")
@@ -208,6 +210,15 @@ class Evaluator:
         e = d2[..., :1] * u + d2[..., 1:] * v
         return edge_terms(r0, e, Nrm[pt][:, None, :]).sum(axis=1)
 
+    @staticmethod
+    def _area2d(P2, cnt):
+        Wd = P2.shape[1]
+        j = np.arange(Wd)[None, :]
+        nxt = np.where(j + 1 < cnt[:, None], j + 1, 0)
+        nxt = np.where(j < cnt[:, None], nxt, j)
+        Pn = np.take_along_axis(P2, nxt[..., None], axis=1)
+        return 0.5 * (P2[..., 0] * Pn[..., 1] - Pn[..., 0] * P2[..., 1]).sum(axis=1)
+
     def _edges_lambert(self, W0, Nrm, pt, a, b, N):
         """Sum per point of Lambert terms of 2D edges a->b (E, 2) owned by pt (E,)."""
         o, u, v, nL = self.frame
@@ -237,8 +248,9 @@ class Evaluator:
         F = np.zeros(N)
         bps = [Backprojection([]) for _ in range(N)] if backprojection else None
         H = (X - o) @ nL
-        act = np.nonzero(H > self.tol)[0]
-        if len(act):
+        act_all = np.nonzero(H > self.tol)[0]
+        for s in range(0, len(act_all), self._CHUNK):  # bounded memory and key range
+            act = act_all[s : s + self._CHUNK]
             self._evaluate_active(act, X, Nrm, H, F, bps)
         E = np.pi * F[:, None] * self.scene.light.radiance[None, :]
         return Evaluation(form_factor=F, irradiance=E, backprojections=bps)
@@ -266,10 +278,11 @@ class Evaluator:
             F[idx] = self._lambert2d(W0, Nrm, idx, Lp[idx], Lc[idx])
         # --- occluders
         cand = np.nonzero(lit)[0]
-        pi, fi = candidate_pairs(self.parts, self.grid, X[cand], self.light_verts, self.tol)
+        pi, fi = candidate_pairs(self.parts, self.grid, X[cand], Nrm[cand], H[cand], self.light_verts, self.tol)
         pi = cand[pi]
         rows, Q2, QT, Qc = clip_to_pyramids(self.parts, pi, fi, X, Nrm, H, self.light_verts, self.frame, k)
         bpt = pi[rows]
+        grp = self.parts.convex_group[fi[rows]]
         # signed area of each projected polygon
         if len(rows):
             Wd = Q2.shape[1]
@@ -279,73 +292,159 @@ class Evaluator:
             Qn = np.take_along_axis(Q2, nxt[..., None], axis=1)
             area = 0.5 * (Q2[..., 0] * Qn[..., 1] - Qn[..., 0] * Q2[..., 1]).sum(axis=1)
             keep = np.abs(area) > self.eps * self.eps
-            bpt, Q2, QT, Qc, area = bpt[keep], Q2[keep], QT[keep], Qc[keep], area[keep]
+            bpt, Q2, QT, Qc, area, grp = bpt[keep], Q2[keep], QT[keep], Qc[keep], area[keep], grp[keep]
         else:
             area = np.zeros(0)
-        nocc = np.bincount(bpt, minlength=n) if len(bpt) else np.zeros(n, dtype=np.int64)
-        # single occluder: F(L') - F(B)
-        one = nocc[bpt] == 1
-        if np.any(one) and bps is None:
-            FB = self._lambert2d(W0, Nrm, bpt[one], Q2[one], Qc[one]) * np.sign(area[one])
-            np.subtract.at(F, bpt[one], FB)
-            multi_mask = nocc >= 2
-        else:
-            multi_mask = nocc >= 1
-        multi = np.nonzero(multi_mask)[0]
-        if len(multi):
-            self._general(multi, W0, Nrm, Lp, LT, Lc, bpt, Q2, QT, Qc, area, F, act, bps)
+        # rows sorted by point, then by the left end of their bounding box (sweep order)
+        if len(bpt):
+            order = np.lexsort((Q2[..., 0].min(axis=1), bpt))
+            bpt, Q2, QT, Qc, area, grp = bpt[order], Q2[order], QT[order], Qc[order], area[order], grp[order]
+        # F(union of B) = sum_j F(B_j minus the earlier B_i that overlap it)
+        F -= self._union_form_factor(W0, Nrm, bpt, Q2, Qc, area, grp, n)
+        # exact zeros: a single B equal to L' (B lies inside L' by construction), and
+        # rounding residue below zero of a light covered by several B (|F| ~ 1e-16)
+        if len(bpt):
+            Larea = np.zeros(n)
+            Larea[idx] = self._area2d(Lp[idx], Lc[idx])
+            full = np.abs(area) >= Larea[bpt] * (1.0 - 1e-12)
+            F[bpt[full]] = 0.0
+        np.maximum(F, 0.0, out=F)
         if bps is not None:
-            # points with no occluder: the backprojection is L' itself
-            for i in np.nonzero(lit & ~multi_mask)[0]:
-                bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], [])
+            has = np.zeros(n, dtype=bool)
+            has[bpt] = True
+            starts = np.searchsorted(bpt, np.arange(n), side="left")
+            ends = np.searchsorted(bpt, np.arange(n), side="right")
+            for i in np.nonzero(lit)[0]:
+                Brows = [(Q2[r], QT[r], Qc[r], area[r]) for r in range(starts[i], ends[i])]
+                bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], Brows)
         Fout[act] = F
 
-    def _general(self, multi, W0, Nrm, Lp, LT, Lc, bpt, Q2, QT, Qc, area, F, act, bps):
+    def _overlapping_pairs(self, bpt, Q2, Qc, area, g, max_pairs=2_000_000):
+        """Pairs (r, s), r < s, of projected polygons of the same point whose interiors
+        overlap (more than eps). Conservative: bounding boxes, then the separating-axis
+        test on edges longer than 1e-6 R (a short edge's direction is too uncertain to
+        prove separation); pairs not proven separate count as overlapping."""
         eps = self.eps
-        order = np.lexsort((-np.abs(area), bpt))
-        bpt_s = bpt[order]
-        starts = np.searchsorted(bpt_s, multi, side="left")
-        ends = np.searchsorted(bpt_s, multi, side="right")
-        Lp_l = Lp.tolist()
+        M, Wd = Q2.shape[:2]
+        if M == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        j = np.arange(Wd)[None, :]
+        valid = j < Qc[:, None]
+        nxt = np.where(j + 1 < Qc[:, None], j + 1, 0)
+        Qn = np.take_along_axis(Q2, nxt[..., None], axis=1)
+        d = Qn - Q2
+        ln = np.hypot(d[..., 0], d[..., 1])
+        sgn = np.sign(area)[:, None]
+        okl = valid & (ln > 1e-6 * self.R)
+        safe = np.where(okl, ln, 1.0)
+        la = -d[..., 1] / safe * sgn
+        lb = d[..., 0] / safe * sgn
+        lc = -(la * Q2[..., 0] + lb * Q2[..., 1])
+        bmin = Q2.min(axis=1)
+        bmax = Q2.max(axis=1)
+        # sweep and prune along the first axis: rows are sorted by (point, bmin.x), so
+        # the partners of r are the following rows of its point with bmin.x < bmax.x(r)
+        span = float(bmax[:, 0].max() - bmin[:, 0].min()) + 1.0
+        base0 = float(bmin[:, 0].min())
+        key = bpt * (2.0 * span) + (bmin[:, 0] - base0)
+        lim = bpt * (2.0 * span) + (bmax[:, 0] - base0 - eps)
+        seg_end = np.searchsorted(key, lim, side="left")
+        cnt = np.maximum(seg_end - np.arange(M) - 1, 0)
+        out_r, out_s = [], []
+        csum = np.cumsum(cnt)
+        start = 0
+        while start < M:
+            base = csum[start - 1] if start else 0
+            stop = int(np.searchsorted(csum, base + max_pairs, side="right"))
+            stop = max(stop, start + 1)
+            rr = np.arange(start, min(stop, M))
+            c = cnt[rr]
+            start = int(rr[-1]) + 1
+            if c.sum() == 0:
+                continue
+            r = np.repeat(rr, c)
+            s2 = r + 1 + (np.arange(int(c.sum())) - np.repeat(np.cumsum(c) - c, c))
+            keep = np.all(bmin[r] <= bmax[s2] - eps, axis=1) & np.all(bmin[s2] <= bmax[r] - eps, axis=1)
+            keep &= (g[r] != g[s2]) | (g[r] < 0)
+            r, s2 = r[keep], s2[keep]
+            if not len(r):
+                continue
+            sep = np.zeros(len(r), dtype=bool)
+            for x, y in ((r, s2), (s2, r)):
+                f = la[x][:, :, None] * Q2[y][:, None, :, 0] + lb[x][:, :, None] * Q2[y][:, None, :, 1] + lc[x][:, :, None]
+                sep |= np.any(okl[x] & np.all(f <= eps, axis=2), axis=1)
+            out_r.append(r[~sep])
+            out_s.append(s2[~sep])
+        if not out_r:
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.concatenate(out_r), np.concatenate(out_s)
+
+    def _union_form_factor(self, W0, Nrm, bpt, Q2, Qc, area, grp, n):
+        """Per point: F of the union of its projected occluders (rows sorted by point)."""
+        if len(bpt) == 0:
+            return np.zeros(n)
+        eps = self.eps
+        # rows of one convex closed mesh never overlap: points whose rows all come from a
+        # single such mesh need no overlap test at all
+        g = np.where(grp >= 0, grp, -1 - np.arange(len(grp)))
+        gmin = np.full(n, np.iinfo(np.int64).max)
+        gmax = np.full(n, np.iinfo(np.int64).min)
+        np.minimum.at(gmin, bpt, g)
+        np.maximum.at(gmax, bpt, g)
+        single = (gmin == gmax) & (gmin >= 0)
+        test = np.nonzero(~single[bpt])[0]
+        r_over, s_over = self._overlapping_pairs(bpt[test], Q2[test], Qc[test], area[test], g[test])
+        r_over, s_over = test[r_over], test[s_over]
+        dirty = np.zeros(len(bpt), dtype=bool)
+        dirty[s_over] = True
+        clean = np.nonzero(~dirty)[0]
+        FU = np.zeros(n)
+        if len(clean):
+            FB = self._lambert2d(W0, Nrm, bpt[clean], Q2[clean], Qc[clean]) * np.sign(area[clean])
+            FU += np.bincount(bpt[clean], weights=FB, minlength=n)
+        if not len(s_over):
+            return FU
+        o = np.lexsort((r_over, s_over))
+        r_over, s_over = r_over[o], s_over[o]
         Q2_l = Q2.tolist()
-        ept, ea, eb = [], [], []
-        for i, s, e in zip(multi.tolist(), starts.tolist(), ends.tolist()):
-            A = [tuple(p) for p in Lp_l[i][: Lc[i]]]
-            A, _ = _dedup(A, [0] * len(A), eps)
-            Bs = []
-            for r in order[s:e].tolist():
-                B = [tuple(p) for p in Q2_l[r][: Qc[r]]]
+        cache = {}
+
+        def poly(r):
+            got = cache.get(r)
+            if got is None:
+                P = [tuple(p) for p in Q2_l[r][: Qc[r]]]
                 if area[r] < 0:
-                    B = B[::-1]
-                B, _ = _dedup(B, [0] * len(B), eps)
-                if len(B) >= 3:
-                    Bs.append(B)
-            pieces = [A] if len(A) >= 3 else []
-            for B in Bs:
-                if not pieces:
+                    P = P[::-1]
+                P, _ = _dedup(P, [0] * len(P), eps)
+                got = (P, poly2d.edge_lines(P))
+                cache[r] = got
+            return got
+
+        ept, ea, eb = [], [], []
+        bounds = np.searchsorted(s_over, np.arange(len(bpt) + 1))
+        for srow in np.nonzero(dirty)[0].tolist():
+            P, _ = poly(srow)
+            frags = [P] if len(P) >= 3 else []
+            for r in r_over[bounds[srow] : bounds[srow + 1]].tolist():
+                if not frags:
                     break
-                Bl = poly2d.edge_lines(B)
+                Br, Bl = poly(r)
+                if len(Br) < 3:
+                    continue
                 new = []
-                for P in pieces:
-                    new.extend(poly2d.subtract(P, B, Bl, poly2d.edge_lines(P), eps))
-                pieces = new
-            for P in pieces:
-                m = len(P)
-                for j in range(m):
+                for fr in frags:
+                    new.extend(poly2d.subtract(fr, Br, Bl, poly2d.edge_lines(fr), eps))
+                frags = new
+            i = int(bpt[srow])
+            for fr in frags:
+                m = len(fr)
+                for jj in range(m):
                     ept.append(i)
-                    ea.append(P[j])
-                    eb.append(P[(j + 1) % m])
-            if bps is not None:
-                Btag = []
-                for r in order[s:e].tolist():
-                    Btag.append((Q2[r], QT[r], Qc[r], area[r]))
-                bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], Btag)
-        # F of the pieces replaces F(L') for these points
-        F[multi] = 0.0
+                    ea.append(fr[jj])
+                    eb.append(fr[(jj + 1) % m])
         if ept:
-            F += self._edges_lambert(
-                W0, Nrm, np.array(ept, dtype=np.int64), np.array(ea), np.array(eb), len(F)
-            )
+            FU += self._edges_lambert(W0, Nrm, np.array(ept, dtype=np.int64), np.array(ea), np.array(eb), n)
+        return FU
 
     # ----------------------------------------------------------------- backprojection
     def _backprojection_of(self, Lrow, LTrow, Lcnt, Brows) -> Backprojection:

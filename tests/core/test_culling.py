@@ -44,8 +44,10 @@ def test_candidate_pairs_grid_equals_full_scan():
     sc, rng = _random_scene(1)
     ev = Evaluator(sc)
     pts = np.c_[rng.uniform(-3.5, 3.5, (700, 2)), np.zeros(700)]
-    a = candidate_pairs(ev.parts, ev.grid, pts, sc.light.vertices, ev.tol)
-    b = candidate_pairs(ev.parts, None, pts, sc.light.vertices, ev.tol)
+    nrm = np.tile([0, 0, 1.0], (len(pts), 1))
+    h = 3.0 - pts[:, 2]
+    a = candidate_pairs(ev.parts, ev.grid, pts, nrm, h, sc.light.vertices, ev.tol)
+    b = candidate_pairs(ev.parts, None, pts, nrm, h, sc.light.vertices, ev.tol)
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
     # and the grid really culls: far fewer pairs than points x parts
     assert len(a[0]) < 0.5 * len(pts) * ev.parts.size
