@@ -8,6 +8,7 @@ from collections import defaultdict
 
 import numpy as np
 
+from core.arrangement import FACE_RELATIVE_EPS
 from core.curves import Curve
 from core.scene import Mesh
 
@@ -282,6 +283,7 @@ def check_subdivision(mesh, mesh_id, curves, sub, tol, *, closed=False, rel=1e-9
     assert chi_in == chi_out, f"Euler characteristics {chi_in} -> {chi_out}"
 
     check_curves(mesh, mesh_id, curves, sub, pos, faces, tol)
+    check_cells(mesh, mesh_id, curves, sub, pos, faces, tol)
 
 
 def clipped_curve_parts(mesh, mesh_id, curves):
@@ -303,6 +305,79 @@ def clipped_curve_parts(mesh, mesh_id, curves):
             for t0, t1 in clip_to_polygon(poly2, p, q):
                 parts.append((f, p3 + t0 * (q3 - p3), p3 + t1 * (q3 - p3)))
     return parts
+
+
+def check_cells(mesh, mesh_id, curves, sub, pos, faces, tol):
+    """Cells (paper §1: regions of a face separated by curves) recomputed geometrically.
+
+    Output faces of one origin face are joined across a shared edge unless the edge lies
+    on one of that face's clipped curve parts (both ends and the midpoint within a
+    distance ``m``). Within the snap distance "on the curve" is ambiguous, so two
+    partitions are made: ``fine`` with ``m = 20`` snap distances (ambiguous edges
+    separate) and ``coarse`` with ``m = 0.5`` snap distance, where edges within the snap
+    distance of the face boundary also join (ambiguous edges join).
+    ``face_cell`` must lie between them: every fine region inside one cell, every cell
+    inside one coarse region. No cell may span two origin faces. (The snap distance on a
+    face is the documented ``max(tol, FACE_RELATIVE_EPS * radius)``.)"""
+    parts = defaultdict(list)
+    for of, a, b in clipped_curve_parts(mesh, mesh_id, curves):
+        parts[of].append((a, b))
+    cell = np.asarray(sub.face_cell)
+    owner = {}
+    for i, c in enumerate(cell.tolist()):
+        assert owner.setdefault(c, int(sub.face_origin[i])) == int(sub.face_origin[i]), f"cell {c} spans two faces"
+    by_face = defaultdict(list)
+    for i in range(len(faces)):
+        by_face[int(sub.face_origin[i])].append(i)
+    for of, outs in by_face.items():
+        P = mesh.face_points(of)
+        radius = float(np.max(np.linalg.norm(P - P.mean(axis=0), axis=1)))
+        snap = max(tol, FACE_RELATIVE_EPS * radius)
+        shared = []  # (face i, face j, distance of the edge from the nearest curve part)
+        edge_owner = {}
+        for i in outs:
+            f = faces[i]
+            for j in range(len(f)):
+                e = (min(int(f[j]), int(f[(j + 1) % len(f)])), max(int(f[j]), int(f[(j + 1) % len(f)])))
+                if e not in edge_owner:
+                    edge_owner[e] = i
+                    continue
+                probe = [pos[e[0]], 0.5 * (pos[e[0]] + pos[e[1]]), pos[e[1]]]
+                best = np.inf
+                for a, b in parts[of]:
+                    d = b - a
+                    dist = max(np.linalg.norm(x - a - np.clip((x - a) @ d / (d @ d), 0, 1) * d) for x in probe)
+                    best = min(best, dist)
+                # distance of the edge from the face boundary (parts of curves within the
+                # snap distance of the boundary count as the boundary)
+                bd = 0.0
+                for x in probe:
+                    bx = np.inf
+                    for c0, c1 in zip(P, np.roll(P, -1, axis=0)):
+                        d = c1 - c0
+                        bx = min(bx, np.linalg.norm(x - c0 - np.clip((x - c0) @ d / (d @ d), 0, 1) * d))
+                    bd = max(bd, bx)
+                shared.append((i, edge_owner[e], best if bd > snap else np.inf, best))
+
+        def regions(m, strict):
+            parent = {i: i for i in outs}
+
+            def find(x):
+                while parent[x] != x:
+                    x = parent[x]
+                return x
+
+            for i, j, dist_inner, dist in shared:
+                if (dist if strict else dist_inner) > m:
+                    parent[find(i)] = find(j)
+            return {i: find(i) for i in outs}
+
+        fine, coarse = regions(20 * snap, True), regions(0.5 * snap, False)
+        cell_of_fine, coarse_of_cell = {}, {}
+        for i in outs:
+            c = int(cell[i])
+            assert cell_of_fine.setdefault(fine[i], c) == c, f"face {of}: a region free of curves is split into cells"
+            assert coarse_of_cell.setdefault(c, coarse[i]) == coarse[i], f"face {of}: a cell crosses a curve"
 
 
 def check_curves(mesh, mesh_id, curves, sub, pos, faces, tol, factor=20.0):
@@ -396,3 +471,81 @@ def curves_on_grid(mesh, polylines, kind=1, mesh_id=0):
         for f in np.nonzero(hit)[0]:
             out.append(Curve(kind, pts, (mesh_id, int(f))))
     return out
+
+
+# ------------------------------------------------------------------ random cases
+
+
+def rand_rot(rng):
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    if np.linalg.det(Q) < 0:
+        Q[:, 0] *= -1
+    return Q
+
+
+def random_case(seed):
+    """(mesh, curves, closed) of a random stress case. ``seed % 5``: 0 and 2 a quad grid,
+    1 a randomly triangulated grid (curves: random lines, lines between grid vertices and
+    half-vertices (through corners, along edges), lines within 1e-7..1e-5 of grid
+    vertices, stars through one point; some 3-point polylines), 3 a closed box with
+    random chords extended past the faces, 4 an L-shaped hexagon with a square
+    neighbour. Grids are sometimes rotated into a general plane; curves are sometimes
+    rounded to float32."""
+    rng = np.random.default_rng(seed)
+    kind = seed % 5
+    n = int(rng.integers(2, 5))
+    closed = False
+    if kind in (0, 1, 2):
+        m = grid(n)
+        if kind == 1:
+            tris = []
+            for f in range(m.face_count):
+                a, b, c, d = m.face(f)
+                tris += [[a, b, c], [a, c, d]] if rng.uniform() < 0.5 else [[a, b, d], [b, c, d]]
+            m = Mesh.from_faces("t", m.vertices, tris)
+        lines = []
+        for _ in range(int(rng.integers(3, 12))):
+            mode = rng.integers(0, 4)
+            if mode == 0:
+                a, b = rng.uniform(-0.5, n + 0.5, 2), rng.uniform(-0.5, n + 0.5, 2)
+            elif mode == 1:
+                a, b = rng.integers(0, n + 1, 2) * 1.0, rng.integers(0, n + 1, 2) * 1.0
+            elif mode == 2:
+                a = rng.integers(0, n + 1, 2) + rng.normal(0, 1e-7, 2)
+                b = rng.integers(0, n + 1, 2) + rng.normal(0, 1e-5, 2)
+            else:
+                a, b = np.array([n / 2 + 0.3, n / 2 - 0.2]), rng.uniform(-0.5, n + 0.5, 2)
+            if np.linalg.norm(a - b) < 1e-3:
+                continue
+            if rng.uniform() < 0.3:
+                mid = 0.5 * (a + b) + rng.normal(0, 0.3, 2)
+                pts = np.array([(*a, 0), (*mid, 0), (*b, 0)])
+            else:
+                pts = np.array([(*a, 0), (*b, 0)])
+            lines.append(pts)
+        curves = curves_on_grid(m, lines)
+    elif kind == 3:
+        m = box((0, 0, 0), tuple(rng.uniform(0.5, 2, 3)))
+        curves = []
+        for f in range(m.face_count):
+            P = m.face_points(f)
+            for _ in range(int(rng.integers(0, 4))):
+                pts = rng.dirichlet(np.ones(4) * 0.5, 2) @ P
+                d = pts[1] - pts[0]
+                curves.append(Curve(1, np.array([pts[0] - 0.3 * d, pts[1] + 0.3 * d]), (0, f)))
+        closed = True
+    else:
+        P2 = np.array([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2), (3, 0), (3, 1)], dtype=np.float64)
+        m = Mesh.from_faces("L", np.column_stack([P2, np.zeros(8)]), [[0, 1, 2, 3, 4, 5], [1, 6, 7, 2]])
+        curves = []
+        for _ in range(int(rng.integers(2, 10))):
+            a, b = rng.uniform(-0.3, 3.1, 2), rng.uniform(-0.3, 2.3, 2)
+            pts = np.array([(*a, 0), (*b, 0)])
+            curves += [Curve(1, pts, (0, 0)), Curve(1, pts, (0, 1))]
+    if kind != 3 and rng.uniform() < 0.5:
+        Q, sh = rand_rot(rng), rng.uniform(-5, 5, 3)
+        m = Mesh("r", m.vertices @ Q.T + sh, m.face_offsets, m.face_indices)
+        curves = [Curve(1, c.points @ Q.T + sh, c.receiver) for c in curves]
+    if rng.uniform() < 0.3:
+        curves = [Curve(1, c.points.astype(np.float32).astype(np.float64), c.receiver) for c in curves]
+    return m, curves, closed

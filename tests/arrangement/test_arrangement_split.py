@@ -17,6 +17,7 @@ from arrangement_oracles import (
     grid,
     output_faces,
     output_positions,
+    random_case,
     random_lines_on,
 )
 
@@ -419,3 +420,26 @@ def test_split_receivers_whole_scene():
     sub, st = res[0]
     assert st.tol == pytest.approx(1e-7 * sc.scale)
     check_subdivision(floor, 0, [], sub, st.tol)
+
+
+def test_curve_passing_within_snap_distance_of_another_end():
+    """Two curves leave the shared edge x = 1 at points 3e-6 apart, almost along it: the
+    second passes 7.5e-8 from the first one's end (less than the snap distance), so the
+    triangulation routes it through that end; every oracle still holds."""
+    m = grid(2)
+    curves = [C([(1.0, 0.5, 0), (0.99, 0.9, 0)], 0), C([(1.0, 0.500003, 0), (0.99, 0.1, 0)], 0)]
+    sub, st = run(m, curves)
+    faces = output_faces(sub)
+    (i1,) = np.nonzero(sub.face_origin == 1)[0]
+    pos = output_positions(m, sub)
+    on_edge = sorted(float(pos[v][1]) for v in faces[i1] if v >= len(m.vertices))
+    assert on_edge == [0.5, 0.500003]
+
+
+def test_intersection_near_a_shared_edge_is_shared():
+    """A random case (float32-rounded curves nearly along grid lines) where two curves
+    cross closer to a face edge than the snap distance: the crossing is snapped onto the
+    edge, the neighbour gets it too, and every oracle holds."""
+    m, curves, closed = random_case(941)
+    sub, st = run(m, curves, closed=closed)
+    assert any("snapped to face boundaries" in n for n in st.notes)
