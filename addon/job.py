@@ -15,6 +15,8 @@ import bpy
 import numpy as np
 
 from ..core import subdivision
+from ..core.curves import CurveKind
+from ..core.shading import corner_sample_points
 from .errors import DMError
 from .read_scene import Prepared, prepare
 from .write_mesh import build_mesh, output_corner_normals, output_world_positions
@@ -31,15 +33,24 @@ class BakeJob:
         self.prepared = prepared
         self.chunk_size = int(chunk_size)
         self.write_curves = bool(write_curves)
-        self.curves = pipeline.find_curves(prepared.scene)
+        self.mesh = pipeline.build_mesh(prepared.scene)
+        self.curves = self.mesh.curves
         t0 = time.perf_counter()
         self.evaluator = visibility.Evaluator(prepared.scene)
         self.setup_seconds = time.perf_counter() - t0
+        scene = prepared.scene
+        radius = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes if len(m.vertices))))
         self.items = []
         for r in prepared.receivers:
-            sub = subdivision.identity(r.snapshot)
+            sub = self.mesh.subdivisions.get(r.mesh_id)
+            if sub is None:
+                sub = subdivision.identity(r.snapshot)
             corners = sub.face_indices
-            points = output_world_positions(r.snapshot, sub)[corners]
+            d0 = [c.points[[i, i + 1]] for c in self.curves.for_mesh(r.mesh_id)
+                  if c.kind == CurveKind.D0 for i in range(len(c.points) - 1)]
+            split = self.mesh.split_stats.get(r.mesh_id)
+            points = corner_sample_points(output_world_positions(r.snapshot, sub), sub, np.array(d0).reshape(-1, 2, 3),
+                                          radius=radius, snap=split.tol if split is not None else 1e-7 * scene.scale)
             normals = r.snapshot.world_normals(output_corner_normals(r.snapshot, sub))
             self.items.append(
                 {
@@ -146,7 +157,7 @@ class BakeJob:
                     "output_triangles": sub.triangle_count,
                     "seconds": {
                         "read": r.read_seconds,
-                        **self.curves.seconds,
+                        **self.mesh.seconds,
                         "evaluate": it["evaluate"],
                         "write": time.perf_counter() - t0,
                     },

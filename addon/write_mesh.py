@@ -19,7 +19,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from .read_scene import ATTRIBUTE_FIELDS, INTERPOLABLE, MeshSnapshot
+from .read_scene import ATTRIBUTE_FIELDS, INTERPOLABLE, MeshSnapshot, to_world
 
 ATTRIBUTE_NAME = "DirectLight"
 
@@ -63,13 +63,12 @@ def output_local_positions(snap: MeshSnapshot, sub) -> np.ndarray:
 
 
 def output_world_positions(snap: MeshSnapshot, sub) -> np.ndarray:
-    """World positions of the output vertices (float64): original vertices from their
-    float32 local coordinates, exactly as the input was read; new ones as given."""
-    vo = sub.vertex_origin
-    out = np.asarray(sub.vertex_position, dtype=np.float64).copy()
-    keep = vo >= 0
-    out[keep] = snap.world_vertices()[vo[keep]]
-    return out
+    """World positions of the output vertices as Blender will store them: their float32
+    local coordinates (originals exactly as read, new vertices rounded as written) mapped
+    by the world matrix in float64. Shading these points makes every corner value exact
+    for the vertex as written, which matters next to contacts, where the irradiance
+    gradient grows like 1/distance and float32 rounding alone moves values by ~1e-4."""
+    return to_world(snap.matrix, output_local_positions(snap, sub))
 
 
 def _point_values(a, snap, sub, src):

@@ -23,6 +23,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from .cast import cast_d1_surfaces
 from .cast_wedge import cast_wedges
 from .curves import CurveKind
@@ -129,11 +131,52 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
     return res
 
 
+def snap_endpoints(curves: list, tol: float) -> list:
+    """Merge curve endpoints closer than ``tol`` (a few coplanarity tolerances), per receiving
+    mesh, onto one representative: a D0 endpoint if the cluster has one, else the first.
+
+    Casting keeps clear of generators by ``tol`` (a VE curve from a box's vertical edge
+    starts ``tol`` from the box's corner on the floor, where the D0 footprint has its
+    corner); without this, the arrangement would keep both points and make slivers."""
+    from .curves import Curve
+
+    order = sorted(range(len(curves)), key=lambda i: int(curves[i].kind))  # D0 first
+    reps: dict = {}
+    h = 2.0 * tol
+    out = list(curves)
+    for i in order:
+        c = curves[i]
+        pts = c.points.copy()
+        changed = False
+        for k in (0, len(pts) - 1):
+            p = pts[k]
+            key = tuple(np.floor(p / h).astype(np.int64))
+            best, bestd = None, tol
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        for q in reps.get((c.receiver[0], key[0] + dx, key[1] + dy, key[2] + dz), ()):
+                            dd = float(np.linalg.norm(q - p))
+                            if dd <= bestd:
+                                best, bestd = q, dd
+            if best is None:
+                reps.setdefault((c.receiver[0], *key), []).append(p.copy())
+            elif bestd > 0:
+                pts[k] = best
+                changed = True
+        if changed and np.linalg.norm(pts[-1] - pts[0]) > tol:
+            out[i] = Curve(c.kind, pts, c.receiver, c.generators, c.surface)
+    return [c for c in out if c.length > tol]
+
+
 def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> MeshResult:
     """Curves, then every receiver split along them (phases 1-3 of the module docstring)."""
     from .arrangement import DEFAULT_RELATIVE_TOL, split_mesh
 
     curves = find_curves(scene, kinds=kinds, progress=progress)
+    # Casting stays ``tol`` clear of generators along two directions at once, so an endpoint
+    # can sit up to ~1.5 tol from the point it stands for: merge within 4 tol.
+    curves.curves = snap_endpoints(curves.curves, 4.0 * coplanarity_tolerance(scene))
     report = progress or _noop
     t0 = time.perf_counter()
     subs, stats = {}, {}

@@ -62,8 +62,11 @@ def test_cli_end_to_end(small_blend, tmp_path, dm):
     assert set(data) == {"receivers", "seconds"} and data["seconds"] > 0
     assert set(data["receivers"]) == {"Floor", "Box"}
     floor_stats = data["receivers"]["Floor"]
-    assert floor_stats["input_faces"] == 36 and floor_stats["output_vertices"] == 49
-    assert floor_stats["output_triangles"] == 72
+    # The floor is split along its discontinuity curves (the box stands on it: D0, D1, EV,
+    # VE); the box's faces only get curves along their own edges.
+    assert floor_stats["input_faces"] == 36 and floor_stats["output_vertices"] > 49
+    assert floor_stats["output_triangles"] > 72
+    assert floor_stats["curves"]["D0"] >= 4 and floor_stats["curves"]["EV"] + floor_stats["curves"]["VE"] > 0
     assert data["receivers"]["Box"]["output_triangles"] == 12
     for rec in data["receivers"].values():
         assert all(isinstance(v, float) and v >= 0 for v in rec["seconds"].values())
@@ -89,10 +92,30 @@ def test_cli_end_to_end(small_blend, tmp_path, dm):
     floor, box = bpy.data.objects["Floor"], bpy.data.objects["Box"]
     light = Light(np.array([(-0.2, -0.5, 2.5), (-0.2, 0.5, 2.5), (0.8, 0.5, 2.5), (0.8, -0.5, 2.5)]), 200 / math.pi)
     meshes = [Mesh.from_faces(o.name, _world(o), [list(p.vertices) for p in o.data.polygons]) for o in (floor, box)]
-    pts = _world(floor)[[v for p in floor.data.polygons for v in p.vertices]]
+    out_floor = bpy.data.objects["Floor DM"]
+    wo = _world(out_floor)
+    corner_v = [v for p in out_floor.data.polygons for v in p.vertices]
+    pts = wo[corner_v]
+    centre = np.repeat([wo[list(p.vertices)].mean(axis=0) for p in out_floor.data.polygons],
+                       [len(p.vertices) for p in out_floor.data.polygons], axis=0)
     ref = Evaluator(Scene(light, meshes)).evaluate(pts, np.tile([0.0, 0.0, 1.0], (len(pts), 1))).bake_value
-    got = corner_colors(bpy.data.objects["Floor DM"])[:, :3]
-    np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-7 * ref.max())
+    got = corner_colors(out_floor)[:, :3]
+    # Corners on the box's footprint boundary (a D0 curve: irradiance jumps) take the limit
+    # from their own face: 0 under the box, the outside value otherwise.
+    r = np.max(np.abs(pts[:, :2]), axis=1)
+    on_d0 = np.isclose(r, 0.4, atol=1e-6)
+    inside = np.max(np.abs(centre[:, :2]), axis=1) < 0.4
+    bad = ~on_d0 & ~np.isclose(got, ref, rtol=1e-6, atol=1e-7 * ref.max()).all(axis=1)
+    assert not bad.any()
+    assert np.all(np.abs(got[on_d0 & inside]) <= 1e-9 * ref.max())
+    # Outside, the limit equals the value at the vertex, but next to a contact F varies like
+    # d log d, so the one-sided sample (1e-5 R into the face) is compared loosely.
+    # At the footprint's corners the limit depends on the direction of approach (each
+    # face around the corner sees its own sector), so they are left out here.
+    corner = np.all(np.isclose(np.abs(pts[:, :2]), 0.4, atol=1e-6), axis=1)
+    out_d0 = on_d0 & ~inside & ~corner
+    assert np.all(np.abs(got[out_d0] - ref[out_d0]) <= 0.02 * ref.max()), (got[out_d0][:, 0], ref[out_d0][:, 0])
+    assert np.any(on_d0 & inside) and np.any(on_d0 & ~inside)
     assert ref.min() < 0.5 * ref.max()
 
 

@@ -42,12 +42,22 @@ def test_curves_object_and_d1_stats(box_blend, tmp_path):
     bpy.ops.wm.open_mainfile(filepath=str(out))
     obj = bpy.data.objects["Floor DM curves"]
     me = obj.data
-    assert len(me.edges) == 12 and len(me.polygons) == 0
+    assert len(me.polygons) == 0
     kinds = np.zeros(len(me.edges), dtype=np.int32)
     me.attributes["kind"].data.foreach_get("value", kinds)
     assert me.attributes["kind"].domain == "EDGE"
-    assert np.all(kinds == 1)
+    # 12 D1 (kind 1), the 4 footprint edges (D0, kind 0), and the EV/VE wedges that are not
+    # absorbed by D1 planes: each light edge with the near top corners (8 EV), each light
+    # vertex with the four vertical edges (8 VE).
+    assert np.bincount(kinds, minlength=4).tolist() == [4, 12, 8, 8]
+    assert st["curves"] == {"D0": 4, "D1": 12, "EV": 8, "VE": 8}
     co = np.array([tuple(v.co) for v in me.vertices])
-    # Every edge-edge line lies at |x| or |y| = 1.25 (similar triangles, see tests/cast).
-    assert np.isclose(np.abs(co[:, :2]).max(), 1.25, atol=1e-6)
+    e = np.array([tuple(ed.vertices) for ed in me.edges])
+    d1 = co[e[kinds == 1]]
+    # Every edge-edge D1 line lies at |x| or |y| = 1.25 (similar triangles, see tests/cast).
+    assert np.isclose(np.abs(d1[:, :, :2]).max(), 1.25, atol=1e-6)
+    # EV of light edge y=1 (z=3) through the near top corner (y=.5, z=1): the plane meets the
+    # floor at y = .5 - (1 - .5)/2 = .25 (similar triangles); likewise on every side.
+    ev = co[e[kinds == 2]]
+    assert np.all(np.isclose(np.abs(ev[:, 0, :2]), 0.25, atol=1e-6).any(axis=1))
     assert "Floor DM" in bpy.data.objects

@@ -217,9 +217,11 @@ def test_values_match_core_evaluator_with_occluder(empty_scene, dm):
     assert run() == {"FINISHED"}
 
     scene = Scene(square_light((0.2, 0.1, 2.0), 0.4, 300 / (math.pi * 0.64)), [core_mesh(floor, True), core_mesh(box)])
-    pts, nrm = world_corners(floor)
+    out = bpy.data.objects["Floor DM"]
+    assert len(out.data.vertices) > len(floor.data.vertices)  # split along the shadow's curves
+    pts, nrm = world_corners(out)
     ref = Evaluator(scene).evaluate(pts, nrm).bake_value
-    got = corner_colors(bpy.data.objects["Floor DM"])[:, :3]
+    got = corner_colors(out)[:, :3]
     np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-7 * ref.max())
     assert ref.min() < 0.5 * ref.max()  # the box really shadows some corners
 
@@ -323,8 +325,10 @@ def test_non_manifold_receiver_and_nonplanar_occluder_accepted(empty_scene, dm):
     select([fin, light], active=light)
     assert run() == {"FINISHED"}
     out = bpy.data.objects["Fin DM"].data
-    assert len(out.polygons) == 3 and len(out.vertices) == 8
-    assert len(out.edges) == len(fin.data.edges)
+    assert len(out.polygons) >= 3 and len(out.vertices) >= 8
+    co = [tuple(v.co) for v in out.vertices]
+    loose = {(co[e.vertices[0]], co[e.vertices[1]]) for e in out.edges}
+    assert ((5, 5, 5), (6, 5, 5)) in loose or ((6, 5, 5), (5, 5, 5)) in loose  # the loose edge is kept
 
 
 def test_invoke_in_background_runs_straight_through(empty_scene, dm):
