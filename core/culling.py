@@ -272,7 +272,6 @@ def build_parts(scene, light_verts, tol: float) -> OccluderParts:
                     p_face.append(f)
                     p_closed.append(closed_sign)
                     p_group.append(cgroup)
-                p_group.append(cgroup)
 
     P = len(p_verts)
     W = max([len(v) for v in p_verts], default=3)

@@ -351,6 +351,22 @@ def _ray_hits(orig, dirs, tris):
     return hit
 
 
+def _mixed_weight(vis, w, n, s):
+    """Total kernel weight of the cells a visibility boundary may cross: cells holding
+    either end of a pair of neighbouring subsamples (also across cell borders) whose
+    visibility differs. Samples are ordered (cell i, cell j, sub i, sub j)."""
+    full = vis.reshape(n, n, s, s).transpose(0, 2, 1, 3).reshape(n * s, n * s)
+    mark = np.zeros_like(full)
+    dx = full[1:, :] != full[:-1, :]
+    dy = full[:, 1:] != full[:, :-1]
+    mark[1:, :] |= dx
+    mark[:-1, :] |= dx
+    mark[:, 1:] |= dy
+    mark[:, :-1] |= dy
+    cells = mark.reshape(n, s, n, s).any(axis=(1, 3))
+    return float(np.sum(w.reshape(n, n, s * s).sum(axis=2)[cells]))
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_against_ray_cast_quadrature(seed):
     """Random triangles and quads between the floor and the light; random tilted
@@ -358,9 +374,10 @@ def test_against_ray_cast_quadrature(seed):
     subsamples; the kernel cos_x cos_y / (pi r^2) (zero below the horizon) times the
     visibility of a ray cast with an independent segment-triangle test. Error bound:
     cells whose subsamples all agree are smooth (midpoint error ~ (cell/h)^2 relative,
-    < 1e-4 F here); a mixed cell errs by at most its full weight; so
-    |err| <= 1e-4 F + sum of weights of mixed cells (doubled for cut cells that no
-    subsample detects)."""
+    < 1e-4 F here); a cell a shadow boundary crosses errs by at most its full weight;
+    such cells are those where neighbouring subsamples (also across cell borders)
+    disagree, so |err| <= 1e-4 F + 2 * (their total weight), the factor 2 covering
+    boundary cells no subsample pair detects."""
     rng = np.random.default_rng(100 + seed)
     tris, faces_m = [], []
     for k in range(5):
@@ -397,7 +414,100 @@ def test_against_ray_cast_quadrature(seed):
         vis = (~_ray_hits(pts[i], d, tris)) & (cos_x > 0)
         w = cos_x * cos_y / (np.pi * r2) * dA
         Fq = np.sum(w * vis)
-        vis_c = vis.reshape(n * n, s * s)
-        mixed = vis_c.any(axis=1) & ~vis_c.all(axis=1)
-        bound = 1e-4 * Fq + 2 * np.sum(w.reshape(n * n, s * s)[mixed])
+        bound = 1e-4 * Fq + 2 * _mixed_weight(vis, w, n, s)
         assert abs(Fx[i] - Fq) <= bound + 1e-12, (i, Fx[i], Fq, bound)
+
+
+# ----------------------------------------------------------------- closed meshes
+BOX_FACES = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]  # outward
+
+
+def box_mesh(name, lo, hi, faces=BOX_FACES, flip=False):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    V = np.array([[(lo, hi)[x][0], (lo, hi)[y][1], (lo, hi)[z][2]] for z in (0, 1) for y in (0, 1) for x in (0, 1)])
+    fs = [f[::-1] for f in faces] if flip else faces
+    return Mesh.from_faces(name, V, fs)
+
+
+def test_closed_box_back_faces_equal_open_box_both_sides():
+    # A box sunk into the floor (z from -0.3 to 0.8). Closed, it is handled with its back
+    # faces only; without its bottom face (below the floor, so irrelevant to floor
+    # points) it is open and handled with all faces. Both must agree, for floor points
+    # outside the footprint and inside it (inside the solid: fully dark), and the same
+    # with the normals flipped.
+    lo, hi = [-0.2, -0.3, -0.3], [0.4, 0.2, 0.8]
+    closed = box_mesh("box", lo, hi)
+    flipped = box_mesh("box", lo, hi, flip=True)
+    open_ = box_mesh("box", lo, hi, faces=BOX_FACES[1:])
+    rng = np.random.default_rng(21)
+    pts = np.c_[rng.uniform(-1.5, 1.5, (400, 2)), np.zeros(400)]
+    nrm = np.tile(UP, (400, 1))
+    ec = Evaluator(Scene(light(), [FLOOR, closed]))
+    def flags(e, what):
+        return set(getattr(e.parts, what)[e.parts.mesh == 1].tolist())
+
+    assert flags(ec, "closed") == {1} and flags(ec, "convex_group") == {1}
+    ef = Evaluator(Scene(light(), [FLOOR, flipped]))
+    assert flags(ef, "closed") == {-1}
+    eo = Evaluator(Scene(light(), [FLOOR, open_]))
+    assert flags(eo, "closed") == {0}
+    Fc, Ff, Fo = (e.evaluate(pts, nrm).form_factor for e in (ec, ef, eo))
+    np.testing.assert_allclose(Fc, Fo, rtol=1e-11, atol=1e-15)
+    np.testing.assert_allclose(Ff, Fo, rtol=1e-11, atol=1e-15)
+    inside = (pts[:, 0] > lo[0]) & (pts[:, 0] < hi[0]) & (pts[:, 1] > lo[1]) & (pts[:, 1] < hi[1])
+    assert inside.sum() > 5 and np.all(Fc[inside] == 0.0)
+    assert np.any((Fc > 0) & (Fc < F_FULL * 0.9))  # some penumbra
+
+
+def _l_prism(z0, z1, s=0.3, off=(-0.3, -0.2)):
+    L2 = np.array([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)], float) * s + off
+    V = np.r_[np.c_[L2, np.full(6, z0)], np.c_[L2, np.full(6, z1)]]
+    faces = [[5, 4, 3, 2, 1, 0], [6, 7, 8, 9, 10, 11]] + [[i, (i + 1) % 6, 6 + (i + 1) % 6, 6 + i] for i in range(6)]
+    return Mesh.from_faces("Lprism", V, faces)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_nonconvex_closed_mesh_against_quadrature(seed):
+    """A closed, non-convex L-prism (its projections overlap) plus a second closed box:
+    back-face handling and the overlap decomposition against the ray-cast quadrature
+    (same error bound as test_against_ray_cast_quadrature)."""
+    rng = np.random.default_rng(200 + seed)
+    prism = _l_prism(0.6, 1.1)
+    box = box_mesh("box", [0.3, 0.1, 0.9], [0.6, 0.4, 1.4])
+    sc = Scene(light(), [FLOOR, prism, box])
+    ev_ = Evaluator(sc)
+    sel = ev_.parts.mesh >= 1
+    assert set(ev_.parts.closed[sel].tolist()) == {1}
+    assert set(ev_.parts.convex_group[sel].tolist()) == {-1, 2}  # the prism is not convex
+    tris = []
+    for mesh in (prism, box):
+        for f in range(mesh.face_count):
+            P = mesh.face_points(f)
+            # fan from the corner with the smallest x + y: the L is star-shaped from
+            # its inner-angle-free corner (0, 0), and rectangles from any corner
+            P = np.roll(P, -int(np.argmin(P[:, 0] + P[:, 1])), axis=0)
+            tris += [P[[0, i, i + 1]] for i in range(1, len(P) - 1)]
+    npt = 10
+    pts = np.c_[rng.uniform(-1.0, 1.0, (npt, 2)), np.zeros(npt)]
+    nrm = np.tile(UP, (npt, 1))
+    Fx = ev_.evaluate(pts, nrm).form_factor
+    n, s = 120, 3
+    cell = np.array([2 * A / n, 2 * B / n])
+    sub = (np.arange(s) + 0.5) / s
+    ci, cj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    si, sj = np.meshgrid(sub, sub, indexing="ij")
+    X = -A + (ci[..., None, None] + si) * cell[0]
+    Y = -B + (cj[..., None, None] + sj) * cell[1]
+    Yl = np.stack([X, Y, np.full_like(X, H)], axis=-1).reshape(-1, 3)
+    dA = cell[0] * cell[1] / (s * s)
+    shadowed = 0
+    for i in range(npt):
+        d = Yl - pts[i]
+        r2 = np.einsum("ij,ij->i", d, d)
+        w = (d[:, 2] / np.sqrt(r2)) ** 2 / (np.pi * r2) * dA
+        vis = ~_ray_hits(pts[i], d, tris)
+        Fq = np.sum(w * vis)
+        bound = 1e-4 * Fq + 2 * _mixed_weight(vis, w, n, s)
+        assert abs(Fx[i] - Fq) <= bound + 1e-12, (i, Fx[i], Fq, bound)
+        shadowed += Fq < 0.99 * F_FULL
+    assert shadowed >= 3
