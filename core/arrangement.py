@@ -171,50 +171,37 @@ def mean_value_weights(poly: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def _point_segment(X, A, B):
-    """Distances (N, k) from points X (N, 2) to segments A->B (k, 2) and params u."""
+    """Distances (N, k) from points X (N, 2) to segments A->B ((k, 2), or (N, k, 2): one
+    polygon per point) and the clamped parameters u."""
+    if A.ndim == 2:
+        A, B = A[None], B[None]
     E = B - A
-    ee = np.sum(E * E, axis=1)
+    ee = np.einsum("...i,...i->...", E, E)
     ee = np.where(ee > 0, ee, 1.0)
-    u = np.sum((X[:, None, :] - A[None]) * E[None], axis=2) / ee
-    u = np.clip(u, 0.0, 1.0)
-    P = A[None] + u[..., None] * E[None]
-    return np.linalg.norm(X[:, None, :] - P, axis=2), u
+    D = X[:, None, :] - A
+    u = np.clip(np.einsum("...i,...i->...", D, E) / ee, 0.0, 1.0)
+    R = D - u[..., None] * E
+    return np.sqrt(np.einsum("...i,...i->...", R, R)), u
 
 
 def _inside(X, A, B):
-    """Even-odd point-in-polygon for points X (N, 2); polygon edges A->B."""
-    ay, by = A[None, :, 1], B[None, :, 1]
+    """Even-odd point-in-polygon for points X (N, 2); polygon edges A->B ((k, 2) or
+    (N, k, 2))."""
+    if A.ndim == 2:
+        A, B = A[None], B[None]
+    ay, by = A[..., 1], B[..., 1]
     y = X[:, 1:2]
     straddle = (ay > y) != (by > y)
     dy = np.where(by != ay, by - ay, 1.0)
-    xc = A[None, :, 0] + (y - ay) * (B[None, :, 0] - A[None, :, 0]) / dy
+    xc = A[..., 0] + (y - ay) * (B[..., 0] - A[..., 0]) / dy
     hit = straddle & (X[:, 0:1] < xc)
     return (np.sum(hit, axis=1) % 2) == 1
 
 
 class _Frame:
-    """2D frame of one face (see the module docstring, step 1)."""
+    """2D frame of one face (see the module docstring, step 1); built by :func:`_frames`."""
 
-    def __init__(self, P: np.ndarray):
-        self.P = P
-        self.c = P.mean(axis=0)
-        w = np.roll(P, -1, axis=0)
-        n = np.cross(P - self.c, w - self.c).sum(axis=0)  # twice the vector area
-        ln = float(np.sqrt(n @ n))
-        if ln == 0:
-            raise ArrangementError("face has zero area")
-        n = n / ln
-        # u: along the longest edge (edges of axis-aligned faces stay axis-aligned in
-        # 2D, so collinear points stay collinear after the CDT's float32 rounding)
-        d = P - self.c
-        e = w - P
-        i = int(np.argmax(np.einsum("ij,ij->i", e, e)))
-        u = e[i] - (e[i] @ n) * n
-        u = u / np.sqrt(u @ u)
-        self.n, self.u, self.v = n, u, np.cross(n, u)
-        self.s = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
-        self.q = self.to2d(P)
-        self.off_plane = float(np.max(np.abs(d @ n)))
+    __slots__ = ("P", "c", "n", "u", "v", "s", "q", "off_plane")
 
     def to2d(self, X):
         d = np.asarray(X) - self.c
@@ -225,96 +212,139 @@ class _Frame:
         return self.c + self.s * (x[..., 0:1] * self.u + x[..., 1:2] * self.v)
 
 
-def _clip_face(q: np.ndarray, segs: np.ndarray, eps: float):
-    """Clip curve segments ``segs`` (S, 2, 2), normalised face coordinates, to polygon ``q``.
+def _frames(V0, off, idx, fids):
+    """Frames of faces ``fids`` (vectorised per face size): origin at the corner
+    centroid, normal = normalised vector area, ``u`` along the longest edge (edges of
+    axis-aligned faces stay axis-aligned in 2D, so collinear points stay collinear after
+    the CDT's float32 rounding), scale = largest centroid-corner distance. Returns
+    ``{face: _Frame}``; zero-area faces are left out."""
+    out = {}
+    fids = np.asarray(fids, dtype=np.int64)
+    sizes = off[fids + 1] - off[fids]
+    for k in np.unique(sizes).tolist():
+        grp = fids[sizes == k]
+        P = V0[idx[off[grp][:, None] + np.arange(k)[None, :]]]  # (g, k, 3)
+        c = P.mean(axis=1)
+        d = P - c[:, None, :]
+        w = np.roll(d, -1, axis=1)
+        n = np.cross(d, w).sum(axis=1)
+        ln = np.linalg.norm(n, axis=1)
+        e = w - d
+        ee = np.einsum("gki,gki->gk", e, e)
+        ei = e[np.arange(len(grp)), np.argmax(ee, axis=1)]
+        ok = ln > 0
+        n = n / np.where(ok, ln, 1.0)[:, None]
+        u = ei - np.einsum("gi,gi->g", ei, n)[:, None] * n
+        lu = np.linalg.norm(u, axis=1)
+        ok &= lu > 0
+        u = u / np.where(lu > 0, lu, 1.0)[:, None]
+        v = np.cross(n, u)
+        sc = np.sqrt(np.max(np.einsum("gki,gki->gk", d, d), axis=1))
+        ok &= sc > 0
+        q = np.stack([np.einsum("gki,gi->gk", d, u), np.einsum("gki,gi->gk", d, v)], axis=2) / np.where(ok, sc, 1.0)[:, None, None]
+        offp = np.max(np.abs(np.einsum("gki,gi->gk", d, n)), axis=1)
+        for i, f in enumerate(grp.tolist()):
+            if not ok[i]:
+                continue
+            fr = _Frame()
+            fr.P, fr.c, fr.n, fr.u, fr.v = P[i], c[i], n[i], u[i], v[i]
+            fr.s, fr.q, fr.off_plane = float(sc[i]), q[i], float(offp[i])
+            out[f] = fr
+    return out
 
-    Returns ``(pieces, contacts)``: ``pieces`` is a list of ``(ref0, ref1)`` constrained
-    segments inside the face, ``contacts`` a list of boundary refs that must be vertices
-    even if no piece ends there (ends of parts lying along the boundary). A ref is
-    ``(_CORNER, j)``, ``(_EDGE, j, u)`` (point ``q[j] + u (q[j+1] - q[j])``) or
-    ``(_INTERIOR, x, y)``.
+
+def _clip_group(Q: np.ndarray, owner: np.ndarray, segs: np.ndarray, eps: np.ndarray):
+    """Clip curve segments to their faces' polygons, for a group of faces of one size.
+
+    ``Q`` (g, k, 2): the faces' normalised corners; ``segs`` (S, 2, 2): segments in the
+    coordinates of face ``owner[i]``; ``eps`` (g,): normalised snap distances. Returns one
+    ``(pieces, contacts)`` per face: ``pieces`` are ``(ref0, ref1)`` constrained segments
+    inside the face, ``contacts`` boundary refs that must be vertices although no piece
+    ends there (ends of parts lying along the boundary). A ref is ``(_CORNER, j)``,
+    ``(_EDGE, j, u)`` (the point ``q[j] + u (q[j+1] - q[j])``) or ``(_INTERIOR, x, y)``.
 
     Along every segment the candidate split parameters are its ends, its crossings with
     the face edges and the feet of the corners within ``eps`` of it (the ends of an
-    overlap with an edge); candidates closer than ``eps`` merge. Each candidate point is
-    a boundary point if within ``eps`` of the boundary, and each interval between
-    candidates is kept if its midpoint is inside the face by more than ``eps``.
+    overlap with an edge); candidates closer than ``eps`` merge. A candidate point is a
+    boundary point if within ``eps`` of the boundary; an interval between candidates is
+    kept if its midpoint is inside the face by more than ``eps``.
     """
-    k = len(q)
-    A = q
-    B = np.roll(q, -1, axis=0)
-    E = B - A
-    elen = np.linalg.norm(E, axis=1)
+    g, k = Q.shape[:2]
+    result = [([], []) for _ in range(g)]
     p0, p1 = segs[:, 0], segs[:, 1]
     d = p1 - p0
     L = np.linalg.norm(d, axis=1)
-    keep = L > eps
-    p0, p1, d, L = p0[keep], p1[keep], d[keep], L[keep]
+    es = eps[owner]
+    keep = L > es
+    p0, d, L, es, owner = p0[keep], d[keep], L[keep], es[keep], owner[keep]
     S = len(p0)
     if S == 0:
-        return [], []
-    den = _cross2(d[:, None, :], E[None])  # (S, k)
-    ap = A[None] - p0[:, None, :]  # (S, k, 2)
+        return result
+    A = Q[owner]  # (S, k, 2)
+    B = np.roll(A, -1, axis=1)
+    E = B - A
+    elen = np.linalg.norm(E, axis=2)  # (S, k)
+    den = _cross2(d[:, None, :], E)  # (S, k)
+    ap = A - p0[:, None, :]
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_cross = _cross2(ap, E[None]) / den
+        t_cross = _cross2(ap, E) / den
         u_cross = _cross2(ap, d[:, None, :]) / den
-    par = np.abs(den) <= 1e-12 * L[:, None] * elen[None]  # (near) parallel: no crossing
+    par = np.abs(den) <= 1e-12 * L[:, None] * elen  # (near) parallel: no crossing
     ok = ~par & (u_cross >= 0) & (u_cross <= 1)
     t_cross = np.where(ok, t_cross, np.nan)
-    t_corner = np.sum(ap * d[:, None, :], axis=2) / (L * L)[:, None]
+    t_corner = np.einsum("ski,si->sk", ap, d) / (L * L)[:, None]
     foot = p0[:, None, :] + t_corner[..., None] * d[:, None, :]
-    dist_c = np.linalg.norm(foot - A[None], axis=2)
-    t_corner = np.where(dist_c <= eps, t_corner, np.nan)
+    dist_c = np.linalg.norm(foot - A, axis=2)
+    t_corner = np.where(dist_c <= es[:, None], t_corner, np.nan)
     T = np.concatenate([t_cross, t_corner], axis=1)
-    el = eps / L[:, None]
+    el = (es / L)[:, None]
     with np.errstate(invalid="ignore"):
-        T[~((T > el) & (T < 1.0 - el))] = np.nan  # near the ends: the end itself
-    T.sort(axis=1)
-    with np.errstate(invalid="ignore"):
+        T[~((T > el) & (T < 1.0 - el))] = np.nan  # near an end: the end itself
+        T.sort(axis=1)
         dup = np.diff(T, axis=1) <= el
     T[:, 1:][dup] = np.nan
     T = np.concatenate([np.zeros((S, 1)), T, np.ones((S, 1))], axis=1)
-    T.sort(axis=1)  # NaNs last
+    T.sort(axis=1)  # NaNs last; the end 1.0 is the last valid value
     M = T.shape[1]
-    valid = ~np.isnan(T)
-    nvalid = valid.sum(axis=1)
-    # move the end (1.0) to the last valid slot: after sorting NaNs are last, 1.0 is
-    # the largest valid value, so it already is.
+    nvalid = np.sum(~np.isnan(T), axis=1)
     X = p0[:, None, :] + np.nan_to_num(T)[..., None] * d[:, None, :]  # (S, M, 2)
     Mid = 0.5 * (X[:, :-1] + X[:, 1:])
-    Xf = X.reshape(-1, 2)
-    Mf = Mid.reshape(-1, 2)
-    dX, uX = _point_segment(Xf, A, B)
-    dM, _ = _point_segment(Mf, A, B)
+    Ar = np.repeat(A, M, axis=0)
+    Br = np.repeat(B, M, axis=0)
+    dX, uX = _point_segment(X.reshape(-1, 2), Ar, Br)
     jX = np.argmin(dX, axis=1)
-    on_X = dX[np.arange(len(Xf)), jX] <= eps
-    uj = uX[np.arange(len(Xf)), jX]
-    on_M = dM.min(axis=1) <= eps
-    in_M = _inside(Mf, A, B) & ~on_M
-    on_X = on_X.reshape(S, M).tolist()
-    jX = jX.reshape(S, M).tolist()
-    uj = uj.reshape(S, M).tolist()
-    Xl = X.tolist()
-    on_M = on_M.reshape(S, M - 1).tolist()
-    in_M = in_M.reshape(S, M - 1).tolist()
-    elen_l = elen.tolist()
-    pieces, contacts = [], []
+    rows = np.arange(len(jX))
+    er = np.repeat(es, M)
+    on_X = dX[rows, jX] <= er
+    uj = uX[rows, jX]
+    ej = np.repeat(elen, M, axis=0)[rows, jX]
+    at_start = on_X & (uj * ej <= er)
+    at_end = on_X & ~at_start & ((1.0 - uj) * ej <= er)
+    Am, Bm = np.repeat(A, M - 1, axis=0), np.repeat(B, M - 1, axis=0)
+    Mf = Mid.reshape(-1, 2)
+    dM, _ = _point_segment(Mf, Am, Bm)
+    on_M = dM.min(axis=1) <= np.repeat(es, M - 1)
+    in_M = _inside(Mf, Am, Bm) & ~on_M
+    on_X, at_start, at_end = on_X.reshape(S, M).tolist(), at_start.reshape(S, M).tolist(), at_end.reshape(S, M).tolist()
+    jX, uj, Xl = jX.reshape(S, M).tolist(), uj.reshape(S, M).tolist(), X.tolist()
+    on_M, in_M = on_M.reshape(S, M - 1).tolist(), in_M.reshape(S, M - 1).tolist()
+    owner_l, nvalid = owner.tolist(), nvalid.tolist()
     for si in range(S):
-        n = int(nvalid[si])
+        n = nvalid[si]
         refs = []
+        onx, ats, ate, js, us, xs = on_X[si], at_start[si], at_end[si], jX[si], uj[si], Xl[si]
         for i in range(n):
-            if on_X[si][i]:
-                j = jX[si][i]
-                u = uj[si][i]
-                if u * elen_l[j] <= eps:
+            if onx[i]:
+                j = js[i]
+                if ats[i]:
                     refs.append((_CORNER, j))
-                elif (1.0 - u) * elen_l[j] <= eps:
+                elif ate[i]:
                     refs.append((_CORNER, (j + 1) % k))
                 else:
-                    refs.append((_EDGE, j, u))
+                    refs.append((_EDGE, j, us[i]))
             else:
-                x = Xl[si][i]
-                refs.append((_INTERIOR, x[0], x[1]))
+                refs.append((_INTERIOR, xs[i][0], xs[i][1]))
+        pieces, contacts = result[owner_l[si]]
         inm, onm = in_M[si], on_M[si]
         for i in range(n - 1):
             if inm[i]:
@@ -326,7 +356,7 @@ def _clip_face(q: np.ndarray, segs: np.ndarray, eps: float):
                     contacts.append(refs[i])
                 if i == n - 2 or not onm[i + 1]:
                     contacts.append(refs[i + 1])
-    return pieces, contacts
+    return result
 
 
 # ------------------------------------------------------------------------------- main
@@ -383,28 +413,44 @@ def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
     edge_len = np.linalg.norm(V0[edge_v1] - V0[edge_v0], axis=1)
     nE = len(uniq)
 
-    # ---- pass 1: clip curves on every face with curves
+    # ---- pass 1: clip curves on every face with curves (vectorised per face size)
+    frames = _frames(V0, off, idx, sorted(by_face))
+    for f in sorted(set(by_face) - set(frames)):
+        stats.notes.append(f"face {f}: zero area, curves ignored")
     faces = {}
-    for f in sorted(by_face):
-        Pf = V0[idx[off[f] : off[f + 1]]]
-        try:
-            fr = _Frame(Pf)
-        except ArrangementError:
-            stats.notes.append(f"face {f}: zero area, curves ignored")
-            continue
-        eps_w = max(tol, FACE_RELATIVE_EPS * fr.s)
-        eps = eps_w / fr.s
-        pl = by_face[f]
-        allp = np.concatenate(pl, axis=0)
-        stats.max_off_plane = max(stats.max_off_plane, float(np.max(np.abs((allp - fr.c) @ fr.n))))
-        x2 = fr.to2d(allp)
-        ends = np.cumsum([len(p) for p in pl])
-        start = np.ones(len(allp), dtype=bool)
-        start[ends - 1] = False  # no segment starts at the last point of a curve
-        si = np.nonzero(start)[0]
+    fl = sorted(frames)
+    fsize = sizes[fl] if fl else np.zeros(0, dtype=np.int64)
+    for k in np.unique(fsize).tolist():
+        grp = [f for f, kk in zip(fl, fsize.tolist()) if kk == k]
+        fr_g = [frames[f] for f in grp]
+        eps_w = np.array([max(tol, FACE_RELATIVE_EPS * fr.s) for fr in fr_g])
+        eps_n = eps_w / np.array([fr.s for fr in fr_g])
+        pts, own, last = [], [], []
+        for gi, f in enumerate(grp):
+            for p in by_face[f]:
+                pts.append(p)
+                own.append(np.full(len(p), gi))
+                z = np.zeros(len(p), dtype=bool)
+                z[-1] = True
+                last.append(z)
+        allp = np.concatenate(pts)
+        own = np.concatenate(own)
+        last = np.concatenate(last)
+        C_ = np.array([fr.c for fr in fr_g])[own]
+        U_ = np.array([fr.u for fr in fr_g])[own]
+        W_ = np.array([fr.v for fr in fr_g])[own]
+        N_ = np.array([fr.n for fr in fr_g])[own]
+        S_ = np.array([fr.s for fr in fr_g])[own]
+        dd = allp - C_
+        stats.max_off_plane = max(stats.max_off_plane, float(np.max(np.abs(np.einsum("ij,ij->i", dd, N_)))))
+        x2 = np.stack([np.einsum("ij,ij->i", dd, U_), np.einsum("ij,ij->i", dd, W_)], axis=1) / S_[:, None]
+        si = np.nonzero(~last)[0]  # no segment starts at the last point of a curve
         segs = np.stack([x2[si], x2[si + 1]], axis=1)
-        pieces, contacts = _clip_face(fr.q, segs, eps)
-        faces[f] = (fr, eps, eps_w, pieces, contacts)
+        Q = np.array([fr.q for fr in fr_g])
+        clipped = _clip_group(Q, own[si], segs, eps_n)
+        for gi, f in enumerate(grp):
+            pieces, contacts = clipped[gi]
+            faces[f] = (fr_g[gi], float(eps_n[gi]), float(eps_w[gi]), pieces, contacts)
 
     # Passes 2 and 3 run again if a face's triangulation finds a curve-curve
     # intersection within the snap distance of its boundary: that point becomes a
@@ -693,13 +739,13 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, new
     k = len(q)
     L = len(loop_vid)
     # 2D positions of the loop vertices (edge points linear along the 2D edge).
-    loop_xy = np.empty((L, 2))
-    for i, (j, u) in enumerate(loop_t):
-        a, b = q[j], q[(j + 1) % k]
-        loop_xy[i] = a + u * (b - a) if u else a
+    J = np.array([t[0] for t in loop_t], dtype=np.int64)
+    U = np.array([t[1] for t in loop_t])
+    qa, qb = q[J], q[(J + 1) % k]
+    loop_xy = np.where((U == 0.0)[:, None], qa, qa + U[:, None] * (qb - qa))
     loop_W = np.zeros((L, k))
-    for i, (cs, vs) in enumerate(loop_w):
-        loop_W[i, list(cs)] = vs
+    loop_W[np.arange(L), J] = 1.0 - U
+    loop_W[np.arange(L), (J + 1) % k] += U
     loop_index = {}
     for i, v in enumerate(loop_vid):
         loop_index.setdefault(v, i)
@@ -744,7 +790,7 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, new
     # (contacts are recorded after the pieces in pass 1, so the cursor stays aligned;
     # they are loop vertices already)
     in_xy = np.concatenate([loop_xy, np.asarray(interior_xy, dtype=np.float64).reshape(-1, 2)])
-    verts = [tuple(p) for p in in_xy]
+    verts = in_xy.tolist()
     nin_e = len(edges)
     res = geometry.delaunay_2d_cdt(verts, edges, [list(range(L))], 1, 0.5 * eps)
     out_xy, out_edges, out_faces, orig_v, orig_e, _ = res
