@@ -300,7 +300,8 @@ class Evaluator:
             order = np.lexsort((Q2[..., 0].min(axis=1), bpt))
             bpt, Q2, QT, Qc, area, grp = bpt[order], Q2[order], QT[order], Qc[order], area[order], grp[order]
         # F(union of B) = sum_j F(B_j minus the earlier B_i that overlap it)
-        F -= self._union_form_factor(W0, Nrm, bpt, Q2, Qc, area, grp, n)
+        FU, r_over, s_over = self._union_form_factor(W0, Nrm, bpt, Q2, Qc, area, grp, n)
+        F -= FU
         # exact zeros: a single B equal to L' (B lies inside L' by construction), and
         # rounding residue below zero of a light covered by several B (|F| ~ 1e-16)
         if len(bpt):
@@ -314,9 +315,15 @@ class Evaluator:
             has[bpt] = True
             starts = np.searchsorted(bpt, np.arange(n), side="left")
             ends = np.searchsorted(bpt, np.arange(n), side="right")
+            partners = {}
+            for r, s2 in zip(r_over.tolist(), s_over.tolist()):
+                partners.setdefault(r, []).append(s2)
+                partners.setdefault(s2, []).append(r)
             for i in np.nonzero(lit)[0]:
-                Brows = [(Q2[r], QT[r], Qc[r], area[r]) for r in range(starts[i], ends[i])]
-                bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], Brows)
+                s0 = int(starts[i])
+                Brows = [(Q2[r], QT[r], Qc[r], area[r]) for r in range(s0, ends[i])]
+                over = [[q - s0 for q in partners.get(r, ())] for r in range(s0, ends[i])]
+                bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], Brows, over)
         Fout[act] = F
 
     def _overlapping_pairs(self, bpt, Q2, Qc, area, g, max_pairs=2_000_000):
@@ -381,8 +388,9 @@ class Evaluator:
 
     def _union_form_factor(self, W0, Nrm, bpt, Q2, Qc, area, grp, n):
         """Per point: F of the union of its projected occluders (rows sorted by point)."""
+        none = np.zeros(0, dtype=np.int64)
         if len(bpt) == 0:
-            return np.zeros(n)
+            return np.zeros(n), none, none
         eps = self.eps
         # rows of one convex closed mesh never overlap: points whose rows all come from a
         # single such mesh need no overlap test at all
@@ -403,7 +411,7 @@ class Evaluator:
             FB = self._lambert2d(W0, Nrm, bpt[clean], Q2[clean], Qc[clean]) * np.sign(area[clean])
             FU += np.bincount(bpt[clean], weights=FB, minlength=n)
         if not len(s_over):
-            return FU
+            return FU, r_over, s_over
         o = np.lexsort((r_over, s_over))
         r_over, s_over = r_over[o], s_over[o]
         Q2_l = Q2.tolist()
@@ -444,31 +452,51 @@ class Evaluator:
                     eb.append(fr[(jj + 1) % m])
         if ept:
             FU += self._edges_lambert(W0, Nrm, np.array(ept, dtype=np.int64), np.array(ea), np.array(eb), n)
-        return FU
+        return FU, r_over, s_over
 
     # ----------------------------------------------------------------- backprojection
-    def _backprojection_of(self, Lrow, LTrow, Lcnt, Brows) -> Backprojection:
+    def _backprojection_of(self, Lrow, LTrow, Lcnt, Brows, over=None) -> Backprojection:
+        """Boundary loops of L' minus the union of the B (see the module docstring).
+        ``over[j]``: indices of the B whose interiors may overlap B_j (None: all). Only
+        those can contain part of B_j's boundary in their open interior."""
         eps = self.eps
         Lpts = [tuple(p) for p in Lrow[:Lcnt].tolist()]
         Ltag = LTrow[:Lcnt].tolist()
         Lpts, Ltag = _dedup(Lpts, Ltag, eps)
         if len(Lpts) < 3:
             return Backprojection([])
-        Bs = []
-        for Q, T, c, ar in Brows:
+        Bs = []  # (pts, tags, lines, bbox)
+        local = {}
+        for j, (Q, T, c, ar) in enumerate(Brows):
             pts = [tuple(p) for p in Q[:c].tolist()]
             tg = T[:c].tolist()
             pts, tg = _dedup(pts, tg, eps)
             if len(pts) < 3:
                 continue
             pts, tg = _ccw_tagged(pts, tg)
-            Bs.append((pts, tg, poly2d.edge_lines(pts)))
-        segs = []  # (p, q, tag)
+            xs = [p[0] for p in pts]
+            ys = [p[1] for p in pts]
+            local[j] = len(Bs)
+            Bs.append((pts, tg, poly2d.edge_lines(pts), (min(xs), max(xs), min(ys), max(ys))))
+        if over is None:
+            cand_of = [list(range(len(Bs))) for _ in Bs]
+        else:
+            cand_of = [None] * len(Bs)
+            for j, lst in enumerate(over):
+                if j in local:
+                    cand_of[local[j]] = [local[q] for q in lst if q in local]
+        all_b = list(range(len(Bs)))
+        segs = []  # (p, q, tag, is_light)
 
-        def emit(p, q, tag, skip, is_light):
+        def emit(p, q, tag, cands, is_light):
             ivs = [(0.0, 1.0)]
-            for bi, (_, _, lines) in enumerate(Bs):
-                if bi == skip or not ivs:
+            sx0, sx1 = (p[0], q[0]) if p[0] <= q[0] else (q[0], p[0])
+            sy0, sy1 = (p[1], q[1]) if p[1] <= q[1] else (q[1], p[1])
+            for bi in cands:
+                if not ivs:
+                    break
+                _, _, lines, (bx0, bx1, by0, by1) = Bs[bi]
+                if sx1 <= bx0 or sx0 >= bx1 or sy1 <= by0 or sy0 >= by1:
                     continue
                 cut = poly2d.clip_segment(p, q, lines, eps)
                 if cut is None:
@@ -493,11 +521,12 @@ class Evaluator:
 
         m = len(Lpts)
         for j in range(m):
-            emit(Lpts[j], Lpts[(j + 1) % m], Ltag[j], -1, True)
-        for bi, (pts, tg, _) in enumerate(Bs):
+            emit(Lpts[j], Lpts[(j + 1) % m], Ltag[j], all_b, True)
+        for bi, (pts, tg, _, _) in enumerate(Bs):
             mb = len(pts)
+            cands = [c for c in cand_of[bi] if c != bi]
             for j in range(mb):
-                emit(pts[(j + 1) % mb], pts[j], tg[j], bi, False)
+                emit(pts[(j + 1) % mb], pts[j], tg[j], cands, False)
         segs = _cancel(segs, eps)
         loops = _chain(segs, eps)
         o, u, v, nL = self.frame
@@ -533,18 +562,52 @@ def _cancel(segs, eps):
     groups = {}
     for s in segs:
         groups.setdefault(s[2], []).append(s)
-    clusters = []  # [ref point, unit dir, list of segs]
+    # Segments with one tag share a line. Groups of different tags on one line (edges of
+    # different meshes that coincide, or a point lying on a D-surface) are merged too:
+    # candidates come from a sweep over the line angle, then the exact endpoint test.
+    lines = []  # (angle in [0, pi), offset, tag, p, unit dir, longest seg)
     for tag in sorted(groups):
         gs = groups[tag]
         longest = max(gs, key=lambda s: math.hypot(s[1][0] - s[0][0], s[1][1] - s[0][1]))
-        for cl in clusters:
-            c0, cd = cl[0], cl[1]
-            if all(abs((pt[0] - c0[0]) * cd[1] - (pt[1] - c0[1]) * cd[0]) <= eps for pt in longest[:2]):
-                cl[2].extend(gs)
-                break
-        else:
-            p0, d = _line_of(longest[0], longest[1])
-            clusters.append([p0, d, list(gs)])
+        p0, d = _line_of(longest[0], longest[1])
+        ang = math.atan2(d[1], d[0]) % math.pi
+        lines.append((ang, tag, p0, d, longest))
+    lines.sort(key=lambda t: t[0])
+    parent = {t[1]: t[1] for t in lines}
+
+    def find(t):
+        while parent[t] != t:
+            parent[t] = parent[parent[t]]
+            t = parent[t]
+        return t
+
+    def coincide(a, b):
+        c0, cd = a[2], a[3]
+        return all(abs((pt[0] - c0[0]) * cd[1] - (pt[1] - c0[1]) * cd[0]) <= eps for pt in b[4][:2])
+
+    ang_tol = 1e-6
+    nl = len(lines)
+    for i in range(nl):
+        j = i + 1
+        while j < nl and lines[j][0] - lines[i][0] <= ang_tol:
+            if coincide(lines[i], lines[j]):
+                parent[find(lines[j][1])] = find(lines[i][1])
+            j += 1
+    # wrap-around: angles near pi and near 0 describe nearly the same direction
+    lo = [t for t in lines if t[0] <= ang_tol]
+    for t in lines:
+        if t[0] >= math.pi - ang_tol:
+            for t2 in lo:
+                if coincide(t, t2):
+                    parent[find(t2[1])] = find(t[1])
+    clusters = {}
+    for ang, tag, p0, d, longest in lines:
+        root = find(tag)
+        if root not in clusters:
+            clusters[root] = [p0, d, []]
+        clusters[root][2].extend(groups[tag])
+    clusters = [clusters[r] if r == find(r) else None for r in clusters]
+    clusters = [c for c in clusters if c is not None]
     out = []
     for p0, d, gs in clusters:
         if len(gs) == 1:
@@ -618,12 +681,20 @@ def _chain(segs, eps):
     if not segs:
         return []
     verts = []
+    buckets = {}
+    cell = 8 * eps
 
     def vid(p):
-        for i, q in enumerate(verts):
-            if abs(p[0] - q[0]) <= 4 * eps and abs(p[1] - q[1]) <= 4 * eps:
-                return i
+        # points within 4 eps are one vertex; hash on a grid of 8 eps, look at neighbours
+        kx, ky = math.floor(p[0] / cell), math.floor(p[1] / cell)
+        for ix in (kx - 1, kx, kx + 1):
+            for iy in (ky - 1, ky, ky + 1):
+                for i in buckets.get((ix, iy), ()):
+                    q = verts[i]
+                    if abs(p[0] - q[0]) <= 4 * eps and abs(p[1] - q[1]) <= 4 * eps:
+                        return i
         verts.append(p)
+        buckets.setdefault((kx, ky), []).append(len(verts) - 1)
         return len(verts) - 1
 
     E = [(vid(p), vid(q), tag, p, q) for p, q, tag in segs]
