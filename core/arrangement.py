@@ -14,26 +14,39 @@ Per face with curves:
 
 1. The face is projected to its plane: origin at the corner centroid, orthonormal axes
    ``(u, v)`` with ``u x v`` = the face's Newell normal (so counter-clockwise in 2D is the
-   face's orientation), coordinates divided by the face radius ``s`` (the largest
-   centroid-corner distance) so that they lie in [-1, 1].
+   face's orientation) and ``u`` along its longest edge, coordinates divided by the
+   face radius ``s`` (the largest centroid-corner distance) so that they lie in [-1, 1].
 2. Every curve segment is clipped to the face polygon (convex or not). Parts within the
    snap distance of the boundary are dropped; their ends, and every point where a curve
    ends on, touches or crosses the boundary, become *boundary points*: snapped to the
-   nearest corner, or to a parameter on the nearest face edge.
+   nearest corner, or to a parameter on the nearest face edge. Curve points inside the
+   face closer than the snap distance merge.
 3. Boundary points are collected per *original mesh edge* from every face (a curve on
    face A that ends on the edge A shares with B splits B's boundary too), merged along
    the edge, and become shared output vertices: the mesh stays conforming (no
    T-junctions, no cracks).
 4. The face is triangulated with ``mathutils.geometry.delaunay_2d_cdt`` with output type
-   1 ("triangles inside constraints"): the input face (its boundary loop including the
-   inserted boundary points) bounds the result and every clipped curve piece is a
-   constrained edge; the CDT computes the curve-curve intersections. Types 0 and 2 also
-   return triangles but include the convex hull; 3-5 return polygons, not triangles.
+   1 (inside): the input face (its boundary loop including the inserted boundary
+   points) bounds the result and every clipped curve piece is a constrained edge; the
+   CDT computes the curve-curve intersections. Tried in Blender 5.0: type 0 adds the
+   convex hull (wrong for non-convex faces); type 2 ("inside with holes") drops regions
+   enclosed by closed curves; 3 returns the bare input faces; 4 and 5 return polygons
+   (valid BMesh faces), not triangles.
    The CDT works in float32 internally (``mathutils`` parses coordinates as float), hence
    the face-relative normalisation and the face-relative floor on the snap distance;
    the CDT decides the combinatorics only, and every output position is then recomputed
    in float64 (input points are taken as given, curve-curve intersections are
    re-intersected from the float64 input segments).
+5. Checked and repaired in float64: a triangle flattened by the float32 rounding (height
+   below 5% of the snap distance) is removed by flipping its longest side, or dropped if
+   it is a fold over the boundary; then the triangulation's boundary must be exactly
+   the face's loop, else :class:`ArrangementError`. A curve-curve intersection within a
+   quarter of the snap distance of the face boundary is made a boundary point (step 3,
+   so the neighbour gets it too) and the faces are rebuilt (at most ``_MAX_ROUNDS``).
+6. Cells: triangles are joined across every edge that is not a curve edge; the
+   connected components are the face's cells (a curve that ends inside the face does
+   not separate). Cells never span two original faces; ids are numbered over the mesh
+   in face order (a face without curves is one cell).
 
 Faces without curves are passed through as they are. If a neighbour's curve ends on one
 of their edges, that boundary point is inserted into the polygon (still one polygon, not
@@ -94,7 +107,8 @@ class ArrangementError(RuntimeError):
 
 @dataclass
 class SplitStats:
-    """What :func:`split_mesh` did."""
+    """What :func:`split_mesh` did. ``notes`` holds remarks (ignored zero-area faces,
+    rounds of boundary snapping)."""
 
     faces_split: int = 0  # faces with curves, replaced by triangles
     faces_touched: int = 0  # faces without curves that got boundary points inserted

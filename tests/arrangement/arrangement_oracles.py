@@ -314,7 +314,7 @@ def check_cells(mesh, mesh_id, curves, sub, pos, faces, tol):
     on one of that face's clipped curve parts (both ends and the midpoint within a
     distance ``m``). Within the snap distance "on the curve" is ambiguous, so two
     partitions are made: ``fine`` with ``m = 20`` snap distances (ambiguous edges
-    separate) and ``coarse`` with ``m = 0.5`` snap distance, where edges within the snap
+    separate) and ``coarse`` with ``m = 0.1`` snap distance, where edges within the snap
     distance of the face boundary also join (ambiguous edges join).
     ``face_cell`` must lie between them: every fine region inside one cell, every cell
     inside one coarse region. No cell may span two origin faces. (The snap distance on a
@@ -372,7 +372,7 @@ def check_cells(mesh, mesh_id, curves, sub, pos, faces, tol):
                     parent[find(i)] = find(j)
             return {i: find(i) for i in outs}
 
-        fine, coarse = regions(20 * snap, True), regions(0.5 * snap, False)
+        fine, coarse = regions(20 * snap, True), regions(0.1 * snap, False)
         cell_of_fine, coarse_of_cell = {}, {}
         for i in outs:
             c = int(cell[i])

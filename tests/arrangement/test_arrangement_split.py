@@ -164,6 +164,22 @@ def test_curve_overlapping_a_mesh_edge():
     assert st.vertices_added == 0
 
 
+def test_closed_curve_inside_a_face_keeps_its_interior():
+    """A closed curve strictly inside a face bounds a region that stays part of the face
+    (the CDT's 'inside with holes' type would drop it; the area oracle would catch it):
+    two cells, the inner one of area 0.3 * 0.4."""
+    m = grid(1)
+    loop = [(0.3, 0.3, 0), (0.6, 0.3, 0), (0.6, 0.7, 0), (0.3, 0.7, 0), (0.3, 0.3, 0)]
+    sub, st = run(m, [C(loop, 0)])
+    assert st.cells == 2 and st.vertices_added == 4
+    pos = output_positions(m, sub)
+    area = {}
+    for f, c in zip(output_faces(sub), sub.face_cell):
+        Q = pos[f]
+        area[int(c)] = area.get(int(c), 0.0) + 0.5 * np.cross(Q[1] - Q[0], Q[2] - Q[0])[2]
+    assert sorted(area.values()) == pytest.approx([0.12, 0.88], abs=1e-14)
+
+
 def test_curves_meeting_at_a_point():
     """Three curves ending at the same interior point (bitwise): one vertex there."""
     m = grid(1)
