@@ -1,9 +1,15 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Flatland sweep benchmark (paper §2.1 reports 2 s for 100 segments on a 166 MHz PC).
 
-``python -m benchmarks.flatland`` runs random scenes of n = 10, 100, 1000, 10000 segments
-(one short segment per cell of a sqrt(n) x sqrt(n) grid, so none intersect, random
-orientation; the source, of length a quarter of the grid width, hangs above it).
+``python -m benchmarks.flatland`` runs two random scene families of n = 10, 100, 1000,
+10000 segments:
+
+* ``terrain``: one polyline of n segments (a random walk in height, like a mesh sliced by
+  a plane) under a source a fifth of its width long; k (events) grows about linearly.
+* ``scatter``: one short segment of random orientation per cell of a sqrt(n) x sqrt(n)
+  grid (none intersect), source a quarter of the width; nearly every pair of endpoints
+  defines a line through the source, so k ~ n^2 / 6 (n = 10000 would be ~1.7e7 events:
+  skipped).
 Reports rays, events (distinct lines swept over), swaps, discontinuity points, cells and
 wall time of the full mesh (sweep + backprojections) and of the sweep alone, and of the
 exact oracle (subsampled: all segments for n <= 10, 5 segments for n = 100, skipped above).
@@ -42,10 +48,21 @@ def bench_scene(n: int, seed: int = 1) -> flatland.FlatlandScene:
     return flatland.FlatlandScene(source=src, emit="right", polylines=segs)
 
 
+def terrain_scene(n: int, seed: int = 1) -> flatland.FlatlandScene:
+    rng = random.Random(seed)
+    W = float(n)
+    pts = [(0.0, 0.0)]
+    for i in range(1, n + 1):
+        y = max(-0.05 * W, min(0.05 * W, pts[-1][1] + rng.uniform(-1.5, 1.5)))
+        pts.append((i * W / n, y))
+    return flatland.FlatlandScene(source=((0.4 * W, 0.3 * W), (0.6 * W, 0.3 * W)),
+                                  emit="right", polylines=[pts])
+
+
 def run(ns=(10, 100, 1000, 10000), repeat=3):
     rows = []
-    for n in ns:
-        sc = bench_scene(n)
+    for family, n in [("terrain", n) for n in ns] + [("scatter", n) for n in ns if n <= 1000]:
+        sc = terrain_scene(n) if family == "terrain" else bench_scene(n)
         best = best_sweep = float("inf")
         for _ in range(repeat if n <= 1000 else 1):
             t0 = time.perf_counter()
@@ -64,7 +81,7 @@ def run(ns=(10, 100, 1000, 10000), repeat=3):
                 o.discontinuities(s, lines)
             oracle_t = time.perf_counter() - t0
             oracle_note = "all segments" if n <= 10 else f"{len(segs)} of {n} segments"
-        rows.append(dict(n=n, rays=mesh.rays, events=mesh.events, swaps=mesh.swaps,
+        rows.append(dict(family=family, n=n, rays=mesh.rays, events=mesh.events, swaps=mesh.swaps,
                          points=mesh.discontinuity_points, cells=mesh.cells, t_sweep=best_sweep,
                          t_mesh=best, t_oracle=oracle_t, oracle_note=oracle_note))
         print(rows[-1], flush=True)
@@ -75,15 +92,16 @@ def write(rows):
     lines = ["# Flatland discontinuity mesh benchmark", "",
              "Random scenes (see benchmarks/flatland.py). Times: best of 3 (1 for n = 10000), "
              "CPython, one core.", "",
-             "| n segments | rays | events | swaps | disc. points | cells | sweep (s) | mesh (s) | "
-             "oracle (s) | oracle coverage |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "| scenes | n segments | rays | events k | swaps | disc. points | cells | sweep (s) | "
+             "mesh (s) | oracle (s) | oracle coverage |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         o = f"{r['t_oracle']:.3f}" if r["t_oracle"] is not None else "-"
-        lines.append(f"| {r['n']} | {r['rays']} | {r['events']} | {r['swaps']} | {r['points']} | "
+        lines.append(f"| {r['family']} | {r['n']} | {r['rays']} | {r['events']} | {r['swaps']} | {r['points']} | "
                      f"{r['cells']} | {r['t_sweep']:.4f} | {r['t_mesh']:.4f} | {o} | "
                      f"{r['oracle_note']} |")
-    lines += ["", "Paper (§2.1): 2 s for 100 segments (C, 166 MHz Pentium). Goal: <= 20 ms for "
+    lines += ["", "scatter, n = 10000: skipped (k would be about 1.7e7 events).",
+              "", "Paper (§2.1): 2 s for 100 segments (C, 166 MHz Pentium). Goal: <= 20 ms for "
               "100 segments, growth close to (n + k) log n."]
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", "flatland.md"), "w") as f:
@@ -93,15 +111,21 @@ def write(rows):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    ns = [r["n"] for r in rows]
-    ax.loglog(ns, [r["t_sweep"] for r in rows], "o-", label="sweep (§2.1)")
-    ax.loglog(ns, [r["t_mesh"] for r in rows], "s-", label="mesh (sweep + backprojections)")
-    on = [(r["n"], r["t_oracle"]) for r in rows if r["t_oracle"] is not None]
-    if on:
-        ax.loglog(*zip(*on), "^--", label="oracle (subsampled, see table)")
-    nk = [(r["n"] + r["events"]) * math.log(max(r["n"], 2)) for r in rows]
-    scale = rows[-1]["t_mesh"] / nk[-1]
-    ax.loglog(ns, [x * scale for x in nk], ":", color="gray", label="(n + k) log n, scaled")
+    for fam, col in (("terrain", "C0"), ("scatter", "C1")):
+        rs = [r for r in rows if r["family"] == fam]
+        if not rs:
+            continue
+        ns = [r["n"] for r in rs]
+        ax.loglog(ns, [r["t_sweep"] for r in rs], "o-", color=col, label=f"{fam}: sweep (§2.1)")
+        ax.loglog(ns, [r["t_mesh"] for r in rs], "s--", color=col,
+                  label=f"{fam}: mesh (sweep + backprojections)")
+        on = [(r["n"], r["t_oracle"]) for r in rs if r["t_oracle"] is not None]
+        if on:
+            ax.loglog(*zip(*on), "^:", color=col, label=f"{fam}: oracle (subsampled)")
+        nk = [(r["n"] + r["events"]) * math.log(max(r["n"], 2)) for r in rs]
+        scale = rs[-1]["t_sweep"] / nk[-1]
+        ax.loglog(ns, [x * scale for x in nk], ":", color="gray", alpha=0.7,
+                  label=f"{fam}: (n + k) log n, scaled to sweep")
     ax.set_xlabel("segments n")
     ax.set_ylabel("wall time (s)")
     ax.set_title("Flatland discontinuity mesh")

@@ -47,7 +47,7 @@ from fractions import Fraction
 
 from .scene import FlatlandError, FlatlandScene, Segment
 from .sweep import Sweep
-from .backprojection import Geometry, WHOLE, direct_tokens, replace_local
+from .backprojection import DirectSeeder, Geometry, WHOLE, direct_tokens, replace_local
 from ..predicates import orient2d_exact
 
 __all__ = ["FlatlandScene", "FlatlandError", "compute", "FlatlandMesh", "SegmentMesh",
@@ -126,6 +126,7 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
                 g0 = sw._line_param_of_segment(sg)
             blockers[sg.id] = (sg.a, sg.b, sg.a_id, sg.b_id, sw.cls[sg.a_id], sw.cls[sg.b_id], g0)
     markers = [e for e, m in enumerate(sw.marker) if m and sw.cls[e] > 0]
+    seeder = DirectSeeder(scene, geom, blockers, markers)
     out = []
     n_pts = n_cells = 0
     for sg in scene.segments:
@@ -178,7 +179,7 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
                 else:
                     tm = 0.5 * (t0 + t1)
                     x = (sg.a[0] + tm * (sg.b[0] - sg.a[0]), sg.a[1] + tm * (sg.b[1] - sg.a[1]))
-                    toks = direct_tokens(scene, geom, x, sg.id, blockers, markers)
+                    toks = seeder.tokens(x, sg.id)
             else:
                 ds, te = groups[c - 1]
                 w = (Fraction(sg.a[0]) + te * (Fraction(sg.b[0]) - Fraction(sg.a[0])),
