@@ -390,8 +390,30 @@ class UniformGrid:
         return np.unique(self.items[pos])
 
 
-def _pair_tests(parts, X, Nrm, H, light_verts, pi, fi, llo, lhi, tol):
-    """Conservative per-pair tests (identical in both culling modes)."""
+def _side_normals(X, light_verts):
+    """(N, k, 3) unit normals of the planes through each point and each light edge,
+    pointing into the pyramid."""
+    k = len(light_verts)
+    ra = light_verts[None, :, :] - X[:, None, :]
+    rb = np.roll(light_verts, -1, axis=0)[None, :, :] - X[:, None, :]
+    Ns = np.cross(rb, ra)
+    return Ns / np.linalg.norm(Ns, axis=2, keepdims=True)
+
+
+def _pair_tests(parts, X, Nrm, H, SN, nL, pi, fi, llo, lhi, tol):
+    """Conservative per-pair tests (identical in both culling modes), strongest first,
+    compacting after each: the part's bounding sphere wholly outside a side plane of
+    the pyramid (x, light), the horizon or the light plane; the part's plane within
+    ``tol`` of ``x`` (coplanar); ``x`` and the light on one side of it; ``x`` in front
+    of a face of a closed mesh (only back faces count, see ``_closed_orientation``);
+    the AABBs of part and pyramid disjoint."""
+    c = parts.center[fi] - X[pi]
+    r = parts.radius[fi] + tol
+    for i in range(SN.shape[1]):
+        keep = np.einsum("mk,mk->m", c, SN[pi, i]) >= -r
+        pi, fi, c, r = pi[keep], fi[keep], c[keep], r[keep]
+    keep = (np.einsum("mk,mk->m", c, Nrm[pi]) >= -r) & (H[pi] + c @ nL >= -r)
+    pi, fi = pi[keep], fi[keep]
     dx = np.einsum("mk,mk->m", parts.normal[fi], X[pi]) - parts.offset[fi]
     ls = parts.light_side[fi]
     cl = parts.closed[fi]
@@ -400,20 +422,6 @@ def _pair_tests(parts, X, Nrm, H, light_verts, pi, fi, llo, lhi, tol):
     plo = np.minimum(X[pi], llo)
     phi = np.maximum(X[pi], lhi)
     keep = np.all(parts.lo[fi] <= phi + tol, axis=1) & np.all(parts.hi[fi] >= plo - tol, axis=1)
-    pi, fi = pi[keep], fi[keep]
-    # bounding sphere wholly outside the horizon, the light plane or a side plane
-    x = X[pi]
-    c = parts.center[fi] - x
-    r = parts.radius[fi] + tol
-    keep = np.einsum("mk,mk->m", c, Nrm[pi]) >= -r
-    nL = _newell(light_verts)
-    nL = nL / np.linalg.norm(nL)
-    keep &= H[pi] + c @ nL >= -r
-    k = len(light_verts)
-    for i in range(k):
-        Ni = np.cross(light_verts[(i + 1) % k] - x, light_verts[i] - x)
-        Ni /= np.linalg.norm(Ni, axis=1)[:, None]
-        keep &= np.einsum("mk,mk->m", c, Ni) >= -r
     return pi[keep], fi[keep]
 
 
@@ -430,6 +438,9 @@ def candidate_pairs(parts, grid, X, Nrm, H, light_verts, tol, tile: int = 64):
     if N == 0 or P == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     llo, lhi = light_verts.min(axis=0), light_verts.max(axis=0)
+    SN = _side_normals(X, light_verts)
+    nL = _newell(light_verts)
+    nL = nL / np.linalg.norm(nL)
     if grid is not None:
         tile = int(np.clip(200_000 // max(P, 1), tile, 4096))
         lo, hi = X.min(axis=0), X.max(axis=0)
@@ -464,7 +475,7 @@ def candidate_pairs(parts, grid, X, Nrm, H, light_verts, tol, tile: int = 64):
             continue
         pi = np.repeat(pts, len(cand))
         fi = np.tile(cand, len(pts))
-        pi, fi = _pair_tests(parts, X, Nrm, H, light_verts, pi, fi, llo, lhi, tol)
+        pi, fi = _pair_tests(parts, X, Nrm, H, SN, nL, pi, fi, llo, lhi, tol)
         out_p.append(pi)
         out_f.append(fi)
     if not out_p:

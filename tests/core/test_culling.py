@@ -4,6 +4,7 @@
 import numpy as np
 
 from core.culling import UniformGrid, build_parts, candidate_pairs
+from core.lambert import edge_terms
 from core.scene import Light, Mesh, Scene
 from core.visibility import Evaluator
 
@@ -24,7 +25,15 @@ def _random_scene(seed, n_tris=300):
     Vq = np.c_[gx.ravel(), gy.ravel(), 1.2 + 0.1 * np.sin(3 * gx.ravel())]
     quads = [[i * 5 + j, i * 5 + j + 1, (i + 1) * 5 + j + 1, (i + 1) * 5 + j] for i in range(4) for j in range(4) if (i + j) % 3]
     sheet = Mesh.from_faces("sheet", Vq, quads)
-    return Scene(_light(), [floor, tris, sheet]), rng
+    # closed boxes (back faces only, convex-solid shortcut)
+    boxes = []
+    for b in range(3):
+        lo = np.r_[rng.uniform(-2, 1.5, 2), rng.uniform(0.0, 1.5)]
+        hi = lo + rng.uniform(0.2, 0.8, 3)
+        V = np.array([[(lo, hi)[x][0], (lo, hi)[y][1], (lo, hi)[z][2]] for z in (0, 1) for y in (0, 1) for x in (0, 1)])
+        F = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+        boxes.append(Mesh.from_faces(f"box{b}", V, F))
+    return Scene(_light(), [floor, tris, sheet] + boxes), rng
 
 
 def test_grid_query_is_conservative():
@@ -59,9 +68,17 @@ def test_cull_and_full_scan_give_identical_results():
         n = 400
         pts = np.c_[rng.uniform(-3.5, 3.5, (n, 2)), np.zeros(n)]
         nrm = np.c_[rng.normal(scale=0.3, size=(n, 2)), np.ones(n)]
-        r1 = Evaluator(sc, cull=True).evaluate(pts, nrm, backprojection=True)
+        nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+        e1 = Evaluator(sc, cull=True)
+        assert np.any(e1.parts.closed != 0) and np.any(e1.parts.convex_group >= 0)
+        r1 = e1.evaluate(pts, nrm, backprojection=True)
         r0 = Evaluator(sc, cull=False).evaluate(pts, nrm, backprojection=True)
         assert np.array_equal(r1.form_factor, r0.form_factor)
+        # the backprojection (built from clipped edges) and F (built from disjoint
+        # convex pieces) are two different computations of the visible region
+        for i, bp in enumerate(r1.backprojections):
+            fb = sum(float(edge_terms(e.start - pts[i], e.end - e.start, nrm[i])) for lp in bp.loops for e in lp)
+            assert abs(fb - r1.form_factor[i]) <= 1e-9 * max(r1.form_factor[i], 1e-3), i
         assert [b.topology() for b in r1.backprojections] == [b.topology() for b in r0.backprojections]
         assert np.any(r1.form_factor > 0) and np.any(
             r1.form_factor < Evaluator(Scene(sc.light, [sc.meshes[0]])).evaluate(pts, nrm).form_factor - 1e-6
