@@ -459,3 +459,39 @@ def test_intersection_near_a_shared_edge_is_shared():
     m, curves, closed = random_case(941)
     sub, st = run(m, curves, closed=closed)
     assert any("snapped to face boundaries" in n for n in st.notes)
+
+
+def test_curve_points_off_the_plane_are_projected():
+    """Curve points 1e-3 above the floor: the split vertices lie on the floor, and the
+    distance is reported."""
+    m = grid(2)
+    sub, st = run(m, [C([(0.2, 0.3, 1e-3), (1.7, 0.6, -1e-3)], 0), C([(0.2, 0.3, 1e-3), (1.7, 0.6, -1e-3)], 1)])
+    assert st.max_off_plane == pytest.approx(1e-3, rel=1e-9)
+    pos = output_positions(m, sub)
+    assert np.all(np.abs(pos[:, 2]) <= 1e-15)
+
+
+def test_non_planar_quad_uses_weighted_positions():
+    """A twisted quad (one corner 0.05 off the plane of the others): new interior
+    vertices are the weighted sums of the corners (so attributes and positions agree),
+    points on edges lie on the 3D edges, and the split stays conforming."""
+    V = np.array([(0, 0, 0), (1, 0, 0), (1, 1, 0.05), (0, 1, 0), (2, 0, 0), (2, 1, 0.05)], dtype=np.float64)
+    m = Mesh.from_faces("twist", V, [[0, 1, 2, 3], [1, 4, 5, 2]])
+    curves = [C([(0.2, 0.1, 0), (0.7, 0.9, 0)], 0), C([(0.1, 0.8, 0), (1.2, 0.3, 0)], 0)]
+    sub, st = split_mesh(m, 0, curves)
+    sub.validate(np.diff(m.face_offsets), len(m.vertices))
+    pos = output_positions(m, sub)
+    cf = sub.corner_face()
+    for c in range(sub.corner_count):
+        corners = m.face(sub.face_origin[cf[c]])
+        a, b = sub.weight_offsets[c], sub.weight_offsets[c + 1]
+        p = sub.weight_value[a:b] @ m.vertices[corners[sub.weight_corner[a:b]]]
+        assert np.linalg.norm(p - pos[sub.face_indices[c]]) <= 1e-12
+    # the crossing with the shared edge 1-2 (z from 0 to 0.05) is on that 3D edge
+    e = [v for v in range(len(V), len(pos)) if abs(pos[v][0] - 1.0) < 1e-12]
+    assert len(e) == 1 and np.allclose(pos[e[0]], (1.0, 0.39, 0.0195), atol=2e-3)
+    P1, P2 = V[1], V[2]
+    t = (pos[e[0]] - P1) @ (P2 - P1) / ((P2 - P1) @ (P2 - P1))
+    assert np.linalg.norm(P1 + t * (P2 - P1) - pos[e[0]]) <= 1e-15
+    (i1,) = np.nonzero(sub.face_origin == 1)[0]
+    assert e[0] in output_faces(sub)[i1]
