@@ -11,28 +11,36 @@ with a simple contour integral around the boundary of the visible source")::
 and ``F(x) = (1/pi) ∫_V cos(theta_x) d(omega)`` is Lambert's contour integral over the
 boundary of ``V`` (:mod:`core.lambert`); ``E = pi L F``.
 
-Method (per point; everything vectorised over points/pairs except the last step):
+Method (vectorised over points and (point, occluder) pairs; Python only where
+projected occluders overlap):
 
 1. Light-plane frame ``(o, u, v, nL)``: ``o`` the light centroid, ``u, v`` orthonormal with
    ``u x v = nL``. The light is a CCW convex polygon in ``(u, v)``. Points with height
    ``h = (x - o) . nL <= tol`` (on or behind the light plane) get 0.
 2. ``L'`` = light clipped to the horizon half-plane (convex), all points at once.
 3. Candidate occluder parts per point (:mod:`core.culling`: uniform grid over part
-   AABBs + conservative tests; ``cull=False``: full scan with the same tests). Each is
-   clipped in 3D to the pyramid ``apex x, base L'`` (horizon plane, light plane, planes
-   through ``x`` and each light edge) and centrally projected through ``x``; the result
-   ``B`` is a convex polygon inside ``L'``.
-4. ``F = F(L')`` when no ``B`` survives (fully vectorised); ``F(L') - F(B)`` for one;
-   otherwise ``L'`` minus every ``B`` (largest first) as disjoint convex pieces
-   (:func:`core.polygon.subtract`) and ``F = sum F(piece)``. Internal cut edges appear in
-   two pieces with opposite directions, so their Lambert terms cancel in the sum.
-5. Backprojection (on request): the boundary of ``V`` is built directly from tagged
+   AABBs + conservative tests; ``cull=False``: full scan with the same per-pair tests,
+   hence identical results). Closed, consistently oriented meshes lying wholly in front
+   of the light contribute their *back* faces only (a segment from ``x`` to the light
+   that meets the solid must leave it through one). Each part is clipped in 3D to the
+   pyramid ``apex x, base L'`` (horizon plane, light plane, planes through ``x`` and each
+   light edge) and centrally projected through ``x``: a convex polygon ``B`` inside ``L'``.
+4. ``F = F(L') - F(union of B)`` with ``F(union) = sum_j F(B_j minus the earlier B_i that
+   overlap it)`` (rows in sweep order). Overlapping pairs are found by sweep-and-prune
+   on bounding boxes plus the separating-axis test; back faces of one convex closed mesh
+   never overlap and are not tested. A ``B`` overlapping nothing earlier costs one
+   vectorised Lambert integral; the others are cut into disjoint convex pieces
+   (:func:`core.polygon.subtract`). Internal cut edges cancel in the sum. A single ``B``
+   equal to ``L'`` gives exactly 0; otherwise ``F`` is floored at 0 (the residue of a
+   light covered by many ``B`` is ~1e-16).
+5. Backprojection (on request): the boundary of ``V`` built directly from tagged
    edges — the parts of ``L'``'s edges, and of every ``B``'s edges (reversed), not inside
-   the open interior of any other ``B`` — then coincident opposite edges cancel by 1D
-   interval arithmetic per supporting line, and the rest is chained into loops. Because
-   each surviving segment is a piece of a real edge, its feature tag is right even
-   where collinear edges of different faces meet. The tests check that Lambert over
-   these loops equals the sum over the pieces of step 4.
+   the open interior of another ``B`` (only overlapping ones can contain them) — then
+   coincident edges are resolved by 1D interval arithmetic per supporting line (a side
+   is visible iff inside ``L'`` and not inside a ``B`` with an edge there), and the rest is
+   chained into loops. Each surviving segment is a piece of a real edge, so its tag is
+   right even where collinear edges of different faces meet. The tests check that
+   Lambert over these loops equals the sum over the pieces of step 4.
 
 Features and orientation. A boundary edge lies on a light edge (``Feature('light', -1,
 -1, i)``), on an occluder edge (``Feature('occluder', m, f, e)``; a mesh edge shared by
@@ -53,6 +61,11 @@ thinner than ``eps``, and segments/endpoints closer than ``eps`` are merged when
 the backprojection; the resulting error in ``F`` is of order ``eps`` times the light's
 perimeter over ``h**2`` — far below float32 input noise. Otherwise the result is exact up
 to floating-point rounding (unoccluded lights match closed forms to ~1e-15).
+Consequences and the other thresholds: a point within ``tol`` of a face plane it does not
+lie on (a floor point 1e-7 R from the foot of a wall) is treated as lying on it; a face
+deviating from its plane by more than ``tol`` is triangulated; the overlap test proves
+separation only with edges longer than ``1e-6 R`` (shorter ones just send a pair to the
+exact, slower path); the convex-solid check allows ``tol``.
 """
 
 from __future__ import annotations
