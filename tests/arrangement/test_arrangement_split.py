@@ -495,3 +495,14 @@ def test_non_planar_quad_uses_weighted_positions():
     assert np.linalg.norm(P1 + t * (P2 - P1) - pos[e[0]]) <= 1e-15
     (i1,) = np.nonzero(sub.face_origin == 1)[0]
     assert e[0] in output_faces(sub)[i1]
+
+
+@pytest.mark.slow
+def test_large_grid_floor_many_curves():
+    """A 16 x 16 floor with 60 random lines and polylines crossing many faces."""
+    rng = np.random.default_rng(77)
+    m = grid(16, size=0.5, origin=(-4.0, -4.0))
+    lines = random_lines_on(None, rng, 40, (-4.5, -4.5), (4.5, 4.5))
+    lines += random_lines_on(None, rng, 20, (-4.5, -4.5), (4.5, 4.5), polyline=True)
+    sub, st = run(m, curves_on_grid(m, lines))
+    assert st.faces_split > 100
