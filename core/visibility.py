@@ -31,8 +31,8 @@ projected occluders overlap):
    never overlap and are not tested. A ``B`` overlapping nothing earlier costs one
    vectorised Lambert integral; the others are cut into disjoint convex pieces
    (:func:`core.polygon.subtract`). Internal cut edges cancel in the sum. A single ``B``
-   equal to ``L'`` gives exactly 0; otherwise ``F`` is floored at 0 (the residue of a
-   light covered by many ``B`` is ~1e-16).
+   equal to ``L'`` gives exactly 0; so does ``F <= 1e-13 F(L')`` (the rounding residue,
+   ~1e-16, of a light covered by several ``B``; never a real penumbra value).
 5. Backprojection (on request): the boundary of ``V`` built directly from tagged
    edges — the parts of ``L'``'s edges, and of every ``B``'s edges (reversed), not inside
    the open interior of another ``B`` (only overlapping ones can contain them) — then
@@ -289,6 +289,7 @@ class Evaluator:
         idx = np.nonzero(lit)[0]
         if len(idx):
             F[idx] = self._lambert2d(W0, Nrm, idx, Lp[idx], Lc[idx])
+        FL = F.copy()  # F of L', unoccluded
         # --- occluders
         cand = np.nonzero(lit)[0]
         pi, fi = candidate_pairs(self.parts, self.grid, X[cand], Nrm[cand], H[cand], self.light_verts, self.tol)
@@ -322,7 +323,7 @@ class Evaluator:
             Larea[idx] = self._area2d(Lp[idx], Lc[idx])
             full = np.abs(area) >= Larea[bpt] * (1.0 - 1e-12)
             F[bpt[full]] = 0.0
-        np.maximum(F, 0.0, out=F)
+            F[F <= 1e-13 * FL] = 0.0
         if bps is not None:
             has = np.zeros(n, dtype=bool)
             has[bpt] = True

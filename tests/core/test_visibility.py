@@ -511,3 +511,21 @@ def test_nonconvex_closed_mesh_against_quadrature(seed):
         assert abs(Fx[i] - Fq) <= bound + 1e-12, (i, Fx[i], Fq, bound)
         shadowed += Fq < 0.99 * F_FULL
     assert shadowed >= 3
+
+
+def test_non_planar_quad_equals_its_triangulations():
+    # A twisted quad is triangulated internally; seen from below without folds, its
+    # shadow is the region bounded by its four edges whichever diagonal is used, so
+    # both explicit triangulations must give the same F, and the backprojection shows
+    # the quad's own four edges (never the diagonal).
+    V = [[-0.1, -0.1, 1], [0.2, -0.1, 1.3], [0.2, 0.2, 1], [-0.1, 0.2, 1.4]]
+    quad_ = Mesh.from_faces("q", V, [[0, 1, 2, 3]])
+    t1 = Mesh.from_faces("t", V, [[3, 0, 1], [1, 2, 3]])
+    t2 = Mesh.from_faces("t", V, [[0, 1, 2], [2, 3, 0]])
+    p = np.array([[0.05, 0.02, 0.0]])
+    rq = ev([quad_], p, bp=True)
+    for t in (t1, t2):
+        assert rq.form_factor[0] == pytest.approx(ev([t], p).form_factor[0], rel=1e-12)
+    occ = {e.feature for lp in rq.backprojections[0].loops for e in lp if e.feature.kind == "occluder"}
+    assert occ == {Feature("occluder", 1, 0, e) for e in range(4)}
+    assert 0 < rq.form_factor[0] < F_FULL
