@@ -64,7 +64,7 @@ def run(ns=(10, 100, 1000, 10000), repeat=3):
     for family, n in [("terrain", n) for n in ns] + [("scatter", n) for n in ns if n <= 1000]:
         sc = terrain_scene(n) if family == "terrain" else bench_scene(n)
         best = best_sweep = float("inf")
-        for _ in range(repeat if n <= 1000 else 1):
+        for _ in range(repeat if n * (10 if family == "scatter" else 1) <= 1000 else 1):
             t0 = time.perf_counter()
             Sweep(sc).run()
             best_sweep = min(best_sweep, time.perf_counter() - t0)
@@ -90,7 +90,8 @@ def run(ns=(10, 100, 1000, 10000), repeat=3):
 
 def write(rows):
     lines = ["# Flatland discontinuity mesh benchmark", "",
-             "Random scenes (see benchmarks/flatland.py). Times: best of 3 (1 for n = 10000), "
+             "Random scenes (see benchmarks/flatland.py). Times: best of 3 (1 for terrain n = 10000 "
+             "and scatter n >= 1000), "
              "CPython, one core.", "",
              "| scenes | n segments | rays | events k | swaps | disc. points | cells | sweep (s) | "
              "mesh (s) | oracle (s) | oracle coverage |",

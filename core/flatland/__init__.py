@@ -37,8 +37,23 @@ Semantics
   structure changes).
 * fully_visible: the whole source is visible from every point of the segment.
 
-Known gap: seeds of segments that are not fully visible are computed directly at one
-point, not propagated around endpoints as in the paper's Figure 7.
+Counters: ``events`` = lines swept over (blocks of collinear endpoints, §2.1 Step 3),
+``swaps`` = adjacent ray exchanges, ``rays`` = emit-side endpoints.
+
+Backprojections (§2.2): seeds are the fully visible segments (whole source) and, for the
+other segments, a direct visibility computation at one cell (numpy, certified, exact
+fallback); each seed is propagated cell to cell along its segment with the update rules.
+The segment-to-segment propagation around an endpoint u (Figure 7) is available as
+:func:`backprojection.line_update` (tested on a Figure-7 scene) but ``compute`` does not
+rely on it: rotating around u reproduces the backprojection *next to u*; reaching C_w
+further needs every discontinuity line that crosses the stretch of <uv> between u and w,
+which the paper's description leaves out.
+
+For the D1 caster (§3): pass the light's chord in the plane as ``source``, the slices of
+the scene faces as ``polygons``/``polylines``, the generator edges as ``grazing`` (they
+receive a mesh, block nothing, and their endpoints appear in backprojections) and
+vertices the plane only touches as ``points``. Cells with a non-empty backprojection
+are the D1 discontinuity segments. Exact positions: ``DiscontinuityPoint.t_exact``.
 """
 from __future__ import annotations
 
@@ -131,20 +146,13 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
     n_pts = n_cells = 0
     for sg in scene.segments:
         deps = by_seg.get(sg.id, [])
-        # group deposits by exact position
-        deps.sort(key=lambda d: d.t)
+        # group deposits by exact position (exact rational t, never a tolerance)
         groups = []
-        for d in deps:
-            if groups and abs(groups[-1][0][0].t - d.t) <= 1e-9:
-                te = _exact_t(d, sg.a, sg.b)
-                if te == groups[-1][1]:
-                    groups[-1][0].append(d)
-                    continue
-                # unequal: keep exact order
+        for d, te in sorted(((d, _exact_t(d, sg.a, sg.b)) for d in deps), key=lambda x: x[1]):
+            if groups and groups[-1][1] == te:
+                groups[-1][0].append(d)
+            else:
                 groups.append(([d], te))
-                continue
-            groups.append(([d], _exact_t(d, sg.a, sg.b)))
-        groups.sort(key=lambda g: g[1])
         fv = bool(res.fully_visible[sg.id]) if sg.blocking else False
         pts = []
         for ds, te in groups:

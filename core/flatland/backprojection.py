@@ -288,7 +288,7 @@ class DirectSeeder:
         hi = np.concatenate(hi) if hi else np.zeros(0)
         llo = np.concatenate(llo).astype(np.int64) if llo else np.zeros(0, np.int64)
         lhi = np.concatenate(lhi).astype(np.int64) if lhi else np.zeros(0, np.int64)
-        m_in = (self.hm > 0) & (self.hm < hx)
+        m_in = self.hm < hx            # markers are all strictly on the emit side
         if np.any(np.abs(self.hm - hx) < tol):
             return None
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -364,21 +364,16 @@ class Sweep:
                                          a_side, s_star, L0=L0, L1=L1))
 
     def _crosses_ray(self, B, g):
-        # the segment crosses line L; make sure it is on the emit side (it is: its crossing
-        # with L is between two emit-side points or beyond) -- test the crossing's side.
+        """The crossing of grazing segment g (known to straddle L) with L lies on the emit
+        side, i.e. on the ray from p* that carries the block."""
         a, b = self.seg_xy[g]
         S0, S1 = self.S0, self.S1
         sig = self.sc.sigma
-        # crossing point of L with segment g on the emit side iff the endpoint(s) of g on the
-        # emit side ... use: p* and the crossing are on the same line; the crossing is in H
-        # iff segment g's emit-side part meets L. Sufficient test: the sub-segment on the
-        # emit side straddles L. For segments wholly in H this is oa*ob<0 (already known).
         ca = self.cls[self.sc.segments[g].a_id]
         cb = self.cls[self.sc.segments[g].b_id]
         if ca > 0 and cb > 0:
             return True
-        # partly behind: check the crossing with L is on the emit side: sign of the crossing's
-        # height = sign of orient(S0,S1,X) with X = L ∩ g, evaluated exactly.
+        # partly behind the source line: height of X = L ∩ g, exactly
         L0, L1 = B["L0"], B["L1"]
         A = orient2d_exact(L0, L1, a)
         Bv = orient2d_exact(L0, L1, b)
@@ -388,9 +383,7 @@ class Sweep:
         return sig * orient2d_exact(S0, S1, X) > 0
 
     def _graz_before(self, B, g, X):
-        """Grazing segment g crosses L nearer to p* than segment X."""
-        # g nearer than X iff X does not separate p* from g's crossing; compare via the
-        # points of the block: count is enough for generic cases; exact test below.
+        """Grazing segment g crosses L nearer to p* than segment X (exact)."""
         return _cross_order(B, self, g, X) < 0
 
     def _graz_after_point(self, B, g, e):
@@ -401,8 +394,7 @@ class Sweep:
 
     def _pstar_side(self, B, g):
         a, b = self.seg_xy[g]
-        pts = B["pts"]
-        if B.get("pstar")[0] == "event":
+        if B["pstar"][0] == "event":
             _, u, v = B["pstar"]
             P = self.sc.endpoints
             return orient_at_line_point(a, b, P[u], P[v], self.S0, self.S1)
@@ -417,7 +409,7 @@ class Sweep:
         return SweepResult(self.deposits, [not x for x in self.not_fv], self.events,
                            self.swaps, len(self.rays))
 
-    def _radial_groups(self, S, near_first: bool):
+    def _radial_groups(self, S):
         """Rays sorted radially around source endpoint S (sigma-CCW from +d); collinear
         rays grouped, each group sorted by distance (nearest first)."""
         P = self.sc.endpoints
@@ -470,7 +462,7 @@ class Sweep:
         through source0."""
         S0 = self.S0
         P = self.sc.endpoints
-        groups = self._radial_groups(S0, True)
+        groups = self._radial_groups(S0)
         # region 0 stack: segments with an F0-fixed end
         fs = sorted(self.fixed_start, key=cmp_to_key(self._cmp_fixed))
         active = [sid for _, sid, _ in fs]

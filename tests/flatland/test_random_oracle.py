@@ -29,9 +29,9 @@ def scene_for(seed: int):
     rng = random.Random(seed)
     for _ in range(200):
         if seed % 4 == 3:
-            sc = random_float_scene(rng, rng.randint(2, 5))
+            sc = random_float_scene(rng, rng.randint(2, 6))
         else:
-            sc = random_grid_scene(rng, n_objs=rng.randint(1, 5), grid=rng.choice([4, 6, 8]))
+            sc = random_grid_scene(rng, n_objs=rng.randint(1, 6), grid=rng.choice([4, 6, 8]))
         if sc is not None:
             return sc
     raise AssertionError("generator failed")
