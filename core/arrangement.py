@@ -119,6 +119,7 @@ class SplitStats:
     tol: float = 0.0  # snap distance used (world units)
     max_off_plane: float = 0.0  # largest distance of a curve point from its face plane
     seconds: float = 0.0
+    faces_failed: list = field(default_factory=list)  # with fallback=True: faces left unsplit
     notes: list = field(default_factory=list)
 
 
@@ -376,7 +377,7 @@ def _clip_group(Q: np.ndarray, owner: np.ndarray, segs: np.ndarray, eps: np.ndar
 # ------------------------------------------------------------------------------- main
 
 
-def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
+def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None, fallback: bool = False):
     """Split the faces of receiver ``mesh`` (object id ``mesh_id``) along ``curves``.
 
     Only curves with ``curve.receiver[0] == mesh_id`` are used; each lies on face
@@ -388,7 +389,10 @@ def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
     Returns ``(subdivision, stats)``: a :class:`~core.subdivision.Subdivision` with
     ``face_cell`` set (cell ids numbered 0.. over the whole mesh, in face order), and a
     :class:`SplitStats`. Raises ``ValueError`` for a curve naming a missing face and
-    :class:`ArrangementError` if a face's arrangement cannot be made consistent.
+    :class:`ArrangementError` if a face's arrangement cannot be made consistent, unless
+    ``fallback``: then such a face is left unsplit (one polygon, with the boundary points
+    its neighbours need, so the mesh stays conforming) and listed in
+    ``stats.faces_failed`` with the reason in ``stats.notes``.
     """
     t_start = time.perf_counter()
     V0 = np.asarray(mesh.vertices, dtype=np.float64)
@@ -472,7 +476,7 @@ def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
     extra: dict[int, list] = {}
     for _round in range(_MAX_ROUNDS):
         new_pos, out, requests = _passes_2_3(
-            faces, extra, stats, V0, off, idx, sizes, corner_edge, edge_v0, edge_v1, edge_len, nE, nV, F
+            faces, extra, stats, V0, off, idx, sizes, corner_edge, edge_v0, edge_v1, edge_len, nE, nV, F, fallback
         )
         if not requests:
             break
@@ -539,7 +543,7 @@ def split_mesh(mesh, mesh_id: int, curves: list, *, tol: float | None = None):
     return sub, stats
 
 
-def _passes_2_3(faces, extra, stats, V0, off, idx, sizes, corner_edge, edge_v0, edge_v1, edge_len, nE, nV, F):
+def _passes_2_3(faces, extra, stats, V0, off, idx, sizes, corner_edge, edge_v0, edge_v1, edge_len, nE, nV, F, fallback):
     """Pass 2 (merge boundary points per original edge into shared vertices) and pass 3
     (build every affected face). Returns ``(new_pos, out, requests)``; ``requests`` maps
     a face to boundary refs its triangulation needs (then ``out`` is incomplete)."""
@@ -601,6 +605,7 @@ def _passes_2_3(faces, extra, stats, V0, off, idx, sizes, corner_edge, edge_v0, 
     out = {}  # f -> (face_sizes, face_vids, w_counts, w_corner, w_value, cell_local, ncells)
     requests = {}
     stats.faces_split = stats.faces_touched = stats.triangles = 0
+    stats.faces_failed = []
     for f in sorted(set(faces) | touched):
         k = int(sizes[f])
         vids = idx[off[f] : off[f + 1]]
@@ -625,7 +630,17 @@ def _passes_2_3(faces, extra, stats, V0, off, idx, sizes, corner_edge, edge_v0, 
                 stats.faces_touched += 1
             continue
         fr, eps, eps_w, pieces, contacts = faces[f]
-        res, req = _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_lookup.get(f, []), new_pos, nV)
+        mark = len(new_pos)
+        try:
+            res, req = _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_lookup.get(f, []), new_pos, nV)
+        except ArrangementError as e:
+            if not fallback:
+                raise
+            del new_pos[mark:]
+            out[f] = _polygon_output(loop_vid, loop_w)
+            stats.faces_failed.append(f)
+            stats.notes.append(f"left unsplit: {e}")
+            continue
         if req:
             requests[f] = req
             continue
@@ -938,9 +953,9 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, new
     return res, None
 
 
-def split_receivers(scene, curves: list, *, tol: float | None = None) -> dict:
+def split_receivers(scene, curves: list, *, tol: float | None = None, fallback: bool = False) -> dict:
     """:func:`split_mesh` for every receiver of ``scene``: ``{mesh id: (subdivision,
     stats)}``. ``tol`` defaults to ``DEFAULT_RELATIVE_TOL * scene.scale``."""
     if tol is None:
         tol = DEFAULT_RELATIVE_TOL * scene.scale
-    return {i: split_mesh(m, i, curves, tol=tol) for i, m in scene.receivers()}
+    return {i: split_mesh(m, i, curves, tol=tol, fallback=fallback) for i, m in scene.receivers()}

@@ -506,3 +506,29 @@ def test_large_grid_floor_many_curves():
     lines += random_lines_on(None, rng, 20, (-4.5, -4.5), (4.5, 4.5), polyline=True)
     sub, st = run(m, curves_on_grid(m, lines))
     assert st.faces_split > 100
+
+
+def test_fallback_leaves_a_failing_face_unsplit_but_conforming(monkeypatch):
+    """If a face's arrangement fails, the default raises; with fallback=True the face stays
+    one polygon that still holds the boundary points its neighbours use."""
+    import core.arrangement as arr
+
+    real = arr._triangulate_face
+
+    def failing(f, *a, **kw):
+        if f == 0:
+            raise ArrangementError("face 0: forced")
+        return real(f, *a, **kw)
+
+    monkeypatch.setattr(arr, "_triangulate_face", failing)
+    m = grid(2)
+    line = np.array([(0.0, 0.3, 0), (2.0, 0.8, 0)])
+    curves = curves_on_grid(m, [line])
+    with pytest.raises(ArrangementError, match="forced"):
+        split_mesh(m, 0, curves)
+    sub, st = split_mesh(m, 0, curves, fallback=True)
+    assert st.faces_failed == [0] and any("forced" in n for n in st.notes)
+    check_subdivision(m, 0, [c for c in curves if c.receiver[1] != 0], sub, st.tol)
+    faces = output_faces(sub)
+    (i0,) = np.nonzero(sub.face_origin == 0)[0]
+    assert len(faces[i0]) == 6  # 4 corners + where the line enters and leaves face 0
