@@ -97,7 +97,7 @@ FACE_RELATIVE_EPS = 2.0**-20
 #: Rounds of snapping near-boundary curve intersections before giving up.
 _MAX_ROUNDS = 4
 
-# Boundary-point references produced by clipping (see _clip_face).
+# Boundary-point references produced by clipping (see _clip_group).
 _CORNER, _EDGE, _INTERIOR = 0, 1, 2
 
 
