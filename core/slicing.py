@@ -49,110 +49,169 @@ class PlaneSlice:
 
 
 class FaceGrid:
-    """Uniform grid over the bounding boxes of all faces of a scene (built once)."""
+    """Uniform grid over the bounding boxes of all faces of a scene (built once), plus the
+    flat corner arrays that :func:`slice_scene` works on (vectorised over faces)."""
 
     def __init__(self, scene: Scene, cells_per_axis: int | None = None):
-        boxes_lo, boxes_hi, ids = [], [], []
+        pos, vid, sizes, ids, nrm = [], [], [], [], []
         for mid, mesh in enumerate(scene.meshes):
             if not mesh.face_count:
                 continue
-            pts = mesh.vertices[mesh.face_indices]
-            starts = mesh.face_offsets[:-1]
-            boxes_lo.append(np.minimum.reduceat(pts, starts, axis=0))
-            boxes_hi.append(np.maximum.reduceat(pts, starts, axis=0))
+            pos.append(mesh.vertices[mesh.face_indices])
+            vid.append(mesh.face_indices)
+            sizes.append(np.diff(mesh.face_offsets))
             ids.append(np.stack([np.full(mesh.face_count, mid), np.arange(mesh.face_count)], axis=1))
+            nrm.append(mesh.face_normals())
+        self.scene = scene
         if not ids:
             self.ids = np.zeros((0, 2), dtype=np.int64)
-            self.cells = {}
-            self.lo = np.zeros(3)
-            self.size = np.ones(3)
-            self.shape = np.ones(3, dtype=np.int64)
+            self.cell_keys = np.zeros((0, 3), dtype=np.int64)
+            self.cell_faces = []
             return
-        lo = np.concatenate(boxes_lo)
-        hi = np.concatenate(boxes_hi)
+        self.pos = np.concatenate(pos)  # (C, 3) corner positions
+        self.vid = np.concatenate(vid)  # (C,) mesh-local vertex index per corner
+        self.sizes = np.concatenate(sizes)
+        self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(np.int64)
         self.ids = np.concatenate(ids)
+        self.normals = np.concatenate(nrm)
         n = len(self.ids)
+        starts = self.offsets[:-1]
+        lo = np.minimum.reduceat(self.pos, starts, axis=0)
+        hi = np.maximum.reduceat(self.pos, starts, axis=0)
+        self.convex = self._convexity()
         res = cells_per_axis or max(1, min(64, int(round(n ** (1 / 3)))))
         self.lo = lo.min(axis=0)
         extent = np.maximum(hi.max(axis=0) - self.lo, 1e-12)
-        self.shape = np.full(3, res, dtype=np.int64)
         self.size = extent / res
         c0 = np.clip(np.floor((lo - self.lo) / self.size).astype(np.int64), 0, res - 1)
         c1 = np.clip(np.floor((hi - self.lo) / self.size).astype(np.int64), 0, res - 1)
-        self.cells: dict = {}
+        cells: dict = {}
         for i in range(n):
             for x in range(c0[i, 0], c1[i, 0] + 1):
                 for y in range(c0[i, 1], c1[i, 1] + 1):
                     for z in range(c0[i, 2], c1[i, 2] + 1):
-                        self.cells.setdefault((x, y, z), []).append(i)
+                        cells.setdefault((x, y, z), []).append(i)
+        self.cell_keys = np.array(list(cells.keys()), dtype=np.int64).reshape(-1, 3)
+        self.cell_faces = [np.array(v, dtype=np.int64) for v in cells.values()]
+
+    def _convexity(self) -> np.ndarray:
+        """Per face: convex (every turn agrees with the Newell normal, within rounding)."""
+        C = len(self.pos)
+        face = np.repeat(np.arange(len(self.sizes)), self.sizes)
+        nxt = np.arange(C) + 1
+        nxt[self.offsets[1:] - 1] = self.offsets[:-1]
+        nxt2 = nxt[nxt]
+        a, b, c = self.pos, self.pos[nxt], self.pos[nxt2]
+        turn = np.einsum("ij,ij->i", np.cross(b - a, c - b), self.normals[face])
+        scale = np.linalg.norm(b - a, axis=1) * np.linalg.norm(c - b, axis=1)
+        bad = turn < -1e-9 * scale
+        return np.add.reduceat(bad.astype(np.int64), self.offsets[:-1]) == 0
 
     def faces_near_plane(self, n: np.ndarray, d: float, tol: float) -> np.ndarray:
         """Indices (into ``ids``) of faces in grid cells the plane ``n.x = d`` meets."""
-        if not self.cells:
+        if not len(self.cell_keys):
             return np.zeros(0, dtype=np.int64)
-        keys = np.array(list(self.cells.keys()), dtype=np.int64)
-        corner0 = self.lo + keys * self.size
-        # The plane meets a box when its signed distances at the corners are not all of
-        # one sign: test the extreme corners along n.
         half = 0.5 * self.size
-        centre = corner0 + half
+        centre = self.lo + self.cell_keys * self.size + half
         radius = np.abs(n) @ half
-        dist = centre @ n - d
-        hit = np.abs(dist) <= radius + tol
-        out = set()
-        for k in map(tuple, keys[hit]):
-            out.update(self.cells[k])
-        return np.fromiter(sorted(out), dtype=np.int64, count=len(out))
+        hit = np.flatnonzero(np.abs(centre @ n - d) <= radius + tol)
+        if not len(hit):
+            return np.zeros(0, dtype=np.int64)
+        return np.unique(np.concatenate([self.cell_faces[k] for k in hit]))
 
 
 def slice_scene(scene: Scene, n: np.ndarray, d: float, tol: float, grid: FaceGrid | None = None,
                 meshes=None) -> PlaneSlice:
     """Intersect the plane ``n.x = d`` with the scene's faces (see the module docstring).
 
-    ``meshes`` restricts the slice to those object ids (default: all).
+    ``meshes`` restricts the slice to those object ids (default: all). Vectorised over the
+    candidate faces; only non-convex crossing faces take a per-face path.
     """
     n = np.asarray(n, dtype=np.float64)
     out = PlaneSlice()
     if grid is None:
         grid = FaceGrid(scene)
     cand = grid.faces_near_plane(n, d, tol)
-    allowed = None if meshes is None else set(meshes)
-    edge_sides: dict = {}  # (mesh, a, b) -> set of sides of faces containing that edge
-    edge_pts: dict = {}
-    for mid, f in grid.ids[cand]:
-        mid, f = int(mid), int(f)
-        if allowed is not None and mid not in allowed:
-            continue
-        mesh = scene.meshes[mid]
-        loop = mesh.face(f)
-        pts = mesh.vertices[loop]
-        s = pts @ n - d
-        out.faces_tested += 1
-        sign = np.where(s > tol, 1, np.where(s < -tol, -1, 0))
-        if np.all(sign == 0):
-            out.coplanar_faces.append((mid, f))
-            continue
-        k = len(loop)
-        side = 1 if np.any(sign > 0) else -1
-        if np.any(sign > 0) and np.any(sign < 0):
-            side = 0
-        # Edges of this face lying in the plane: remember from which side this face leaves.
-        for i in range(k):
-            j = (i + 1) % k
-            if sign[i] == 0 and sign[j] == 0:
-                key = (mid, *sorted((int(loop[i]), int(loop[j]))))
-                edge_sides.setdefault(key, set()).add(side)
-                edge_pts[key] = (pts[i], pts[j])
-        if side != 0:
-            continue  # touches only: nothing blocks by itself
-        for p, q in _crossing_pieces(pts, s, sign, n):
-            out.segments.append(SliceSegment(p, q, mid, f))
-    for key, sides in edge_sides.items():
-        p, q = edge_pts[key]
-        if 1 in sides and -1 in sides:
-            out.segments.append(SliceSegment(p, q, key[0], -1))  # the solid passes through here
-        else:
-            out.grazing_edges[key] = (p, q)
+    if meshes is not None and len(cand):
+        cand = cand[np.isin(grid.ids[cand, 0], np.fromiter(meshes, dtype=np.int64))]
+    out.faces_tested = int(len(cand))
+    if not len(cand):
+        return out
+    sizes = grid.sizes[cand]
+    starts = grid.offsets[cand]
+    F = len(cand)
+    local_off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    K = int(local_off[-1])
+    face_of = np.repeat(np.arange(F), sizes)
+    ci = starts[face_of] + (np.arange(K) - local_off[face_of])
+    nxt = np.arange(K) + 1
+    nxt[local_off[1:] - 1] = local_off[:-1]
+    P = grid.pos[ci]
+    sd = P @ n - d
+    sg = np.where(sd > tol, 1, np.where(sd < -tol, -1, 0))
+    has_pos = np.add.reduceat((sg > 0).astype(np.int64), local_off[:-1]) > 0
+    has_neg = np.add.reduceat((sg < 0).astype(np.int64), local_off[:-1]) > 0
+    coplanar = ~has_pos & ~has_neg
+    crossing = has_pos & has_neg
+    side = np.where(crossing, 0, np.where(has_pos, 1, -1))
+    mids = grid.ids[cand]
+    for f in np.flatnonzero(coplanar):
+        out.coplanar_faces.append((int(mids[f, 0]), int(mids[f, 1])))
+
+    # Edges lying in the plane, from faces that are not in it: grazing or blocking.
+    in_plane = (sg == 0) & (sg[nxt] == 0) & ~coplanar[face_of]
+    if np.any(in_plane):
+        e = np.flatnonzero(in_plane)
+        va, vb = grid.vid[ci[e]], grid.vid[ci[nxt[e]]]
+        mesh_e = mids[face_of[e], 0]
+        lo_v, hi_v = np.minimum(va, vb), np.maximum(va, vb)
+        key = np.stack([mesh_e, lo_v, hi_v], axis=1)
+        uk, inv = np.unique(key, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        sides = side[face_of[e]]
+        plus = np.zeros(len(uk), dtype=bool)
+        minus = np.zeros(len(uk), dtype=bool)
+        zero = np.zeros(len(uk), dtype=bool)
+        np.logical_or.at(plus, inv, sides > 0)
+        np.logical_or.at(minus, inv, sides < 0)
+        np.logical_or.at(zero, inv, sides == 0)
+        first = np.zeros(len(uk), dtype=np.int64)
+        first[inv[::-1]] = e[::-1]
+        for k in range(len(uk)):
+            j = first[k]
+            p, q = P[j], P[nxt[j]]
+            kk = (int(uk[k, 0]), int(uk[k, 1]), int(uk[k, 2]))
+            if (plus[k] and minus[k]) or zero[k]:
+                out.segments.append(SliceSegment(p, q, kk[0], -1))  # the solid passes through here
+            else:
+                out.grazing_edges[kk] = (p, q)
+
+    # Crossing faces: convex ones in one vectorised pass (the section is the segment
+    # between the extreme crossing points along the line), others one by one.
+    cross_convex = crossing & grid.convex[cand]
+    if np.any(cross_convex):
+        sel = cross_convex[face_of]
+        strict = sel & (sg * sg[nxt] < 0)
+        zero_v = sel & (sg == 0)
+        i = np.flatnonzero(strict)
+        t = sd[i] / (sd[i] - sd[nxt[i]])
+        pts = np.concatenate([P[i] + t[:, None] * (P[nxt[i]] - P[i]), P[zero_v]])
+        fid = np.concatenate([face_of[i], face_of[zero_v]])
+        line = np.cross(n, grid.normals[cand[fid]])
+        par = np.einsum("ij,ij->i", pts, line)
+        order = np.lexsort((par, fid))
+        fid, pts = fid[order], pts[order]
+        firsts = np.flatnonzero(np.r_[True, fid[1:] != fid[:-1]])
+        lasts = np.r_[firsts[1:] - 1, len(fid) - 1]
+        for a, b in zip(firsts, lasts):
+            if a == b:
+                continue
+            f = fid[a]
+            out.segments.append(SliceSegment(pts[a], pts[b], int(mids[f, 0]), int(mids[f, 1])))
+    for f in np.flatnonzero(crossing & ~grid.convex[cand]):
+        a, b = local_off[f], local_off[f + 1]
+        for p, q in _crossing_pieces(P[a:b], sd[a:b], sg[a:b], n):
+            out.segments.append(SliceSegment(p, q, int(mids[f, 0]), int(mids[f, 1])))
     return out
 
 
