@@ -148,6 +148,8 @@ class Sweep:
             if side == F0:
                 self.fixed_start.append((g, sg.id, h_id))
         self.seg_xy = {sg.id: (sg.a, sg.b) for sg in scene.segments}
+        self.inc_xy = [[(seg, other, self._other_xy(seg, e)) for seg, other in lst]
+                       for e, lst in enumerate(self.inc)]
         self.seg_orients = {sg.id: orient2d_val(sg.a, sg.b, S0) + orient2d_val(sg.a, sg.b, S1)
                             for sg in scene.segments}
         self.rays = [e for e, c in enumerate(self.cls) if c > 0]
@@ -182,11 +184,20 @@ class Sweep:
         p2sign = o1 if o1 != 0 else -orient2d(L0, L1, S0)
         rank = {e: i for i, e in enumerate(pts)}
         plus, minus, coll = [], [], set()
+        inc_xy = self.inc_xy
+        lx, ly = L0
+        dx, dy = L1[0] - lx, L1[1] - ly
         for i, e in enumerate(pts):
             pl, mi = [], []
-            for seg, other in self.inc[e]:
-                oxy = self._other_xy(seg, e)
-                lr = orient2d(L0, L1, oxy)
+            for seg, other, oxy in inc_xy[e]:
+                # orient2d(L0, L1, oxy), float filter inlined
+                l_ = dx * (oxy[1] - ly)
+                r_ = dy * (oxy[0] - lx)
+                d_ = l_ - r_
+                if abs(d_) > 8.0 * _EPS * (abs(l_) + abs(r_)):
+                    lr = 1 if d_ > 0 else -1
+                else:
+                    lr = orient2d(L0, L1, oxy)
                 if lr == 0:
                     j = rank.get(other)
                     if j is not None and abs(j - i) == 1:
@@ -194,8 +205,8 @@ class Sweep:
                     # else: cannot happen in a valid scene (T-junction on L)
                     continue
                 (pl if lr == p2sign else mi).append((seg, oxy, lr))
-            plus.append(self._sort_group(e, pl))
-            minus.append(self._sort_group(e, mi))
+            plus.append(self._sort_group(e, pl) if len(pl) > 1 else [x[0] for x in pl])
+            minus.append(self._sort_group(e, mi) if len(mi) > 1 else [x[0] for x in mi])
         # insertion index of each point in C (number of C segments nearer than it)
         if pstar[0] == "event":
             _, u, v = pstar
