@@ -223,6 +223,31 @@ class Evaluator:
         e = d2[..., :1] * u + d2[..., 1:] * v
         return edge_terms(r0, e, Nrm[pt][:, None, :]).sum(axis=1)
 
+    def _clip_blocks(self, pi, fi, X, Nrm, H, block=250_000):
+        """clip_to_pyramids in blocks of pairs (bounded memory), results concatenated."""
+        k = self.k
+        if len(pi) <= block:
+            return clip_to_pyramids(self.parts, pi, fi, X, Nrm, H, self.light_verts, self.frame, k)
+        outs = []
+        for s in range(0, len(pi), block):
+            r, Q, T, c = clip_to_pyramids(
+                self.parts, pi[s : s + block], fi[s : s + block], X, Nrm, H, self.light_verts, self.frame, k
+            )
+            outs.append((r + s, Q, T, c))
+        Wd = max(o[1].shape[1] for o in outs)
+
+        def pad(a, w):
+            if a.shape[1] == w:
+                return a
+            return np.concatenate([a, np.repeat(a[:, :1], w - a.shape[1], axis=1)], axis=1)
+
+        return (
+            np.concatenate([o[0] for o in outs]),
+            np.concatenate([pad(o[1], Wd) for o in outs]),
+            np.concatenate([pad(o[2], Wd) for o in outs]),
+            np.concatenate([o[3] for o in outs]),
+        )
+
     @staticmethod
     def _area2d(P2, cnt):
         Wd = P2.shape[1]
@@ -294,7 +319,7 @@ class Evaluator:
         cand = np.nonzero(lit)[0]
         pi, fi = candidate_pairs(self.parts, self.grid, X[cand], Nrm[cand], H[cand], self.light_verts, self.tol)
         pi = cand[pi]
-        rows, Q2, QT, Qc = clip_to_pyramids(self.parts, pi, fi, X, Nrm, H, self.light_verts, self.frame, k)
+        rows, Q2, QT, Qc = self._clip_blocks(pi, fi, X, Nrm, H)
         bpt = pi[rows]
         grp = self.parts.convex_group[fi[rows]]
         # signed area of each projected polygon
@@ -340,7 +365,7 @@ class Evaluator:
                 bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], Brows, over)
         Fout[act] = F
 
-    def _overlapping_pairs(self, bpt, Q2, Qc, area, g, max_pairs=2_000_000):
+    def _overlapping_pairs(self, bpt, Q2, Qc, area, g, max_pairs=400_000):
         """Pairs (r, s), r < s, of projected polygons of the same point whose interiors
         overlap (more than eps). Conservative: bounding boxes, then the separating-axis
         test on edges longer than 1e-6 R (a short edge's direction is too uncertain to
