@@ -193,3 +193,28 @@ class Oracle:
             return None
         first = "source0" if s == 0 else ("source1" if s == 1 else on[0])
         return (first, on[-1])
+
+    # -------------------------------------------------- the paper's literal definition
+    def line_unobstructed(self, w, la, lb, pa, pb, own):
+        """The paper's §2 definition read literally: the line through the two endpoints
+        meets the source at p*, and no blocking segment (other than w's own) crosses the
+        open stretch from p* to w properly (touching at endpoints, or lying along the
+        line, does not count)."""
+        if {la, lb} == {"source0", "source1"}:
+            return True
+        A, B = _o(pa, pb, self.S0), _o(pa, pb, self.S1)
+        if A == B:
+            return False
+        s = A / (A - B)
+        if not 0 <= s <= 1:
+            return False
+        ps = self.src(s)
+        for sid, a, b, bl in self.segs:
+            if not bl or sid == own:
+                continue
+            X, Y = self.P[a], self.P[b]
+            o1, o2 = _sgn(_o(ps, w, X)), _sgn(_o(ps, w, Y))
+            o3, o4 = _sgn(_o(X, Y, ps)), _sgn(_o(X, Y, w))
+            if o1 * o2 < 0 and o3 * o4 < 0:
+                return False
+        return True

@@ -174,3 +174,20 @@ def test_figure6_backprojections_and_fully_visible():
     assert classify(ef.cells[k].tokens, ef.cells[k + 1].tokens) == "disappear"
     # every cell has its own backprojection; all agree with the oracle
     agrees_with_oracle(sc, m)
+
+
+def test_literal_definition_vs_cases_iv_v():
+    """Read literally, §2's definition ("a line through two endpoints that meets the source
+    without intersecting any segment between them and the source") would put a point at w
+    in case v, where the paper itself deposits none: the backprojection does not change.
+    Our points are the changes of the backprojection; the oracle confirms both sides equal."""
+    lines, _ = CASES["v_u_edges_both_sides"]
+    sc, m = mesh_of(source=SRC5, polylines=lines + [R])
+    o = Oracle(sc)
+    P = sc.endpoints
+    u, v = P.index((0.0, 6.0)), P.index((0.0, 3.0))
+    (ln,) = [x for x in o.candidate_lines() if {x[0], x[1]} == {u, v}]
+    floor = len(sc.segments) - 1
+    assert o.line_unobstructed((F(0), F(0)), *ln, floor)
+    eps = F(1, 10 ** 6)
+    assert o.backprojection(floor, F(1, 2) - eps) == o.backprojection(floor, F(1, 2) + eps)

@@ -47,6 +47,12 @@ def check_against_oracle(sc, rng, n_probe=3):
         for p, (t, tags) in zip(seg.points, disc):
             assert p.pairs and set(p.pairs) <= tags, (seg.id, p.pairs, tags)
             assert p.t == float(t)
+            # each point also lies on a line of the paper's literal definition
+            w = (F(seg.a[0]) + t * (F(seg.b[0]) - F(seg.a[0])),
+                 F(seg.a[1]) + t * (F(seg.b[1]) - F(seg.a[1])))
+            assert any(o.line_unobstructed(w, *ln, seg.id) for ln in lines
+                       if (ln[2][0] - w[0]) * (ln[3][1] - w[1]) == (ln[2][1] - w[1]) * (ln[3][0] - w[0])
+                       and o.canonical_tag(w, ln) in p.pairs)
         bounds = [F(0)] + [p.t_exact for p in seg.points] + [F(1)]
         assert len(seg.cells) == len(bounds) - 1
         oracle_cells = []
