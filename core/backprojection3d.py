@@ -1,0 +1,302 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Symbolic backprojections: cyclic sequences of generators, evaluated anywhere in a cell.
+
+Representation (Ghali & Stewart 1996, §1 and §2.2). A cell's backprojection is a tuple of
+*cycles*; each cycle is a tuple of :class:`core.visibility.Feature` (the evaluator's
+vocabulary: ``('light', -1, -1, i)`` light edge ``i``, ``('occluder', m, f, e)`` an occluder
+edge named after the lowest-numbered face using it, ``e >= corners`` a triangulation
+diagonal, ``e = -1`` the line where face ``f`` pierces the light plane, and ``('horizon',
+-1, -1, -1)`` the receiver's own tangent plane). Cycles run with the visible light on
+their left (outer CCW, holes CW, as seen from the point).
+
+The vertices between consecutive generators are implied: each generator is a *line* on the
+light plane (a light edge's own line; for an occluder edge ``PQ`` the trace of the plane
+through ``x``, ``P``, ``Q``; for the horizon the trace of the tangent plane; for a pierce
+line the trace of the face plane), and the vertex between ``g_j`` and ``g_{j+1}`` is the
+intersection of their lines: a light vertex, the projection of an occluder vertex, or an
+apparent edge-edge crossing. Hence the visible polygon at any ``x`` costs O(size): lines in
+homogeneous coordinates, one cross product per vertex, and Lambert's contour integral
+(:func:`core.lambert.edge_terms`) over its edges, vectorised over many points at once.
+
+:class:`FeatureTable` maps every feature the evaluator can emit to its geometry (built
+from :func:`core.culling.build_parts`, whose feature numbering defines the names).
+:func:`cycle_polygons` evaluates a cycle set at points; :func:`consistent` is the cheap
+local validity check used by the propagation (every edge of the polygon must run in the
+direction that keeps the visible side on its left).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .culling import build_parts
+from .lambert import edge_terms
+from .scene import Scene
+from .visibility import HORIZON, Feature
+
+__all__ = ["FeatureTable", "CellBackprojection", "canonical", "light_frame"]
+
+# feature kinds in the table
+_LIGHT, _SEG, _HORIZON, _PIERCE = 0, 1, 2, 3
+
+
+def light_frame(scene: Scene):
+    """The evaluator's light-plane frame ``(o, u, v, nL)`` and the light in 2D."""
+    light = scene.light
+    nL = light.normal
+    o = light.centroid
+    u = light.vertices[1] - light.vertices[0]
+    u = u - (u @ nL) * nL
+    u /= np.linalg.norm(u)
+    v = np.cross(nL, u)
+    L2 = np.stack([(light.vertices - o) @ u, (light.vertices - o) @ v], axis=1)
+    return (o, u, v, nL), L2
+
+
+def _canonical_cycle(seq: tuple) -> tuple:
+    n = len(seq)
+    return min(tuple(seq[i:] + seq[:i]) for i in range(n)) if n else seq
+
+
+def canonical(cycles) -> tuple:
+    """Same canonical form as :meth:`core.visibility.Backprojection.topology`."""
+    return tuple(sorted(_canonical_cycle(tuple(c)) for c in cycles))
+
+
+class FeatureTable:
+    """Geometry of every backprojection feature of a scene (module docstring)."""
+
+    def __init__(self, scene: Scene, tol: float):
+        self.scene = scene
+        (self.o, self.u, self.v, self.nL), self.L2 = light_frame(scene)
+        self.k = len(self.L2)
+        self.tol = tol
+        parts = build_parts(scene, scene.light.vertices, tol)
+        self.parts = parts
+        self.index: dict = {}
+        kind, P, Q, W1, W2, line = [], [], [], [], [], []
+
+        def add(f, kd, p=None, q=None, w1=None, w2=None, ln=None):
+            self.index[f] = len(kind)
+            kind.append(kd)
+            z = np.zeros(3)
+            P.append(z if p is None else p)
+            Q.append(z if q is None else q)
+            W1.append(z if w1 is None else w1)
+            W2.append(z if w2 is None else w2)
+            line.append(z if ln is None else ln)
+
+        for i in range(self.k):
+            a, b = self.L2[i], self.L2[(i + 1) % self.k]
+            add(Feature("light", -1, -1, i), _LIGHT, ln=np.cross([a[0], a[1], 1.0], [b[0], b[1], 1.0]))
+        add(HORIZON, _HORIZON)
+        fm, ff, fe = parts.feat_mesh, parts.feat_face, parts.feat_edge
+        second: dict = {}
+        for p in range(parts.size):
+            c = int(parts.count[p])
+            vs = parts.verts[p]
+            for j in range(c):
+                t = int(parts.tags[p, j])
+                f = Feature("occluder", int(fm[t]), int(ff[t]), int(fe[t]))
+                w = vs[(j + 2) % c]
+                if f not in self.index:
+                    add(f, _SEG, vs[j], vs[(j + 1) % c], w, w)
+                else:
+                    second.setdefault(f, w)
+            t = int(parts.pierce[p])
+            f = Feature("occluder", int(fm[t]), int(ff[t]), -1)
+            if f not in self.index:
+                nrm, off = parts.normal[p], parts.offset[p]
+                add(f, _PIERCE, ln=np.array([nrm @ self.u, nrm @ self.v, nrm @ self.o - off]))
+        for f, w in second.items():
+            W2[self.index[f]] = w
+        self.kind = np.array(kind, dtype=np.int64)
+        self.P = np.array(P)
+        self.Q = np.array(Q)
+        self.W1 = np.array(W1)
+        self.W2 = np.array(W2)
+        self.line = np.array(line)
+        self.features = list(self.index)
+
+    def ids(self, feats) -> np.ndarray:
+        return np.array([self.index[f] for f in feats], dtype=np.int64)
+
+    # ------------------------------------------------------------------ lines
+    def lines(self, fid: np.ndarray, X: np.ndarray, Nrm: np.ndarray) -> np.ndarray:
+        """Homogeneous 2D lines ``(a, b, c)`` (``a s + b t + c = 0`` in light coordinates)
+        of features ``fid`` (M,) seen from points ``X`` (M, 3) with normals ``Nrm``."""
+        kd = self.kind[fid]
+        out = self.line[fid].copy()
+        ox = self.o - X
+        seg = kd == _SEG
+        if np.any(seg):
+            N = np.cross(self.P[fid[seg]] - X[seg], self.Q[fid[seg]] - X[seg])
+            out[seg] = np.stack([N @ self.u, N @ self.v, np.einsum("ij,ij->i", N, ox[seg])], axis=1)
+        hz = kd == _HORIZON
+        if np.any(hz):
+            n = Nrm[hz]
+            out[hz] = np.stack([n @ self.u, n @ self.v, np.einsum("ij,ij->i", n, ox[hz])], axis=1)
+        return out
+
+    def visible_sides(self, fid: np.ndarray, X: np.ndarray, Nrm: np.ndarray, lines: np.ndarray) -> np.ndarray:
+        """(M,) +1 / -1: the sign of ``lines`` on the visible side of each feature, or 0
+        when unknown (pierce lines, edge-on faces)."""
+        kd = self.kind[fid]
+        out = np.zeros(len(fid))
+        lt = kd == _LIGHT
+        if np.any(lt):
+            # light interior (the centroid, origin of the frame) has value c
+            out[lt] = np.sign(lines[lt, 2])
+        hz = kd == _HORIZON
+        out[hz] = 1.0  # (y - x) . n > 0 above the horizon
+        seg = kd == _SEG
+        if np.any(seg):
+            N = np.cross(self.P[fid[seg]] - X[seg], self.Q[fid[seg]] - X[seg])
+            hX = (X[seg] - self.o) @ self.nL
+            best = np.zeros(int(seg.sum()))
+            score = np.full(int(seg.sum()), -1.0)
+            for W in (self.W1, self.W2):
+                w = W[fid[seg]]
+                hW = (w - self.o) @ self.nL
+                val = np.einsum("ij,ij->i", N, w - X[seg])
+                ok = (hW < hX) & (hW > 0)
+                sc = np.where(ok, np.abs(val), -1.0)
+                better = sc > score
+                best = np.where(better, -np.sign(val), best)
+                score = np.maximum(score, sc)
+            out[seg] = np.where(score > 0, best, 0.0)
+        return out
+
+
+def cycle_arrays(cycles, table: FeatureTable):
+    """Flattened slot arrays of a cycle set: feature id per slot, next slot, prev slot."""
+    fid, nxt, prv = [], [], []
+    base = 0
+    for c in cycles:
+        m = len(c)
+        fid.extend(table.index[f] for f in c)
+        nxt.extend(base + (j + 1) % m for j in range(m))
+        prv.extend(base + (j - 1) % m for j in range(m))
+        base += m
+    return np.array(fid, dtype=np.int64), np.array(nxt, dtype=np.int64), np.array(prv, dtype=np.int64)
+
+
+def polygon_points(table: FeatureTable, fid, nxt, X, Nrm):
+    """Vertices (S, 2) of every slot: slot j's vertex ends its edge (line j x line j+1)."""
+    Ls = table.lines(fid, X, Nrm)
+    H = np.cross(Ls, Ls[nxt])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        V = H[:, :2] / H[:, 2:3]
+    return V, Ls
+
+
+class CellBackprojection:
+    """The backprojection of one cell: ``cycles`` of features (module docstring)."""
+
+    __slots__ = ("cycles", "table", "_arr", "source")
+
+    def __init__(self, cycles, table: FeatureTable, source: str = "propagated"):
+        self.cycles = tuple(tuple(c) for c in cycles)
+        self.table = table
+        self._arr = None
+        self.source = source
+
+    def topology(self) -> tuple:
+        return canonical(self.cycles)
+
+    @property
+    def size(self) -> int:
+        return sum(len(c) for c in self.cycles)
+
+    def arrays(self):
+        if self._arr is None:
+            self._arr = cycle_arrays(self.cycles, self.table)
+        return self._arr
+
+    def form_factor(self, points, normals) -> np.ndarray:
+        """F at ``points`` (N, 3) with unit ``normals`` (N, 3), all in this cell."""
+        X = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        Nrm = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+        Nrm = Nrm / np.linalg.norm(Nrm, axis=1)[:, None]
+        return form_factors([self] * len(X), X, Nrm)
+
+
+def form_factors(bps, X, Nrm, table: FeatureTable | None = None) -> np.ndarray:
+    """F for each point ``X[i]`` (normal ``Nrm[i]``, unit) from backprojection ``bps[i]``
+    (a :class:`CellBackprojection`; repeated objects are grouped), fully vectorised."""
+    N = len(X)
+    F = np.zeros(N)
+    if N == 0:
+        return F
+    if table is None:
+        table = bps[0].table
+    # group points by backprojection object
+    fids, nxts, prvs, owners = [], [], [], []
+    base = 0
+    cache = {}
+    for i, bp in enumerate(bps):
+        if bp is None or not bp.cycles:
+            continue
+        key = id(bp)
+        if key not in cache:
+            cache[key] = bp.arrays()
+        fid, nxt, prv = cache[key]
+        fids.append(fid)
+        nxts.append(nxt + base)
+        prvs.append(prv + base)
+        owners.append(np.full(len(fid), i, dtype=np.int64))
+        base += len(fid)
+    if not fids:
+        return F
+    fid = np.concatenate(fids)
+    nxt = np.concatenate(nxts)
+    prv = np.concatenate(prvs)
+    own = np.concatenate(owners)
+    Xs, Ns = X[own], Nrm[own]
+    V, _ = polygon_points(table, fid, nxt, Xs, Ns)
+    a = V[prv]
+    d = V - a
+    o, u, v = table.o, table.u, table.v
+    r0 = (o - Xs) + a[:, :1] * u + a[:, 1:] * v
+    e = d[:, :1] * u + d[:, 1:] * v
+    t = edge_terms(r0, e, Ns)
+    t = np.where(np.isfinite(t), t, 0.0)
+    return np.bincount(own, weights=t, minlength=N)
+
+
+def consistent(cycles, table: FeatureTable, x, n, eps: float) -> bool:
+    """Cheap local validity of ``cycles`` at point ``x`` (normal ``n``): at least 3
+    generators per cycle, finite vertices, and every edge running (up to ``eps``) in the
+    direction that keeps its generator's visible side on the left."""
+    if not cycles:
+        return True
+    if any(len(c) < 3 for c in cycles):
+        return False
+    try:
+        fid, nxt, prv = cycle_arrays(cycles, table)
+    except KeyError:
+        return False
+    S = len(fid)
+    X = np.broadcast_to(np.asarray(x, dtype=np.float64), (S, 3))
+    Nn = np.broadcast_to(np.asarray(n, dtype=np.float64), (S, 3))
+    V, Ls = polygon_points(table, fid, nxt, X, Nn)
+    if not np.all(np.isfinite(V)):
+        return False
+    side = table.visible_sides(fid, X, Nn, Ls)
+    d = V - V[prv]
+    # direction keeping the positive side of (a, b) on the left is (b, -a)
+    g = Ls[:, :2] / np.maximum(np.linalg.norm(Ls[:, :2], axis=1), 1e-300)[:, None]
+    along = side * (d[:, 0] * g[:, 1] - d[:, 1] * g[:, 0])
+    if np.any(along < -eps):
+        return False
+    # the light's own polygon bounds everything: vertices must lie in the light (+eps)
+    L2 = table.L2
+    k = len(L2)
+    for i in range(k):
+        a, b = L2[i], L2[(i + 1) % k]
+        ed = b - a
+        ln = np.hypot(ed[0], ed[1])
+        val = (ed[0] * (V[:, 1] - a[1]) - ed[1] * (V[:, 0] - a[0])) / ln
+        if np.any(val < -eps * 10):
+            return False
+    return True

@@ -1,0 +1,295 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""D2 (EV / VE) backprojection updates as local reconnection of *ports*.
+
+Ghali & Stewart §2.2 list four flatland cases for crossing a discontinuity line (one
+endpoint replaces the other; a segment appears or disappears); in 3D the same events are
+[GM90, DF94]'s: on the light plane, a *vertex* ``P`` of the visible region's arrangement
+passes over a *line* ``l``:
+
+* EV (light edge ``i`` x occluder vertex ``V``): ``P`` = projection of ``V`` with its cone
+  ``C`` (union of the projected face corners at ``V``), ``l`` = light edge ``i`` with the
+  light ``H`` on its left; the local visible region is ``H \\ C``.
+* VE (light vertex ``j`` x occluder edge ``e``): ``P`` = the light vertex with its cone
+  ``C`` (the light's corner), ``l`` = the projected edge with the occluder ``H`` on its
+  left; the local visible region is ``C \\ H``.
+
+The local model puts ``P`` at unit distance from ``l`` on side ``s`` and the other geometry
+(ray directions, ``l``'s direction) at the crossing, so it is exact for an infinitesimal
+crossing. Its boundary is a set of *chains* from in-ports to out-ports (the pieces that
+run off to infinity). Crossing flips ``s``; the active ports stay the same and only their
+pairing and the generators between them change. The update finds the old chains in the
+cycles (consecutive generators; ties broken by distance to ``P``), cuts the cycles there
+and reconnects them with the new chains, which inserts, removes or replaces a vertex or an
+edge, and splits or merges cycles (a hole meeting the outer boundary) as needed.
+
+Degenerate rays (parallel to ``l``, as in the jittered D1 decompositions of §4.2/4.4) are
+given by a direction and a symbolic tilt: see :func:`local_chains`.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["local_chains", "apply_chains", "UpdateError"]
+
+TWO_PI = 2.0 * math.pi
+
+
+class UpdateError(Exception):
+    """A symbolic update could not be applied (the caller falls back)."""
+
+
+def _norm(a):
+    a = math.fmod(a, TWO_PI)
+    return a + TWO_PI if a < 0 else a
+
+
+def _in_arcs(theta, arcs):
+    for a0, a1, _, _ in arcs:
+        w = _norm(a1 - a0)
+        if _norm(theta - a0) <= w:
+            return True
+    return False
+
+
+def local_chains(arcs, ell, side, mode):
+    """Chains of the local model (module docstring).
+
+    ``arcs``: CCW arcs ``(theta0, theta1, feature0, feature1)`` of the cone at ``P`` in a
+    frame where ``l`` runs along +x with ``H`` on its left (y > 0); ``feature0`` bounds the
+    arc's start ray, ``feature1`` its end ray. ``side``: +1 if ``P`` is in ``H``. ``mode``:
+    ``'EV'`` (region ``H \\ C``) or ``'VE'`` (region ``C \\ H``).
+
+    Returns ``{in_port: (features, out_port)}``; ports are ``(feature, tag)`` with tag
+    ``'-'``/``'+'`` for the two ends of ``l`` and ``'r0'``/``'r1'`` for arc rays.
+    """
+    s = float(side)
+    P = (0.0, s)
+    pieces = []  # (start, end, feature, start_port, end_port); points or None
+
+    def in_C(q):
+        dx, dy = q[0] - P[0], q[1] - P[1]
+        if dx * dx + dy * dy < 1e-24:
+            return None
+        return _in_arcs(math.atan2(dy, dx), arcs)
+
+    def in_H(q):
+        return q[1] > 0.0
+
+    # crossings of the arc rays with l
+    rays = []  # (theta, feature, role)
+    for a0, a1, f0, f1 in arcs:
+        rays.append((a0, f0, "r0"))
+        rays.append((a1, f1, "r1"))
+    xs = []
+    ray_cross = {}
+    for idx, (th, f, role) in enumerate(rays):
+        sy = math.sin(th)
+        if s * sy < 0.0:
+            r = -s / sy
+            xc = r * math.cos(th)
+            ray_cross[idx] = (xc, r)
+            xs.append(xc)
+    xs = sorted(set(xs))
+    ell_feat = ell
+    # pieces of l
+    bounds = [-math.inf] + xs + [math.inf]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        if a == -math.inf and b == math.inf:
+            m = 0.0
+        elif a == -math.inf:
+            m = b - 1.0 - abs(b)
+        elif b == math.inf:
+            m = a + 1.0 + abs(a)
+        else:
+            m = 0.5 * (a + b)
+        c = in_C((m, 0.0))
+        keep = (not c) if mode == "EV" else bool(c)
+        if not keep:
+            continue
+        pa = None if a == -math.inf else (a, 0.0)
+        pb = None if b == math.inf else (b, 0.0)
+        if mode == "EV":  # H on the left: along +x
+            pieces.append((pa, pb, ell_feat, (ell_feat, "-") if pa is None else None,
+                           (ell_feat, "+") if pb is None else None, None))
+        else:  # H on the right: along -x
+            pieces.append((pb, pa, ell_feat, (ell_feat, "+") if pb is None else None,
+                           (ell_feat, "-") if pa is None else None, None))
+    # pieces of rays (angle recorded for the pairing at P)
+    for idx, (th, f, role) in enumerate(rays):
+        c, sn = math.cos(th), math.sin(th)
+        if idx in ray_cross:
+            xc, r = ray_cross[idx]
+            segs = [(0.0, r), (r, math.inf)]
+        else:
+            segs = [(0.0, math.inf)]
+        for r0, r1 in segs:
+            rm = 0.5 * (r0 + r1) if r1 != math.inf else r0 + 1.0 + r0
+            q = (P[0] + rm * c, P[1] + rm * sn)
+            keep = in_H(q) if mode == "EV" else not in_H(q)
+            if not keep:
+                continue
+            p0 = P if r0 == 0.0 else (ray_cross[idx][0], 0.0)
+            p1 = None if r1 == math.inf else (ray_cross[idx][0], 0.0)
+            port = (f, role)
+            # EV: C on the right; a start ray has C on its left walking outward: inward.
+            # VE: C on the left; a start ray: outward.
+            outward = (role == "r1") if mode == "EV" else (role == "r0")
+            if outward:
+                pieces.append((p0, p1, f, None, port if p1 is None else None, th if r0 == 0.0 else None))
+            else:
+                pieces.append((p1, p0, f, port if p1 is None else None, None, th if r0 == 0.0 else None))
+
+    def key(p):
+        return None if p is None else (round(p[0], 9), round(p[1], 9))
+
+    starts = {}
+    for i, pc in enumerate(pieces):
+        if pc[0] is not None:
+            starts.setdefault(key(pc[0]), []).append(i)
+    chains = {}
+    used = set()
+    for i, pc in enumerate(pieces):
+        if pc[0] is not None:
+            continue
+        feats = [pc[2]]
+        in_port = pc[3]
+        cur = i
+        used.add(i)
+        guard = 0
+        while pieces[cur][1] is not None:
+            guard += 1
+            if guard > 4 * len(pieces) + 4:
+                raise UpdateError("local model: chain does not close")
+            endp = pieces[cur][1]
+            cands = [j for j in starts.get(key(endp), []) if j not in used]
+            if not cands:
+                raise UpdateError("local model: dangling chain")
+            if len(cands) > 1:
+                back = pieces[cur][5]  # incoming along a ray into P: reversed = the ray angle
+                if back is None:
+                    raise UpdateError("local model: ambiguous vertex")
+                cands.sort(key=lambda j: ((back - pieces[j][5]) % TWO_PI) or TWO_PI)
+            cur = cands[0]
+            used.add(cur)
+            if pieces[cur][2] != feats[-1]:
+                feats.append(pieces[cur][2])
+        chains[in_port] = (tuple(feats), pieces[cur][4])
+    return chains
+
+
+def apply_chains(cycles, old, new, locate):
+    """Replace the old chains by the new ones in ``cycles``.
+
+    ``old``/``new``: ``{in_port: (features, out_port)}`` with equal port sets.
+    ``locate(cycle_index, start, length)`` -> a score (smaller = nearer the event) used to
+    choose among several occurrences of a chain. Returns the new list of cycles; raises
+    :class:`UpdateError` if an old chain is absent.
+    """
+    ins_old = set(old)
+    ins_new = set(new)
+    outs_old = {v[1] for v in old.values()}
+    outs_new = {v[1] for v in new.values()}
+    if ins_old != ins_new or outs_old != outs_new:
+        raise UpdateError("ports differ between the two sides")
+    cycles = [tuple(c) for c in cycles]
+    occ = {}  # in_port -> (ci, start, length)
+    taken = set()
+    # longest chains first: they are the most specific
+    for ip in sorted(old, key=lambda p: -len(old[p][0])):
+        feats = old[ip][0]
+        m = len(feats)
+        cands = []
+        for ci, c in enumerate(cycles):
+            n = len(c)
+            if m == n + 1 and feats[0] == feats[-1]:
+                for st in range(n):
+                    if all(c[(st + j) % n] == feats[j] for j in range(m - 1)):
+                        cands.append((ci, st, m))
+            elif m <= n:
+                for st in range(n):
+                    if all(c[(st + j) % n] == feats[j] for j in range(m)):
+                        cands.append((ci, st, m))
+        cands = [cd for cd in cands if not _overlaps(cd, taken, cycles)]
+        if not cands:
+            raise UpdateError(f"chain {feats} not in the backprojection")
+        if len(cands) > 1:
+            cands.sort(key=lambda cd: locate(*cd))
+        cd = cands[0]
+        occ[ip] = cd
+        ci, st, m = cd
+        n = len(cycles[ci])
+        for j in range(min(m, n)):
+            taken.add((ci, (st + j) % n))
+    # outside arcs: after each chain, up to the next chain start in the same cycle
+    by_cycle = {}
+    for ip, (ci, st, m) in occ.items():
+        by_cycle.setdefault(ci, []).append((st, m, ip))
+    arc_after = {}  # out_port -> (features, next in_port)
+    for ci, lst in by_cycle.items():
+        c = cycles[ci]
+        n = len(c)
+        lst.sort()
+        for k, (st, m, ip) in enumerate(lst):
+            nst, _, nip = lst[(k + 1) % len(lst)]
+            end = st + m  # first position after the chain (mod n)
+            if m == n + 1:
+                feats = ()
+            else:
+                ln = (nst - end) % n
+                if len(lst) == 1:
+                    ln = (st - end) % n
+                feats = tuple(c[(end + j) % n] for j in range(ln))
+            arc_after[old[ip][1]] = (feats, nip)
+    out = [c for ci, c in enumerate(cycles) if ci not in by_cycle]
+    done = set()
+    for ip0 in new:
+        if ip0 in done:
+            continue
+        seq = []
+        ip = ip0
+        guard = 0
+        while ip not in done:
+            guard += 1
+            if guard > len(new) + 2:
+                raise UpdateError("reconnection does not close")
+            done.add(ip)
+            feats, op = new[ip]
+            seq.extend(feats)
+            arc, ip = arc_after[op]
+            seq.extend(arc)
+        # merge consecutive duplicates (cyclically)
+        merged = []
+        for f in seq:
+            if not merged or merged[-1] != f:
+                merged.append(f)
+        while len(merged) > 1 and merged[0] == merged[-1]:
+            merged.pop()
+        if len(merged) < 3:
+            if len(merged) == 0:
+                continue
+            raise UpdateError("degenerate cycle after update")
+        out.append(tuple(merged))
+    return out
+
+
+def _overlaps(cd, taken, cycles):
+    ci, st, m = cd
+    n = len(cycles[ci])
+    # the port features at the ends may be shared with a neighbouring chain (length-1
+    # chains of the same line); interior positions may not
+    if m <= 2:
+        inner = range(m)
+    else:
+        inner = range(1, m - 1)
+    return any((ci, (st + j) % n) in taken for j in inner)
+
+
+# ---------------------------------------------------------------------------- D1 (§4)
+def d1_case(generators, method) -> str:
+    """Which §4 method applies to a D1 curve with these generator tags."""
+    return "stub"
+
+
+def update_d1(cycles, ctx, generators, method):
+    raise UpdateError("D1 update not implemented yet")

@@ -1,0 +1,619 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Backprojections by propagation over the discontinuity mesh (Ghali & Stewart §2.2, §4).
+
+"The backprojection in one cell can be efficiently updated to compute that in adjacent
+cells and hence can be propagated to all other cells of the mesh" (§1). Given the mesh of
+:func:`core.pipeline.build_mesh`, :func:`propagate` computes every cell's backprojection
+(:class:`core.backprojection3d.CellBackprojection`: cycles of generators) and
+:func:`shade` evaluates it at every output corner (Lambert's contour integral over the
+polygon implied by the generators), the drop-in replacement for per-corner evaluator calls.
+
+Cells and adjacency. The cells of a receiver are ``Subdivision.face_cell``; two cells are
+adjacent where output faces of both share an output edge. The edge lies on one or more
+curves of its original face (found geometrically: both ends within the snap tolerance of a
+curve segment), or on an original mesh edge (the neighbouring face), or both.
+
+Seeds. One evaluator call (brute force, with ``backprojection=True``) per connected region
+that propagation cannot reach: the first cell of every receiver component, and a cell
+behind a crossing that is re-seeded by design (below).
+
+Updates, by what the shared edge lies on:
+
+* **EV / VE curve** (D2): the port reconnection of :mod:`core.d1_update` (insert, remove
+  or replace a vertex or an edge; split or merge cycles), [GM90, DF94] / §2.2's four cases.
+* **D1 curve**: §4 by ``method``: ``'chains'`` (§4.1, Gigus-Malik upper/lower chains with
+  binary search for the chain ends) or ``'symbolic'`` (§4.2 two coplanar edges: four
+  jittered EV updates in the order chosen by the sign of ``(b - a).(d - c)``, Lemma 1;
+  §4.3 triangles; §4.4 convex k-gons: k - 2 subfaces in radial order, Lemma 2). Non-convex
+  faces use §4.1 in both modes.
+* **D0 curve** (contact): irradiance itself jumps and occluders touch the receiver: re-seed.
+* **Mesh edge** between two original faces: if they are coplanar, nothing changes (the
+  horizon is the same plane); otherwise, if the light is wholly above both planes and
+  neither face can occlude the other (a convex fold), nothing changes either; else re-seed
+  (the receiver's own horizon and self-occlusion change: counted as ``reseeds``).
+
+Every propagated result is checked cheaply at a point of the new cell
+(:func:`core.backprojection3d.consistent`). With ``verify='full'`` every cell is also
+compared with the evaluator's backprojection. A rejected update falls back to brute force
+for that cell; it is logged and counted in ``fallbacks`` (per receiver, for ``--stats``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import d1_update as d1u
+from .backprojection3d import CellBackprojection, FeatureTable, canonical, consistent, form_factors
+from .curves import CurveKind
+from .d1_update import UpdateError
+from .scene import Scene, SceneError
+from .visibility import Evaluator, Feature
+
+__all__ = ["Propagation", "ReceiverPropagation", "propagate", "shade", "METHODS"]
+
+log = logging.getLogger(__name__)
+
+METHODS = ("symbolic", "chains")
+
+
+@dataclass
+class ReceiverPropagation:
+    mesh: int
+    cells: dict  # cell id -> CellBackprojection
+    cell_normal: dict  # cell id -> unit normal used for the cell
+    stats: dict = field(default_factory=dict)
+
+
+@dataclass
+class Propagation:
+    method: str
+    receivers: dict  # mesh id -> ReceiverPropagation
+    table: FeatureTable
+    evaluator: Evaluator
+    seconds: float = 0.0
+    log: list = field(default_factory=list)
+
+    def stats(self) -> dict:
+        """Per receiver counters (cells, seeds, updates per kind, fallbacks, seconds)."""
+        return {mid: dict(r.stats) for mid, r in self.receivers.items()}
+
+
+# ---------------------------------------------------------------------------- geometry
+class _Geo:
+    """Per-scene helpers: light frame, projections, canonical edge names, vertex faces."""
+
+    def __init__(self, scene: Scene, table: FeatureTable):
+        self.scene = scene
+        self.t = table
+        self.o, self.u, self.v, self.nL = table.o, table.u, table.v, table.nL
+        self.L2 = table.L2
+        self.k = len(self.L2)
+        self._names: dict = {}
+        self._vfaces: dict = {}
+        self._normals: dict = {}
+
+    def h(self, p):
+        return float((np.asarray(p) - self.o) @ self.nL)
+
+    def to2(self, y):
+        d = np.asarray(y) - self.o
+        return np.array([d @ self.u, d @ self.v])
+
+    def proj(self, x, P):
+        """Central projection of P through x onto the light plane, in 2D."""
+        hx, hp = self.h(x), self.h(P)
+        lam = hx / (hx - hp)
+        return self.to2(x + (P - x) * lam)
+
+    def proj_dir(self, x, V, W):
+        """2D direction at proj(V) of the projected edge V -> W."""
+        hx, hv, hw = self.h(x), self.h(V), self.h(W)
+        lam = hx / (hx - hv)
+        dlam = hx * (hw - hv) / (hx - hv) ** 2
+        d = (W - V) * lam + (V - x) * dlam
+        return np.array([d @ self.u, d @ self.v])
+
+    def edge_name(self, m: int, a: int, b: int) -> Feature:
+        if m not in self._names:
+            mesh = self.scene.meshes[m]
+            names = {}
+            off, idx = mesh.face_offsets, mesh.face_indices
+            for f in range(mesh.face_count):
+                n = off[f + 1] - off[f]
+                for e in range(n):
+                    p, q = int(idx[off[f] + e]), int(idx[off[f] + (e + 1) % n])
+                    names.setdefault((min(p, q), max(p, q)), Feature("occluder", m, f, e))
+            self._names[m] = names
+        return self._names[m][(min(a, b), max(a, b))]
+
+    def vertex_faces(self, m: int, v: int):
+        if m not in self._vfaces:
+            mesh = self.scene.meshes[m]
+            vf = {}
+            off, idx = mesh.face_offsets, mesh.face_indices
+            for f in range(mesh.face_count):
+                n = off[f + 1] - off[f]
+                for c in range(n):
+                    vf.setdefault(int(idx[off[f] + c]), []).append((f, c, n))
+            self._vfaces[m] = vf
+            self._normals[m] = mesh.face_normals()
+        return self._vfaces[m].get(v, [])
+
+    def face_normal(self, m: int, f: int):
+        if m not in self._normals:
+            self.vertex_faces(m, -1)
+        return self._normals[m][f]
+
+
+def _cone_at_vertex(geo: _Geo, m: int, v: int, x, theta0: float, tol: float):
+    """CCW arcs of the projected faces at occluder vertex v (angles relative to theta0)."""
+    mesh = geo.scene.meshes[m]
+    V = mesh.vertices[v]
+    if geo.h(V) >= geo.h(x) - tol:
+        raise UpdateError("vertex not between the point and the light")
+    arcs = []
+    off, idx = mesh.face_offsets, mesh.face_indices
+    for f, c, n in geo.vertex_faces(m, v):
+        nf = geo.face_normal(m, f)
+        if abs(float(nf @ (x - V))) <= tol:
+            continue  # edge-on: does not shadow x
+        pv = int(idx[off[f] + (c - 1) % n])
+        nv = int(idx[off[f] + (c + 1) % n])
+        W1, W2 = mesh.vertices[pv], mesh.vertices[nv]
+        turn = float(np.cross(V - W1, W2 - V) @ nf)
+        d1 = geo.proj_dir(x, V, W1)
+        d2 = geo.proj_dir(x, V, W2)
+        a1 = math.atan2(d1[1], d1[0]) - theta0
+        a2 = math.atan2(d2[1], d2[0]) - theta0
+        f1 = geo.edge_name(m, v, pv)
+        f2 = geo.edge_name(m, v, nv)
+        cr = d2[0] * d1[1] - d2[1] * d1[0]  # cross(d2, d1) > 0: CCW from d2 to d1 is < pi
+        small = (a2, a1, f2, f1) if cr > 0 else (a1, a2, f1, f2)
+        if turn >= 0:
+            arcs.append(small)
+        else:
+            arcs.append((small[1], small[0], small[3], small[2]))
+    if not arcs:
+        raise UpdateError("no face at the vertex projects")
+    return _union_arcs(arcs)
+
+
+def _union_arcs(arcs):
+    """Union of CCW arcs on the circle; raises if it is the whole circle."""
+    tw = 2.0 * math.pi
+    items = []
+    for a0, a1, f0, f1 in arcs:
+        s = a0 % tw
+        w = (a1 - a0) % tw
+        items.append((s, s + w, f0, f1))
+    items.sort()
+    # find a gap to start from
+    merged = []
+    for s, e, f0, f1 in items + [(s + tw, e + tw, f0, f1) for s, e, f0, f1 in items]:
+        if merged and s <= merged[-1][1] + 1e-15:
+            if e > merged[-1][1]:
+                merged[-1][1] = e
+                merged[-1][3] = f1
+        else:
+            merged.append([s, e, f0, f1])
+    # keep one period: arcs starting in [start, start + 2pi) of the first gap
+    if any(e - s >= tw - 1e-12 for s, e, _, _ in merged):
+        raise UpdateError("vertex is not on the silhouette")
+    base = merged[0][0]
+    out = []
+    for s, e, f0, f1 in merged:
+        if s >= base + tw - 1e-15:
+            break
+        out.append((s, e, f0, f1))
+    # an arc crossing the period boundary may overlap the first one
+    if len(out) > 1 and out[-1][1] - tw >= out[0][0] - 1e-15:
+        s, e, f0, _ = out[-1]
+        out[0] = (s, max(e, out[0][1] + tw), f0, out[0][3] if out[0][1] + tw >= e else out[-1][3])
+        out.pop()
+        if out[0][1] - out[0][0] >= tw - 1e-12:
+            raise UpdateError("vertex is not on the silhouette")
+    return out
+
+
+# ---------------------------------------------------------------------------- D2 updates
+class _Ctx:
+    """What an update needs about one crossing."""
+
+    def __init__(self, geo, table, xs, xb, n, tol, eps):
+        self.geo, self.table = geo, table
+        self.xs, self.xb, self.n = xs, xb, n
+        self.tol, self.eps = tol, eps
+
+    def locator(self, cycles, P2):
+        """Score of a chain occurrence: distance from P2 to its vertices at x*."""
+        cache = {}
+
+        def score(ci, st, m):
+            if ci not in cache:
+                c = cycles[ci]
+                fid = self.table.ids(c)
+                nm = len(c)
+                nxt = np.array([(j + 1) % nm for j in range(nm)])
+                X = np.broadcast_to(self.xs, (nm, 3))
+                Nn = np.broadcast_to(self.n, (nm, 3))
+                Ls = self.table.lines(fid, X, Nn)
+                H = np.cross(Ls, Ls[nxt])
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    cache[ci] = H[:, :2] / H[:, 2:3]
+            W = cache[ci]
+            nm = len(W)
+            pts = [W[(st - 1 + j) % nm] for j in range(min(m, nm) + 1)]
+            best = math.inf
+            for a, b in zip(pts[:-1], pts[1:]):
+                best = min(best, _pt_seg(P2, a, b))
+            return best if math.isfinite(best) else 1e300
+
+        return score
+
+
+def _pt_seg(p, a, b):
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return math.inf
+    d = b - a
+    L = float(d @ d)
+    t = 0.0 if L == 0 else min(1.0, max(0.0, float((p - a) @ d) / L))
+    return float(np.linalg.norm(p - (a + t * d)))
+
+
+def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int):
+    """EV: occluder vertex ``v`` of mesh ``m`` crosses light edge ``i`` (module docstring)."""
+    geo = ctx.geo
+    a, b = geo.L2[i], geo.L2[(i + 1) % geo.k]
+    t = b - a
+    th = math.atan2(t[1], t[0])
+    arcs = _cone_at_vertex(geo, m, v, ctx.xs, th, ctx.tol)
+    V = geo.scene.meshes[m].vertices[v]
+    PB = geo.proj(ctx.xb, V)
+    sB = 1.0 if (t[0] * (PB[1] - a[1]) - t[1] * (PB[0] - a[0])) > 0 else -1.0
+    ell = Feature("light", -1, -1, i)
+    old = d1u.local_chains(arcs, ell, -sB, "EV")
+    new = d1u.local_chains(arcs, ell, sB, "EV")
+    P2 = geo.proj(ctx.xs, V)
+    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
+
+
+def _edge_line(ctx: _Ctx, x, feat: Feature):
+    """(line, occluder sign): homogeneous line of an occluder edge at x and the sign of the
+    line on the occluder's side."""
+    fid = ctx.table.ids([feat])
+    X = np.asarray(x, dtype=np.float64)[None, :]
+    Nn = np.asarray(ctx.n, dtype=np.float64)[None, :]
+    Ls = ctx.table.lines(fid, X, Nn)
+    side = ctx.table.visible_sides(fid, X, Nn, Ls)[0]
+    if side == 0:
+        raise UpdateError("edge side unknown")
+    return Ls[0], -side
+
+
+def update_ve(cycles, ctx: _Ctx, j: int, m: int, a: int, b: int):
+    """VE: occluder edge ``ab`` of mesh ``m`` crosses light vertex ``j``."""
+    geo = ctx.geo
+    feat = geo.edge_name(m, a, b)
+    ln, occ = _edge_line(ctx, ctx.xs, feat)
+    g = ln[:2] * occ  # gradient pointing into the occluder side
+    t = np.array([g[1], -g[0]])  # occluder (positive side) on the left
+    th = math.atan2(t[1], t[0])
+    k = geo.k
+    Lj = geo.L2[j]
+    dn = geo.L2[(j + 1) % k] - Lj
+    dp = geo.L2[(j - 1) % k] - Lj
+    arcs = [(math.atan2(dn[1], dn[0]) - th, math.atan2(dp[1], dp[0]) - th,
+             Feature("light", -1, -1, j), Feature("light", -1, -1, (j - 1) % k))]
+    lnB, occB = _edge_line(ctx, ctx.xb, feat)
+    sB = 1.0 if occB * (lnB[0] * Lj[0] + lnB[1] * Lj[1] + lnB[2]) > 0 else -1.0
+    old = d1u.local_chains(arcs, feat, -sB, "VE")
+    new = d1u.local_chains(arcs, feat, sB, "VE")
+    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, Lj))
+
+
+# ---------------------------------------------------------------------------- the mesh graph
+def _positions(mesh, sub):
+    pos = np.asarray(sub.vertex_position, dtype=np.float64).copy()
+    o = np.asarray(sub.vertex_origin)
+    m = o >= 0
+    pos[m] = mesh.vertices[o[m]]
+    return pos
+
+
+def _on_segment(p, q, a, b, tol):
+    d = b - a
+    L2 = float(d @ d)
+    if L2 == 0:
+        return False
+    for x in (p, q):
+        t = float((x - a) @ d) / L2
+        if t < -tol / math.sqrt(L2) or t > 1 + tol / math.sqrt(L2):
+            return False
+        if np.linalg.norm(x - (a + t * d)) > tol:
+            return False
+    return True
+
+
+class _Graph:
+    def __init__(self, scene, mid, sub, curves, tol):
+        mesh = scene.meshes[mid]
+        self.mesh = mesh
+        self.pos = _positions(mesh, sub)
+        off = np.asarray(sub.face_offsets)
+        idx = np.asarray(sub.face_indices)
+        self.off, self.idx = off, idx
+        F = len(off) - 1
+        self.cell = np.asarray(sub.face_cell) if sub.face_cell is not None else np.arange(F)
+        self.origin = np.asarray(sub.face_origin)
+        cen = np.add.reduceat(self.pos[idx], off[:-1], axis=0) / np.diff(off)[:, None]
+        self.centroid = cen
+        self.cells = {}
+        for f in range(F):
+            self.cells.setdefault(int(self.cell[f]), []).append(f)
+        edges = {}
+        for f in range(F):
+            n = off[f + 1] - off[f]
+            for j in range(n):
+                a, b = int(idx[off[f] + j]), int(idx[off[f] + (j + 1) % n])
+                edges.setdefault((min(a, b), max(a, b)), []).append(f)
+        self.adj = {}  # cell -> list of (other cell, face here, face there, edge key)
+        for key, fs in edges.items():
+            for x in range(len(fs)):
+                for y in range(len(fs)):
+                    fa, fb = fs[x], fs[y]
+                    ca, cb = int(self.cell[fa]), int(self.cell[fb])
+                    if ca != cb:
+                        self.adj.setdefault(ca, []).append((cb, fa, fb, key))
+        self.by_face = {}
+        for c in curves:
+            self.by_face.setdefault(c.receiver[1], []).append(c)
+        self.tol = tol
+        self.fn = mesh.face_normals()
+
+    def curves_on(self, key, faces):
+        p, q = self.pos[key[0]], self.pos[key[1]]
+        out = []
+        seen = set()
+        for f in faces:
+            for c in self.by_face.get(int(self.origin[f]), []):
+                if id(c) in seen:
+                    continue
+                for a, b in c.segments():
+                    if _on_segment(p, q, a, b, self.tol):
+                        out.append(c)
+                        seen.add(id(c))
+                        break
+        return out
+
+
+# ---------------------------------------------------------------------------- propagation
+def propagate(scene: Scene, mesh_result, *, method: str = "symbolic", evaluator: Evaluator | None = None,
+              verify: str = "check", receivers=None) -> Propagation:
+    """Every cell's backprojection by propagation (module docstring).
+
+    ``verify``: ``'check'`` (cheap consistency check of every update, default);
+    ``'full'`` (also compare every cell with the evaluator, in one batched call after the
+    propagation: catches cells the mesh does not separate, e.g. a missing curve);
+    ``'strict'`` (compare every update with the evaluator as it is made, so every update
+    starts from a correct backprojection: the diagnostic mode of the tests); ``'none'``.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose from {METHODS}")
+    if verify not in ("none", "check", "full", "strict"):
+        raise ValueError(f"verify must be 'none', 'check', 'full' or 'strict', not {verify!r}")
+    if not isinstance(scene, Scene):
+        raise SceneError("propagate needs a core.scene.Scene")
+    t_all = time.perf_counter()
+    ev = evaluator if evaluator is not None else Evaluator(scene)
+    tol_plane = ev.tol
+    table = FeatureTable(scene, tol_plane)
+    geo = _Geo(scene, table)
+    snap = 1e-6 * scene.scale
+    out = Propagation(method, {}, table, ev)
+    for mid, sub in mesh_result.subdivisions.items():
+        if receivers is not None and mid not in receivers:
+            continue
+        t0 = time.perf_counter()
+        g = _Graph(scene, mid, sub, mesh_result.curves.for_mesh(mid), snap)
+        rp = _propagate_receiver(scene, mid, g, table, geo, ev, method, verify, out.log)
+        rp.stats["seconds"] = time.perf_counter() - t0
+        out.receivers[mid] = rp
+    out.seconds = time.perf_counter() - t_all
+    return out
+
+
+def _brute(ev, x, n):
+    r = ev.evaluate(np.asarray(x)[None, :], np.asarray(n)[None, :], backprojection=True)
+    return r.backprojections[0].topology()
+
+
+def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, logbook):
+    st = {"cells": len(g.cells), "seeds": 0, "reseeds": 0, "fallbacks": 0, "updates": {},
+          "rejected": {}}
+    cells: dict = {}
+    normals: dict = {}
+    eps = 1e-9 * scene.scale
+    for c, fs in g.cells.items():
+        normals[c] = g.fn[int(g.origin[fs[0]])]
+
+    def bump(d, k):
+        d[k] = d.get(k, 0) + 1
+
+    def rep_point(c):
+        fs = g.cells[c]
+        return g.centroid[fs[0]]
+
+    def seed(c, x, why):
+        topo = _brute(ev, x, normals[c])
+        cells[c] = CellBackprojection(topo, table, source=why)
+
+    order = sorted(g.cells)
+    for start in order:
+        if start in cells:
+            continue
+        seed(start, rep_point(start), "seed")
+        st["seeds"] += 1
+        queue = deque([start])
+        while queue:
+            a = queue.popleft()
+            for b, fa, fb, key in g.adj.get(a, []):
+                if b in cells:
+                    continue
+                xb = g.centroid[fb]
+                nb = normals[b]
+                try:
+                    res, kind = _update(scene, g, table, geo, cells[a].cycles, a, b, fa, fb, key, method, eps)
+                except UpdateError as e:
+                    res, kind = None, f"error: {e}"
+                if res == "reseed":
+                    seed(b, xb, "reseed")
+                    st["reseeds"] += 1
+                    bump(st["updates"], kind)
+                    queue.append(b)
+                    continue
+                ok = res is not None and (verify == "none" or consistent(res, table, xb, nb, eps))
+                if ok and verify == "strict":
+                    ok = canonical(res) == _brute(ev, xb, nb)
+                if ok:
+                    cells[b] = CellBackprojection(res, table)
+                    bump(st["updates"], kind)
+                else:
+                    st["fallbacks"] += 1
+                    bump(st["rejected"], kind.split(":")[0])
+                    logbook.append((mid, a, b, kind))
+                    log.info("propagation fallback on mesh %d cell %d -> %d (%s)", mid, a, b, kind)
+                    seed(b, xb, "fallback")
+                queue.append(b)
+    if verify == "full" and cells:
+        ids = sorted(cells)
+        pts = np.array([rep_point(c) for c in ids])
+        nrm = np.array([normals[c] for c in ids])
+        r = ev.evaluate(pts, nrm, backprojection=True)
+        for c, bp in zip(ids, r.backprojections):
+            topo = bp.topology()
+            if cells[c].topology() != topo:
+                st["fallbacks"] += 1
+                bump(st["rejected"], "verify")
+                logbook.append((mid, -1, c, "verify: differs from brute force"))
+                log.info("propagation fallback on mesh %d cell %d (differs from brute force)", mid, c)
+                cells[c] = CellBackprojection(topo, table, source="fallback")
+    return ReceiverPropagation(mid, cells, normals, st)
+
+
+def _coplanar(g: _Graph, fa: int, fb: int, tol: float) -> bool:
+    oa, ob = int(g.origin[fa]), int(g.origin[fb])
+    if oa == ob:
+        return True
+    na, nb = g.fn[oa], g.fn[ob]
+    if float(na @ nb) < 1 - 1e-12:
+        return False
+    pa = g.mesh.face_points(oa)
+    pb = g.mesh.face_points(ob)
+    return bool(np.max(np.abs((pb - pa[0]) @ na)) <= tol)
+
+
+def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps):
+    """The backprojection of cell b from cell a's across the edge ``key``; returns
+    ``(cycles | 'reseed' | None, kind)``."""
+    xs = 0.5 * (g.pos[key[0]] + g.pos[key[1]])
+    xb = g.centroid[fb]
+    n = g.fn[int(g.origin[fb])]
+    na = g.fn[int(g.origin[fa])]
+    tol = table.tol
+    oa, ob = int(g.origin[fa]), int(g.origin[fb])
+    curves = g.curves_on(key, [fa, fb])
+    res = list(cycles)
+    kinds = []
+    if oa != ob and not _coplanar(g, fa, fb, tol):
+        # receiver's own horizon / self-occlusion change (module docstring)
+        lv = scene.light.vertices
+        above = np.all((lv - xs) @ na > tol) and np.all((lv - xs) @ n > tol)
+        pa, pb = g.mesh.face_points(oa), g.mesh.face_points(ob)
+        fold = np.all((pb - xs) @ na <= tol) and np.all((pa - xs) @ n <= tol)
+        if not (above and fold):
+            return "reseed", "mesh-edge"
+        kinds.append("mesh-edge")
+    if any(c.kind == CurveKind.D0 for c in curves):
+        return "reseed", "D0"
+    if not curves:
+        return res, "+".join(kinds) or "mesh-edge"
+    ctx = _Ctx(geo, table, xs, xb, n, tol, eps)
+    # several curves on one edge: try the orders until one is consistent
+    import itertools
+
+    last_err = None
+    perms = list(itertools.permutations(curves)) if len(curves) <= 3 else [tuple(curves)]
+    for perm in perms:
+        try:
+            cur = res
+            for c in perm:
+                cur = _apply_curve(cur, c, ctx, method)
+            if len(perms) == 1 or consistent(cur, table, xb, n, eps):
+                return cur, "+".join(kinds + [_kind_name(c, method) for c in perm])
+        except UpdateError as e:
+            last_err = e
+    if last_err is not None:
+        raise last_err
+    return cur, "+".join(kinds + [_kind_name(c, method) for c in perms[-1]])
+
+
+def _kind_name(c, method):
+    if c.kind == CurveKind.D1:
+        return "D1-" + d1u.d1_case(c.generators, method)
+    return c.kind.name
+
+
+def _apply_curve(cycles, c, ctx: _Ctx, method):
+    gens = c.generators
+    if c.kind == CurveKind.EV:
+        le = [gg for gg in gens if gg[0] == "light-edge"][0]
+        vx = [gg for gg in gens if gg[0] == "vertex"][0]
+        return update_ev(cycles, ctx, le[1], vx[1], vx[2])
+    if c.kind == CurveKind.VE:
+        lv = [gg for gg in gens if gg[0] == "light-vertex"][0]
+        ed = [gg for gg in gens if gg[0] == "edge"][0]
+        return update_ve(cycles, ctx, lv[1], ed[1], ed[2], ed[3])
+    if c.kind == CurveKind.D1:
+        return d1u.update_d1(cycles, ctx, gens, method)
+    raise UpdateError(f"no update for curve kind {c.kind.name}")
+
+
+# ---------------------------------------------------------------------------- shading
+def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals: dict | None = None) -> dict:
+    """Per receiver ``mid -> (C, 3)`` bake values (``L F``) at every output corner, from the
+    propagated backprojections. ``normals`` (optional ``mid -> (C, 3)`` world corner
+    normals): corners whose normal differs from their cell's are evaluated by brute force
+    (their horizon differs from the cell's); their count is added to the receiver's
+    ``corner_fallbacks`` stat."""
+    out = {}
+    L = scene.light.radiance
+    for mid, rp in propagation.receivers.items():
+        sub = subdivisions[mid]
+        mesh = scene.meshes[mid]
+        pos = _positions(mesh, sub)
+        X = pos[np.asarray(sub.face_indices)]
+        cf = sub.corner_face()
+        cell = np.asarray(sub.face_cell)[cf] if sub.face_cell is not None else cf
+        bps = [rp.cells[int(c)] for c in cell]
+        Ncell = np.array([rp.cell_normal[int(c)] for c in cell]).reshape(-1, 3)
+        F = form_factors(bps, X, Ncell, propagation.table)
+        # points behind / on the light plane get 0 like the evaluator
+        h = (X - propagation.table.o) @ propagation.table.nL
+        F[h <= propagation.evaluator.tol] = 0.0
+        nfb = 0
+        if normals is not None and mid in normals:
+            Nc = np.asarray(normals[mid], dtype=np.float64)
+            Nc = Nc / np.linalg.norm(Nc, axis=1)[:, None]
+            diff = np.nonzero(np.einsum("ij,ij->i", Nc, Ncell) < 1 - 1e-12)[0]
+            if len(diff):
+                F[diff] = propagation.evaluator.evaluate(X[diff], Nc[diff]).form_factor
+                nfb = len(diff)
+        rp.stats["corner_fallbacks"] = nfb
+        out[mid] = F[:, None] * L[None, :]
+    return out
