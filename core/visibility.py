@@ -350,8 +350,6 @@ class Evaluator:
             F[bpt[full]] = 0.0
             F[F <= 1e-13 * FL] = 0.0
         if bps is not None:
-            has = np.zeros(n, dtype=bool)
-            has[bpt] = True
             starts = np.searchsorted(bpt, np.arange(n), side="left")
             ends = np.searchsorted(bpt, np.arange(n), side="right")
             partners = {}
