@@ -254,6 +254,27 @@ def form_factors(bps, X, Nrm, table: FeatureTable | None = None) -> np.ndarray:
     own = np.concatenate(owners)
     Xs, Ns = X[own], Nrm[own]
     V, _ = polygon_points(table, fid, nxt, Xs, Ns)
+    # coincident consecutive lines (a point on a D1 plane): the vertex between them is
+    # undefined but both edges lie on one line, so any point of it will do: the next one
+    # Every vertex of a visible polygon lies in the light: one far outside is an
+    # intersection of nearly coincident lines (x on or next to a D1 plane), ill-conditioned;
+    # both edges lie on (almost) one line, so the same replacement applies.
+    L2 = table.L2
+    k = len(L2)
+    with np.errstate(invalid="ignore"):
+        Ed = np.roll(L2, -1, axis=0) - L2
+        lens = np.hypot(Ed[:, 0], Ed[:, 1])
+        outside = np.zeros(len(V), dtype=bool)
+        slack = 1e-7 * float(np.max(lens))
+        for i in range(k):
+            val = (Ed[i, 0] * (V[:, 1] - L2[i, 1]) - Ed[i, 1] * (V[:, 0] - L2[i, 0])) / lens[i]
+            outside |= val < -slack
+    bad = ~np.all(np.isfinite(V), axis=1) | outside
+    for _ in range(4):
+        if not np.any(bad):
+            break
+        V[bad] = V[nxt[bad]]
+        bad = ~np.all(np.isfinite(V), axis=1)
     a = V[prv]
     d = V - a
     o, u, v = table.o, table.u, table.v

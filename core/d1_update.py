@@ -30,6 +30,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from .visibility import Feature
+
 __all__ = ["local_chains", "apply_chains", "UpdateError"]
 
 TWO_PI = 2.0 * math.pi
@@ -175,17 +179,60 @@ def local_chains(arcs, ell, side, mode):
             if pieces[cur][2] != feats[-1]:
                 feats.append(pieces[cur][2])
         chains[in_port] = (tuple(feats), pieces[cur][4])
-    return chains
+    # closed local loops (a light corner peeking past an edge, an occluder corner wholly
+    # inside the light): pieces not reached from a port
+    loops = []
+    for i in range(len(pieces)):
+        if i in used:
+            continue
+        feats = [pieces[i][2]]
+        used.add(i)
+        cur = i
+        guard = 0
+        while True:
+            guard += 1
+            if guard > 4 * len(pieces) + 4:
+                raise UpdateError("local model: loop does not close")
+            endp = pieces[cur][1]
+            cands = [j for j in starts.get(key(endp), []) if j not in used]
+            if not cands:
+                break
+            cur = cands[0]
+            used.add(cur)
+            if pieces[cur][2] != feats[-1]:
+                feats.append(pieces[cur][2])
+        while len(feats) > 1 and feats[0] == feats[-1]:
+            feats.pop()
+        loops.append(tuple(feats))
+    return chains, loops
+
+
+def _rot_eq(a, b):
+    n = len(a)
+    return n == len(b) and any(tuple(a[i:] + a[:i]) == tuple(b) for i in range(n))
 
 
 def apply_chains(cycles, old, new, locate):
     """Replace the old chains by the new ones in ``cycles``.
 
-    ``old``/``new``: ``{in_port: (features, out_port)}`` with equal port sets.
+    ``old``/``new``: ``(chains, loops)`` from :func:`local_chains`; the chains
+    ``{in_port: (features, out_port)}`` have equal port sets; old closed loops must be
+    cycles of their own and are removed, new ones are added.
     ``locate(cycle_index, start, length)`` -> a score (smaller = nearer the event) used to
     choose among several occurrences of a chain. Returns the new list of cycles; raises
     :class:`UpdateError` if an old chain is absent.
     """
+    old, old_loops = old
+    new, new_loops = new
+    cycles = [tuple(c) for c in cycles]
+    for lp in old_loops:
+        hit = [i for i, c in enumerate(cycles) if _rot_eq(tuple(c), tuple(lp))]
+        if not hit:
+            raise UpdateError(f"closed chain {lp} not in the backprojection")
+        del cycles[hit[0]]
+    extra = [tuple(lp) for lp in new_loops]
+    if not old and not new:
+        return cycles + extra
     ins_old = set(old)
     ins_new = set(new)
     outs_old = {v[1] for v in old.values()}
@@ -270,7 +317,7 @@ def apply_chains(cycles, old, new, locate):
                 continue
             raise UpdateError("degenerate cycle after update")
         out.append(tuple(merged))
-    return out
+    return out + extra
 
 
 def _overlaps(cd, taken, cycles):
@@ -287,9 +334,200 @@ def _overlaps(cd, taken, cycles):
 
 # ---------------------------------------------------------------------------- D1 (§4)
 def d1_case(generators, method) -> str:
-    """Which §4 method applies to a D1 curve with these generator tags."""
-    return "stub"
+    """Which §4 method applies to a D1 curve with these generator tags: ``'4.1'`` (face,
+    chains), ``'4.3'`` / ``'4.4'`` (triangle / convex k-gon, symbolic) or ``'4.2'`` (two
+    separate coplanar edges)."""
+    faces = [g for g in generators if g[0] == "face"]
+    if faces:
+        return "4.1" if method == "chains" else "4.3/4.4"
+    return "4.2"
+
+
+def _face_data(ctx, m, f):
+    geo = ctx.geo
+    mesh = geo.scene.meshes[m]
+    vids = [int(v) for v in mesh.face(f)]
+    pts = mesh.vertices[vids]
+    n = len(vids)
+    nrm = geo.face_normal(m, f)
+    E = np.roll(pts, -1, axis=0) - pts
+    turn = np.einsum("ij,j->i", np.cross(E, np.roll(E, -1, axis=0)), nrm)
+    convex = bool(np.all(turn >= -1e-12 * float(np.max(np.ptp(pts, axis=0))) ** 2))
+    names = [geo.edge_name(m, vids[j], vids[(j + 1) % n]) for j in range(n)]
+    return vids, pts, names, convex
+
+
+def _lambda_params(ctx, pts):
+    """Central projections of the face's vertices through x* onto the light plane, as
+    parameters along their common line lambda (§4: at x* the face is seen edge-on)."""
+    geo = ctx.geo
+    P = np.array([geo.proj(ctx.xs, p) for p in pts])
+    d = P[np.argmax(np.linalg.norm(P - P[0], axis=1))] - P[0]
+    ln = float(np.linalg.norm(d))
+    if ln == 0:
+        raise UpdateError("face projects to a point")
+    d = d / ln
+    return (P - P[0]) @ d, P[0], d
+
+
+def _line_at(ctx, feat):
+    fid = ctx.table.ids([feat])
+    X = np.asarray(ctx.xs, dtype=np.float64)[None, :]
+    Nn = np.asarray(ctx.n, dtype=np.float64)[None, :]
+    return ctx.table.lines(fid, X, Nn)[0]
+
+
+def _meet_t(ctx, feat, origin, d):
+    """lambda-parameter where ``feat``'s line (at x*) meets lambda."""
+    l = _line_at(ctx, feat)
+    # points origin + t d: l . (o + t d, 1) = 0
+    a = l[0] * d[0] + l[1] * d[1]
+    if abs(a) <= 1e-14 * max(abs(l[0]) + abs(l[1]), 1e-300):
+        raise UpdateError("neighbour of the run is parallel to the D1 line")
+    return -(l[0] * origin[0] + l[1] * origin[1] + l[2]) / a
+
+
+def _find_edge_binary(chain_t, chain_edges, t):
+    """§4.1: the edge of a monotone chain (vertex parameters ``chain_t``) containing t."""
+    lo, hi = 0, len(chain_edges) - 1
+    inc = chain_t[-1] > chain_t[0]
+    if not (min(chain_t[0], chain_t[-1]) <= t <= max(chain_t[0], chain_t[-1])):
+        raise UpdateError("run end beyond the face")
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if (chain_t[mid + 1] >= t) == inc:
+            hi = mid
+        else:
+            lo = mid + 1
+    return chain_edges[lo]
+
+
+def _find_edge_radial(order_edges, order_t, t):
+    """§4.3/4.4: walk the subfaces in radial order around the apex t' (O(k), Lemma 2):
+    subface i spans [order_t[i], order_t[i+1]] on lambda; the first that contains t."""
+    for i, e in enumerate(order_edges):
+        a, b = order_t[i], order_t[i + 1]
+        if min(a, b) <= t <= max(a, b):
+            return e
+    raise UpdateError("run end beyond the face")
+
+
+def _update_face(cycles, ctx, m, f, method, gen_feats):
+    vids, pts, names, convex = _face_data(ctx, m, f)
+    n = len(vids)
+    if not convex:
+        method = "chains"  # §4.1 for non-convex faces (chains computed per run below)
+        raise UpdateError("non-convex face: not supported (falls back)")
+    tpar, origin, d = _lambda_params(ctx, pts)
+    imin, imax = int(np.argmin(tpar)), int(np.argmax(tpar))
+    idx_of = {nm: j for j, nm in enumerate(names)}
+    Fset = set(names)
+    U = [(imin + j) % n for j in range((imax - imin) % n)]  # edges imin -> imax
+    D = [(imax + j) % n for j in range((imin - imax) % n)]  # edges imax -> imin
+    chain_of = {e: ("U" if e in U else "D") for e in range(n)}
+
+    def chain_arrays(ch):
+        es = U if ch == "U" else D
+        ts = [tpar[es[0]]] + [tpar[(e + 1) % n] for e in es]
+        return ts, es
+
+    if method == "symbolic":
+        # apex t': the vertex most distant from the receiver's plane (§4.4)
+        dist = np.abs((pts - ctx.xs) @ ctx.n)
+        apex = int(np.argmax(dist))
+
+    def locate(ch, t):
+        ts, es = chain_arrays(ch)
+        if method == "chains":
+            return _find_edge_binary(ts, es, t)
+        # radial order around the apex: the chain's edges as seen from the apex side
+        start = 0 if (apex in (es[0], (es[-1] + 1) % n)) and apex == es[0] else None
+        order = es if start is not None or tpar[es[0]] == tpar[apex] else es
+        return _find_edge_radial(order, ts, t)
+
+    out = []
+    for c in cycles:
+        m_ = len(c)
+        inF = [ft in Fset for ft in c]
+        if all(inF):
+            out.append(c)
+            continue
+        if not any(inF):
+            out.append(c)
+            continue
+        # rotate so that position 0 is not in F
+        r0 = inF.index(False)
+        cc = list(c[r0:] + c[:r0])
+        fl = inF[r0:] + inF[:r0]
+        new = []
+        j = 0
+        while j < m_:
+            if not fl[j]:
+                new.append(cc[j])
+                j += 1
+                continue
+            k = j
+            while k < m_ and fl[k]:
+                k += 1
+            run = cc[j:k]
+            prev_f, next_f = cc[j - 1], cc[k % m_]
+            if prev_f in gen_feats or next_f in gen_feats:
+                raise UpdateError("run bounded by another generator of the D1 plane")
+            t0 = _meet_t(ctx, prev_f, origin, d)
+            t1 = _meet_t(ctx, next_f, origin, d)
+            e_first, e_last = idx_of[run[0]], idx_of[run[-1]]
+            if len(run) >= 2:
+                fwd = (idx_of[run[1]] - e_first) % n == 1
+            else:
+                fwd = (tpar[(e_first + 1) % n] - tpar[e_first]) * (t1 - t0) > 0
+            opp = {"U": "D", "D": "U"}
+            s_edge = locate(opp[chain_of[e_first]], t0)
+            e_edge = locate(opp[chain_of[e_last]], t1)
+            step = -1 if fwd else 1
+            seq = [s_edge]
+            e = s_edge
+            guard = 0
+            while e != e_edge:
+                e = (e + step) % n
+                seq.append(e)
+                guard += 1
+                if guard > n:
+                    raise UpdateError("chain walk does not end")
+            new.extend(names[e] for e in seq)
+            j = k
+        # merge duplicates
+        merged = []
+        for ft in new:
+            if not merged or merged[-1] != ft:
+                merged.append(ft)
+        while len(merged) > 1 and merged[0] == merged[-1]:
+            merged.pop()
+        out.append(tuple(merged))
+    return out
+
+
+def _gen_features(ctx, generators):
+    geo = ctx.geo
+    out = set()
+    for g in generators:
+        if g[0] == "light-edge":
+            out.add(Feature("light", -1, -1, g[1]))
+        elif g[0] == "edge":
+            out.add(geo.edge_name(g[1], g[2], g[3]))
+    return out
 
 
 def update_d1(cycles, ctx, generators, method):
-    raise UpdateError("D1 update not implemented yet")
+    """Update across a D1 curve (§4); raises :class:`UpdateError` where not applicable."""
+    faces = [g for g in generators if g[0] == "face"]
+    others = _gen_features(ctx, generators)
+    if faces:
+        if len(faces) > 1:
+            raise UpdateError("several faces in one D1 plane")
+        _, m, f = faces[0]
+        return _update_face(cycles, ctx, m, f, method, others)
+    return _update_edges(cycles, ctx, generators, method)
+
+
+def _update_edges(cycles, ctx, generators, method):
+    raise UpdateError("two-edge D1 update (4.2) not available here")

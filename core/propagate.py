@@ -68,6 +68,7 @@ class ReceiverPropagation:
     cells: dict  # cell id -> CellBackprojection
     cell_normal: dict  # cell id -> unit normal used for the cell
     stats: dict = field(default_factory=dict)
+    d0_vertices: frozenset = frozenset()  # output vertices on D0 curves and face-plane D1 traces
 
 
 @dataclass
@@ -469,7 +470,7 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                 nb = normals[b]
                 try:
                     res, kind = _update(scene, g, table, geo, cells[a].cycles, a, b, fa, fb, key, method, eps)
-                except UpdateError as e:
+                except (UpdateError, ZeroDivisionError, FloatingPointError) as e:
                     res, kind = None, f"error: {e}"
                 if res == "reseed":
                     seed(b, xb, "reseed")
@@ -503,7 +504,23 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                 logbook.append((mid, -1, c, "verify: differs from brute force"))
                 log.info("propagation fallback on mesh %d cell %d (differs from brute force)", mid, c)
                 cells[c] = CellBackprojection(topo, table, source="fallback")
-    return ReceiverPropagation(mid, cells, normals, st)
+    d0 = set()
+    # vertices where the evaluator's convention differs from the cell's limit: contact (D0)
+    # curves, and D1 traces of occluder face planes (a face whose plane passes through x
+    # never shadows x)
+    segs = [sg for c in g.by_face.values() for cv in c
+            if cv.kind == CurveKind.D0 or (cv.kind == CurveKind.D1 and any(t[0] == "face" for t in cv.generators))
+            for sg in cv.segments()]
+    if segs:
+        A = np.array([sg[0] for sg in segs])
+        B = np.array([sg[1] for sg in segs])
+        D = B - A
+        L2 = np.maximum(np.einsum("ij,ij->i", D, D), 1e-300)
+        for vi, x in enumerate(g.pos):
+            t = np.clip(np.einsum("ij,ij->i", x - A, D) / L2, 0, 1)
+            if np.min(np.linalg.norm(x - (A + t[:, None] * D), axis=1)) <= g.tol:
+                d0.add(vi)
+    return ReceiverPropagation(mid, cells, normals, st, frozenset(d0))
 
 
 def _coplanar(g: _Graph, fa: int, fb: int, tol: float) -> bool:
@@ -607,13 +624,21 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
         h = (X - propagation.table.o) @ propagation.table.nL
         F[h <= propagation.evaluator.tol] = 0.0
         nfb = 0
+        # corners on contact curves (irradiance jumps) and on face-plane D1 traces: the value
+        # at the point itself follows the evaluator's convention (faces through x never
+        # shadow it), which is not the cell's limit there
+        if rp.d0_vertices:
+            on = np.nonzero(np.isin(np.asarray(sub.face_indices), np.fromiter(rp.d0_vertices, dtype=np.int64)))[0]
+            if len(on):
+                F[on] = propagation.evaluator.evaluate(X[on], Ncell[on]).form_factor
+                nfb += len(on)
         if normals is not None and mid in normals:
             Nc = np.asarray(normals[mid], dtype=np.float64)
             Nc = Nc / np.linalg.norm(Nc, axis=1)[:, None]
             diff = np.nonzero(np.einsum("ij,ij->i", Nc, Ncell) < 1 - 1e-12)[0]
             if len(diff):
                 F[diff] = propagation.evaluator.evaluate(X[diff], Nc[diff]).form_factor
-                nfb = len(diff)
+                nfb += len(diff)
         rp.stats["corner_fallbacks"] = nfb
         out[mid] = F[:, None] * L[None, :]
     return out

@@ -1,0 +1,138 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Benchmark: backprojections by propagation (core/propagate.py) on sample and peer scenes.
+
+    python -m benchmarks.propagation [--budget SECONDS] [--method symbolic|chains] [names...]
+
+Per scene and receiver: cells, seeds, re-seeds, fallbacks (cheap check and, separately,
+after the batched brute-force verification), cells whose propagated backprojection
+differs from the evaluator's, worst relative corner difference, and the speed ratio of
+brute-force per-corner shading to propagation + shading. Writes
+``benchmarks/results/propagation.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+
+PEER_DIR = os.path.join(ROOT, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh")
+SAMPLE_DIR = os.path.join(ROOT, "sample_scenes")
+RESULTS = os.path.join(ROOT, "benchmarks", "results")
+PEER_TIMES = {"man": 8.0, "waffle": 83.5, "temple": 0.67, "eight-cubes": 0.23}
+
+
+def scenes(names):
+    import bpy  # noqa: F401
+
+    import cycles_bake as cb
+    from peer_scenes import load_obj
+
+    for path in sorted(glob.glob(os.path.join(SAMPLE_DIR, "*.blend"))):
+        name = os.path.basename(path)[:-6]
+        if names and name not in names:
+            continue
+        bpy.ops.wm.open_mainfile(filepath=path)
+        yield "sample", name, cb.core_scene()
+    for path in sorted(glob.glob(os.path.join(PEER_DIR, "*.obj"))):
+        name = os.path.basename(path)[:-4]
+        if names and name not in names:
+            continue
+        try:
+            scene, _ = load_obj(path)
+        except Exception as e:  # noqa: BLE001
+            print(f"{name}: cannot load ({e})")
+            continue
+        yield "peer", name, scene
+
+
+def run_one(scene, method):
+    from core.pipeline import build_mesh
+    from core.propagate import _positions, propagate, shade
+    from core.visibility import Evaluator
+
+    t0 = time.perf_counter()
+    mr = build_mesh(scene)
+    t_mesh = time.perf_counter() - t0
+    ev = Evaluator(scene)
+    t0 = time.perf_counter()
+    pr = propagate(scene, mr, method=method, evaluator=ev, verify="check")
+    vals = shade(scene, pr, mr.subdivisions)
+    t_prop = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    prf = propagate(scene, mr, method=method, evaluator=ev, verify="full")
+    valsf = shade(scene, prf, mr.subdivisions)
+    t_full = time.perf_counter() - t0
+    t_brute = 0.0
+    rows = []
+    for mid, sub in mr.subdivisions.items():
+        X = _positions(scene.meshes[mid], sub)[sub.face_indices]
+        N = scene.meshes[mid].face_normals()[sub.face_origin[sub.corner_face()]]
+        t0 = time.perf_counter()
+        E = ev.evaluate(X, N).bake_value
+        t_brute += time.perf_counter() - t0
+        scale = max(float(E.max()), 1e-300)
+        d = float(np.max(np.abs(E - valsf[mid]))) / scale if len(E) else 0.0
+        d0 = float(np.max(np.abs(E - vals[mid]))) / scale if len(E) else 0.0
+        s = pr.receivers[mid].stats
+        sf = prf.receivers[mid].stats
+        rows.append((mid, scene.meshes[mid].name, s["cells"], s["seeds"], s["reseeds"], s["fallbacks"],
+                     sf["fallbacks"], d0, d, len(E)))
+    return t_mesh, t_prop, t_full, t_brute, rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--budget", type=float, default=120.0, help="skip scenes once this many seconds are spent")
+    ap.add_argument("--method", default="symbolic")
+    ap.add_argument("names", nargs="*")
+    a = ap.parse_args(argv)
+    from core.scene import Scene
+
+    lines = ["# Propagated backprojections vs brute force", "",
+             f"`python -m benchmarks.propagation --method {a.method}` (2 CPUs shared). Fallbacks: 'check' = rejected "
+             "by the cheap consistency check; 'full' = additionally differing from the evaluator in the batched "
+             "verification (includes cells the mesh fails to separate). Corner diff: max |ours - evaluator| / max "
+             "value over the receiver's corners ('check' / 'full'). Speed: brute-force per-corner evaluation time "
+             "over propagation + shading time ('check' / 'full').", "",
+             "| origin | scene | faces | mesh s | receiver | cells | seeds | reseeds | fallbacks check | fallbacks full "
+             "| corner diff check | corner diff full | corners | brute s | prop+shade s (check/full) | ratio check | ratio full | peer s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    spent = 0.0
+    for origin, name, scene in scenes(a.names):
+        if spent > a.budget:
+            lines.append(f"| {origin} | {name} | — | skipped (budget) |||||||||||||||")
+            continue
+        if not isinstance(scene, Scene):
+            continue
+        t0 = time.perf_counter()
+        try:
+            t_mesh, t_prop, t_full, t_brute, rows = run_one(scene, a.method)
+        except Exception as e:  # noqa: BLE001
+            lines.append(f"| {origin} | {name} | — | failed: {type(e).__name__}: {e} |||||||||||||||")
+            print(name, "failed", e)
+            continue
+        spent += time.perf_counter() - t0
+        faces = sum(m.face_count for m in scene.meshes)
+        for j, (mid, mname, cells, seeds, reseeds, fb, fbf, d0, d, nc) in enumerate(rows):
+            lead = (f"| {origin} | {name} | {faces} | {t_mesh:.2f} |" if j == 0 else "| | | | |")
+            tail = (f" {t_brute:.3f} | {t_prop:.3f} / {t_full:.3f} | {t_brute / t_prop:.1f} | {t_brute / t_full:.1f} | "
+                    f"{PEER_TIMES.get(name, '—')} |" if j == 0 else " | | | | |")
+            lines.append(f"{lead} {mname} | {cells} | {seeds} | {reseeds} | {fb} | {fbf} | {d0:.1e} | {d:.1e} | {nc} |" + tail)
+        print(name, "done", f"{time.perf_counter() - t0:.1f}s", flush=True)
+    os.makedirs(RESULTS, exist_ok=True)
+    with open(os.path.join(RESULTS, "propagation.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,178 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Propagated backprojections (core/propagate.py) against independent oracles.
+
+* Local port model (§2.2 generalised): hand-derived chains for an occluder corner poking
+  into the light across a light edge, and the cycle edit it implies.
+* Whole pipeline on small hand-built scenes: every cell's propagated backprojection must
+  equal the evaluator's brute-force one (``verify='strict'`` judges every update against
+  brute force and counts the rejected ones), and shading from the cycles must match the
+  evaluator at interior points to 1e-10 relative.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from core.backprojection3d import CellBackprojection, FeatureTable, canonical
+from core.d1_update import UpdateError, apply_chains, local_chains
+from core.pipeline import build_mesh
+from core.propagate import _Graph, _positions, propagate, shade
+from core.scene import Light, Mesh, Scene
+from core.visibility import Evaluator, Feature
+
+L = [Feature("light", -1, -1, i) for i in range(4)]
+A = Feature("occluder", 0, 0, 0)
+B = Feature("occluder", 0, 0, 1)
+
+
+def test_local_model_ev_notch_by_hand():
+    # l along +x, light above (y > 0); occluder corner at P pointing down (cone 225..315 deg).
+    arcs = [(math.radians(225), math.radians(315), A, B)]
+    out_chains, out_loops = local_chains(arcs, L[0], -1.0, "EV")  # P outside the light
+    assert out_loops == [] and out_chains == {(L[0], "-"): ((L[0],), (L[0], "+"))}
+    in_chains, in_loops = local_chains(arcs, L[0], +1.0, "EV")  # P inside: notch l, a, b, l
+    assert in_loops == [] and in_chains == {(L[0], "-"): ((L[0], A, B, L[0]), (L[0], "+"))}
+
+
+def test_apply_chains_insert_and_remove_are_inverse():
+    arcs = [(math.radians(225), math.radians(315), A, B)]
+    out = local_chains(arcs, L[0], -1.0, "EV")
+    inn = local_chains(arcs, L[0], +1.0, "EV")
+    sq = [tuple(L)]
+    ins = apply_chains(sq, out, inn, lambda *a: 0.0)
+    assert canonical(ins) == canonical([(L[0], A, B, L[0], L[1], L[2], L[3])])
+    back = apply_chains(ins, inn, out, lambda *a: 0.0)
+    assert canonical(back) == canonical(sq)
+
+
+def test_local_model_ve_corner_loop():
+    # light corner opening upwards (rays at 20 and 160 deg) at P below an occluder edge l
+    # (occluder above, y > 0): only the tip below l is visible -> a closed triangle
+    # (light edge, edge l, light edge); with P above l the corner is wholly hidden.
+    arcs = [(math.radians(20), math.radians(160), L[1], L[0])]
+    ch, loops = local_chains(arcs, A, -1.0, "VE")
+    assert ch == {} and len(loops) == 1 and set(loops[0]) == {L[0], L[1], A}
+    ch2, loops2 = local_chains(arcs, A, +1.0, "VE")
+    assert ch2 == {} and loops2 == []
+
+
+def test_missing_chain_raises():
+    arcs = [(math.radians(225), math.radians(315), A, B)]
+    inn = local_chains(arcs, L[0], +1.0, "EV")
+    out = local_chains(arcs, L[0], -1.0, "EV")
+    with pytest.raises(UpdateError):
+        apply_chains([tuple(L)], inn, out, lambda *a: 0.0)
+
+
+def _grid(n, size, z=0.0):
+    xs = np.linspace(-size, size, n + 1)
+    V = np.array([(x, y, z) for y in xs for x in xs])
+    faces = []
+    for j in range(n):
+        for i in range(n):
+            a = j * (n + 1) + i
+            faces.append([a, a + 1, a + n + 2, a + n + 1])
+    return V, faces
+
+
+def _box(c, h):
+    c = np.asarray(c, float)
+    h = np.asarray(h, float)
+    V = np.array([[c[0] + sx * h[0], c[1] + sy * h[1], c[2] + sz * h[2]]
+                  for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)])
+    F = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+    return V, F
+
+
+def _scene(tilt=0.0):
+    light = Light(np.array([[-0.4, -0.4, 3.0], [-0.4, 0.4, 3.0], [0.4, 0.4, 3.0], [0.4, -0.4, 3.0]]))
+    Vf, Ff = _grid(4, 2.0)
+    Vb, Fb = _box((0.15, 0.05, 1.2), (0.3, 0.2, 0.1))
+    if tilt:
+        c, s = math.cos(tilt), math.sin(tilt)
+        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        Vb = (Vb - [0.15, 0.05, 1.2]) @ R.T + [0.15, 0.05, 1.2]
+    return Scene(light, [Mesh.from_faces("Floor", Vf, Ff, occluder=False),
+                         Mesh.from_faces("Box", Vb, Fb, receiver=False)])
+
+
+@pytest.fixture(scope="module", params=[0.3, 0.0], ids=["yawed-box", "aligned-box"])
+def built(request):
+    sc = _scene(request.param)
+    return sc, build_mesh(sc)
+
+
+def _cell_points(sc, mr, mid, pr):
+    g = _Graph(sc, mid, mr.subdivisions[mid], mr.curves.for_mesh(mid), 1e-6 * sc.scale)
+    ids = sorted(pr.receivers[mid].cells)
+    return ids, np.array([g.centroid[g.cells[c][0]] for c in ids]), g
+
+
+@pytest.mark.parametrize("method", ["symbolic", "chains"])
+def test_every_cell_matches_brute_force(built, method):
+    sc, mr = built
+    ev = Evaluator(sc)
+    pr = propagate(sc, mr, method=method, evaluator=ev, verify="strict")
+    st = pr.stats()[0]
+    ids, pts, _ = _cell_points(sc, mr, 0, pr)
+    nrm = np.tile([0.0, 0.0, 1.0], (len(ids), 1))
+    r = ev.evaluate(pts, nrm, backprojection=True)
+    for c, bp in zip(ids, r.backprojections):
+        assert pr.receivers[0].cells[c].topology() == bp.topology(), c
+    # the D2 updates themselves must all have been right on this scene
+    assert st["rejected"].get("EV", 0) == 0 and st["rejected"].get("VE", 0) == 0, st
+    assert st["updates"].get("EV", 0) + st["updates"].get("VE", 0) > 0, st
+
+
+def test_irradiance_from_cycles_matches_evaluator(built):
+    sc, mr = built
+    ev = Evaluator(sc)
+    pr = propagate(sc, mr, evaluator=ev, verify="full")
+    sub = mr.subdivisions[0]
+    g = _Graph(sc, 0, sub, mr.curves.for_mesh(0), 1e-6 * sc.scale)
+    rng = np.random.default_rng(1)
+    pts, bps = [], []
+    for c, fs in g.cells.items():
+        for f in fs[:3]:
+            corners = g.pos[g.idx[g.off[f]:g.off[f + 1]]]
+            w = rng.dirichlet(np.ones(len(corners)))
+            pts.append(w @ corners)
+            bps.append(pr.receivers[0].cells[c])
+    pts = np.array(pts)
+    nrm = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
+    from core.backprojection3d import form_factors
+
+    ours = form_factors(bps, pts, nrm, pr.table)
+    ref = ev.evaluate(pts, nrm).form_factor
+    assert np.max(np.abs(ours - ref)) <= 1e-10 * np.max(ref)
+    # and at every corner through shade()
+    vals = shade(sc, pr, mr.subdivisions)[0]
+    X = _positions(sc.meshes[0], sub)[sub.face_indices]
+    E = ev.evaluate(X, np.tile([0.0, 0.0, 1.0], (len(X), 1))).bake_value
+    assert np.max(np.abs(vals - E)) <= 1e-10 * np.max(E)
+
+
+def test_unoccluded_cell_closed_form():
+    # square light (half side s, height h) seen from below its centre: each edge subtends
+    # 2 atan(s/d) (d = sqrt(s^2 + h^2)) in a plane whose normal makes cos = s/d with the
+    # receiver's: F = 4 * (1/(2 pi)) * (s/d) * 2 atan(s/d)
+    sc = _scene()
+    table = FeatureTable(sc, 1e-6 * sc.scale)
+    bp = CellBackprojection([tuple(L)], table)
+    h, s = 3.0, 0.4
+    a = s / math.hypot(s, h)
+    ref = 4 * (1 / (2 * math.pi)) * a * 2 * math.atan(a)
+    got = bp.form_factor(np.array([[0.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0]]))[0]
+    assert abs(got - ref) <= 1e-14
+
+
+def test_bad_arguments():
+    sc = _scene()
+    mr = build_mesh(sc, kinds=("D0",))
+    with pytest.raises(ValueError):
+        propagate(sc, mr, method="nope")
+    with pytest.raises(ValueError):
+        propagate(sc, mr, verify="sometimes")
