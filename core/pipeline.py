@@ -4,7 +4,7 @@
 Phases (each timed; ``progress(phase, done, total)`` is called as they go and may raise
 :class:`Cancelled`):
 
-1. **finding**: D1 surfaces (``surfaces/d1.py``, §3), EV/VE wedges (``surfaces/wedges.py``;
+1. **finding**: D1 surfaces (``surfaces/d1.py``, §3; plus the light's own plane), EV/VE wedges (``surfaces/wedges.py``;
    wedges lying in a D1 plane are absorbed by it, never emitted twice);
 2. **casting**: the visible part of each surface on the receivers: D1 by flatland meshing
    (``cast.py``, §3.1), EV/VE by a 1D visibility sweep in the wedge plane
@@ -29,7 +29,7 @@ from .cast import cast_d1_surfaces
 from .cast_wedge import cast_wedges
 from .curves import CurveKind
 from .scene import Scene
-from .slicing import FaceGrid
+from .slicing import FaceGrid, slice_scene
 from .surfaces.contact import find_contact_curves
 from .surfaces.d1 import coplanarity_tolerance, find_d1_surfaces
 from .surfaces.wedges import find_wedges
@@ -85,6 +85,24 @@ def _noop(phase, done, total):
     return None
 
 
+def light_plane_curves(scene: Scene, grid: FaceGrid, tol: float) -> list:
+    """Curves where the light's own plane crosses receiving faces.
+
+    The light's plane is the face plane of the light itself (case (b) of §1 with the
+    light as the face): just in front of it the light is seen edge-on and F grows like
+    the height, behind it F = 0, so the first derivative jumps (D1). Tagged with the
+    generator ``("light-plane",)``."""
+    from .curves import Curve
+
+    light = scene.light
+    sl = slice_scene(scene, light.normal, light.offset, tol, grid=grid)
+    out = []
+    for seg in sl.segments:
+        if seg.face >= 0 and scene.meshes[seg.mesh].receiver and np.linalg.norm(seg.q - seg.p) > tol:
+            out.append(Curve(CurveKind.D1, np.array([seg.p, seg.q]), (seg.mesh, seg.face), (("light-plane",),)))
+    return out
+
+
 def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
     """Every discontinuity curve of the requested kinds on the scene's receivers."""
     kinds = set(kinds)
@@ -114,6 +132,8 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
     grid = FaceGrid(scene)
     if "D0" in kinds:
         res.curves.extend(find_contact_curves(scene, tol=tol))
+    if "D1" in kinds:
+        res.curves.extend(light_plane_curves(scene, grid, tol))
     if "D1" in kinds and surfaces:
         curves, st = cast_d1_surfaces(scene, surfaces, tol=tol)
         res.curves.extend(curves)
@@ -186,7 +206,7 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> MeshResult:
     for c in curves.curves:
         by_mesh.setdefault(c.receiver[0], []).append(c)
     for k, (mid, mesh) in enumerate(receivers):
-        subs[mid], stats[mid] = split_mesh(mesh, mid, by_mesh.get(mid, []), tol=tol)
+        subs[mid], stats[mid] = split_mesh(mesh, mid, by_mesh.get(mid, []), tol=tol, fallback=True)
         report("splitting", k + 1, len(receivers))
     seconds = dict(curves.seconds)
     seconds["splitting"] = time.perf_counter() - t0

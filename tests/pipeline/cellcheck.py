@@ -1,0 +1,187 @@
+"""Cell completeness oracle (shared by tests/pipeline and benchmarks/mesh_quality).
+
+A cell of the discontinuity mesh has one backprojection (paper §1). For every output face
+we sample interior points and compare the exact evaluator's backprojection topology
+(core/visibility.py: the feature tags of the visible region's boundary). A face whose
+samples disagree is a *mixed cell*. Each mixed cell is then explained or not:
+
+* the topology change between two samples is located by bisection to ~1e-10 R;
+* it is *explained by EEE* when three edges among the features of the two topologies
+  (light edges or occluder edges) admit a line through the change point meeting all
+  three (the quadric EEE surfaces, out of scope for now, produce exactly these);
+* it is a *horizon event* when the receiver's own horizon (its plane cutting the light) is
+  one of the features that change: the clipped light has extra vertices where the face
+  plane crosses the light's boundary, and their VE wedges are not cast yet (a documented
+  gap; such events carry irradiance of order cos(theta) ~ 0 and are invisible);
+* otherwise the cell is a missing discontinuity: the test fails.
+
+The evaluator knows nothing about curves, so this is independent of the mesher.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from core.visibility import Evaluator
+
+
+def face_normal(pts):
+    n = np.zeros(3)
+    for i in range(len(pts)):
+        n += np.cross(pts[i], pts[(i + 1) % len(pts)])
+    return n / np.linalg.norm(n)
+
+
+def _edge_of(scene, feat):
+    """World segment (2, 3) of a feature, or None (horizon, pierce lines, diagonals)."""
+    if feat.kind == "light":
+        v = scene.light.vertices
+        return np.array([v[feat.edge], v[(feat.edge + 1) % len(v)]])
+    if feat.kind == "occluder" and feat.edge >= 0:
+        pts = scene.meshes[feat.mesh].face_points(feat.face)
+        if feat.edge < len(pts):
+            return np.array([pts[feat.edge], pts[(feat.edge + 1) % len(pts)]])
+    return None
+
+
+def eee_explains(scene, x, feats, tol):
+    """Is there a line through x meeting three of the given edges (within the segments)?"""
+    segs = [s for s in (_edge_of(scene, f) for f in feats) if s is not None]
+    for a, b, c in itertools.combinations(range(len(segs)), 3):
+        A, B, C = segs[a], segs[b], segs[c]
+        # The line through x meeting lines A and B: intersection of planes (x, A), (x, B).
+        n1 = np.cross(A[1] - A[0], A[0] - x)
+        n2 = np.cross(B[1] - B[0], B[0] - x)
+        d = np.cross(n1, n2)
+        if np.linalg.norm(d) < 1e-14:
+            continue
+        d /= np.linalg.norm(d)
+        ok = True
+        for S in (A, B, C):
+            # Closest approach of segment S to the line (x, d): minimise |(w + s u) x d|.
+            u = S[1] - S[0]
+            w = S[0] - x
+            wd, ud = np.cross(w, d), np.cross(u, d)
+            if ud @ ud < 1e-20:
+                ok = False  # S parallel to the line
+                break
+            s_ = float(np.clip(-(wd @ ud) / (ud @ ud), 0.0, 1.0))
+            if np.linalg.norm(wd + s_ * ud) > tol:
+                ok = False
+                break
+        if ok:
+            return True
+    return False
+
+
+def horizon_ve_explains(scene, x, normal, feats, tol):
+    """Is x on a VE surface of a *horizon vertex*: a point H where the receiver's tangent
+    plane crosses the light's boundary (a vertex of the clipped light), with an occluder
+    edge among ``feats`` meeting the line through x and H?"""
+    v = scene.light.vertices
+    s = (v - x) @ normal
+    if np.min(np.abs(s)) <= tol:
+        return True  # the tangent plane passes through a light vertex (non-planar face)
+    hs = []
+    for i in range(len(v)):
+        j = (i + 1) % len(v)
+        if (s[i] > 0) != (s[j] > 0):
+            t = s[i] / (s[i] - s[j])
+            hs.append(v[i] + t * (v[j] - v[i]))
+    for H in hs:
+        d = H - x
+        d /= np.linalg.norm(d)
+        for f in feats:
+            S = _edge_of(scene, f)
+            if S is None or f.kind != "occluder":
+                continue
+            u, w = S[1] - S[0], S[0] - x
+            wd, ud = np.cross(w, d), np.cross(u, d)
+            if ud @ ud < 1e-20:
+                continue
+            s_ = float(np.clip(-(wd @ ud) / (ud @ ud), 0.0, 1.0))
+            if np.linalg.norm(wd + s_ * ud) <= tol:
+                return True
+    return False
+
+
+def _topo(ev, pts, normal):
+    """Topologies at the points; loops of fewer than three features are dropped: they bound
+    no area (a region of the light plane bounded by straight edges needs three), and appear
+    where the projections of two occluders' edges coincide (a leg under a table top)."""
+    e = ev.evaluate(np.atleast_2d(pts), np.repeat(normal[None], len(np.atleast_2d(pts)), axis=0),
+                    backprojection=True)
+    return [tuple(c for c in b.topology() if len(c) >= 3) for b in e.backprojections]
+
+
+def _horizon_neighbours(topo):
+    """Features adjacent to the receiver's horizon in the cyclic sequences."""
+    out = set()
+    for cyc in topo:
+        for i, f in enumerate(cyc):
+            if f.kind == "horizon":
+                out.add(cyc[i - 1])
+                out.add(cyc[(i + 1) % len(cyc)])
+                out.add(f)
+    return out
+
+
+def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
+    """Returns a dict of counters and the list of unexplained mixed cells."""
+    rng = np.random.default_rng(seed)
+    ev = Evaluator(scene)
+    R = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes)))
+    stats = {"faces": 0, "points": 0, "mixed": 0, "eee": 0, "horizon": 0, "unexplained": []}
+    for mid, sub in result.subdivisions.items():
+        V = np.asarray(sub.vertex_position)
+        mesh = scene.meshes[mid]
+        pos = V.copy()
+        keep = sub.vertex_origin >= 0
+        pos[keep] = mesh.vertices[sub.vertex_origin[keep]]
+        faces = np.arange(sub.face_count)
+        if max_faces is not None and len(faces) > max_faces:
+            faces = rng.choice(faces, size=max_faces, replace=False)
+        for f in faces:
+            loop = pos[sub.face_indices[sub.face_offsets[f]:sub.face_offsets[f + 1]]]
+            nrm = face_normal(loop)
+            # Random interior points: random triangle of the fan (by area), then barycentric
+            # weights kept away from the edges.
+            tri = [(loop[0], loop[i], loop[i + 1]) for i in range(1, len(loop) - 1)]
+            area = np.array([np.linalg.norm(np.cross(b - a, c - a)) for a, b, c in tri])
+            if area.sum() <= 0:
+                continue
+            pick = rng.choice(len(tri), size=per_face, p=area / area.sum())
+            w = rng.dirichlet([2.0, 2.0, 2.0], size=per_face)
+            pts = np.array([w[k, 0] * tri[j][0] + w[k, 1] * tri[j][1] + w[k, 2] * tri[j][2]
+                            for k, j in enumerate(pick)])
+            topos = _topo(ev, pts, nrm)
+            stats["faces"] += 1
+            stats["points"] += per_face
+            if all(t == topos[0] for t in topos):
+                continue
+            stats["mixed"] += 1
+            k = next(i for i, t in enumerate(topos) if t != topos[0])
+            a, b = pts[0], pts[k]
+            ta = topos[0]
+            for _ in range(40):
+                m = 0.5 * (a + b)
+                tm = _topo(ev, m, nrm)[0]
+                if tm == ta:
+                    a = m
+                else:
+                    b = m
+            x = 0.5 * (a + b)
+            t1, t2 = _topo(ev, a, nrm)[0], _topo(ev, b, nrm)[0]
+            feats = {f for cyc in t1 + t2 for f in cyc}
+            changed = {f for cyc in t1 for f in cyc} ^ {f for cyc in t2 for f in cyc}
+            near_horizon = _horizon_neighbours(t1) | _horizon_neighbours(t2)
+            if changed and (any(f.kind == "horizon" for f in changed) or changed <= near_horizon
+                            or horizon_ve_explains(scene, x, nrm, feats, 1e-6 * R)):
+                stats["horizon"] += 1
+            elif eee_explains(scene, x, feats, 1e-6 * R):
+                stats["eee"] += 1
+            else:
+                stats["unexplained"].append((mid, int(f), x, t1, t2))
+    return stats
