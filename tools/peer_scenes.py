@@ -30,7 +30,7 @@ if ROOT not in sys.path:
 
 from core.scene import Light, Mesh, Scene  # noqa: E402
 
-DEFAULT_DIR = "/work/shared/peer-scenes/olbrich-discontinuitymesh"
+DEFAULT_DIR = os.path.join(ROOT, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh")
 
 
 def _read_mtl(path):
@@ -95,6 +95,78 @@ def _hull2d(xy):
             upper.pop()
         upper.append(i)
     return np.array(lower[:-1] + upper[:-1])
+
+
+def light_groups(polys):
+    """Split light polygons into convex lights: coplanar pieces that touch are merged when
+    their union is one convex polygon; everything else stays a light of its own."""
+    groups = []  # list of lists of polygon indices
+    for i, p in enumerate(polys):
+        n = _newell(p)
+        n = n / np.linalg.norm(n)
+        d = float(n @ p.mean(axis=0))
+        placed = False
+        for g in groups:
+            q = polys[g[0]]
+            m = _newell(q)
+            m = m / np.linalg.norm(m)
+            if m @ n > 1 - 1e-6 and abs(float(m @ q.mean(axis=0)) - d) < 1e-4 * (1 + abs(d)):
+                cand = [polys[k] for k in g] + [p]
+                if _merge_light(cand, m) is not None:
+                    g.append(i)
+                    placed = True
+                    break
+        if not placed:
+            groups.append([i])
+    out = []
+    for g in groups:
+        merged = _merge_light([polys[k] for k in g], _newell(polys[g[0]])) if len(g) > 1 else polys[g[0]]
+        out.append(merged)
+    return out
+
+
+def load_obj_lights(path):
+    """Like :func:`load_obj`, but returns ``(scene, lights)`` with every convex light of the
+    file (a cube light has six, 'four-lights' four); ``scene.light`` is the first."""
+    scene, _ = load_obj(path)
+    return scene, [Light(p) for p in light_groups(_light_polys(path))]
+
+
+def _light_polys(path):
+    base = os.path.dirname(path)
+    verts, normals, emit, mat, faces = [], [], {}, None, []
+    with open(path) as fh:
+        for line in fh:
+            t = line.split()
+            if not t:
+                continue
+            if t[0] == "v":
+                verts.append([float(x) for x in t[1:4]])
+            elif t[0] == "vn":
+                normals.append([float(x) for x in t[1:4]])
+            elif t[0] == "mtllib":
+                emit.update(_read_mtl(os.path.join(base, " ".join(t[1:]))))
+            elif t[0] == "usemtl":
+                mat = t[1] if len(t) > 1 else None
+            elif t[0] == "f" and emit.get(mat, 0.0) > 0:
+                vi, ni = [], []
+                for c in t[1:]:
+                    parts = c.split("/")
+                    k = int(parts[0])
+                    vi.append(k - 1 if k > 0 else len(verts) + k)
+                    if len(parts) >= 3 and parts[2]:
+                        k = int(parts[2])
+                        ni.append(k - 1 if k > 0 else len(normals) + k)
+                faces.append((vi, ni))
+    V = np.array(verts, dtype=np.float64)
+    N = np.array(normals, dtype=np.float64) if normals else np.zeros((0, 3))
+    polys = []
+    for vi, ni in faces:
+        p = V[vi]
+        if ni and _newell(p) @ N[ni].sum(axis=0) < 0:
+            p = p[::-1]
+        polys.append(p)
+    return polys
 
 
 def load_obj(path):

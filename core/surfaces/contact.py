@@ -22,7 +22,10 @@ For every receiving face ``R`` (mesh with ``receiver=True``) and every face ``F`
   emitted.
 
 If both meshes are receivers (and both occluders), each receives its own curve on its own
-face. Self-intersections of one mesh are out of scope.
+face. Within one mesh (a joined object, an OBJ group holding several boxes) faces that share
+no vertex are paired too, so parts of one object touching each other give contact curves;
+neighbouring faces of one mesh meet along their common edge by construction and are not
+paired.
 
 A box standing on a floor yields the footprint twice (bottom face coincident, side faces
 touching along the bottom edges): per receiving face, collinear segments that overlap or
@@ -340,6 +343,14 @@ def _candidate_pairs(data: dict, pairs_of_meshes: list, tol: float):
             cand = np.unique(np.fromiter((h[2] for h in hits), dtype=np.int64))
             cand = cand[big.valid[cand]]
             ok = np.all(big.hi[cand] >= small.lo[f] - pad, axis=1) & np.all(big.lo[cand] <= small.hi[f] + pad, axis=1)
+            if ma == mb:
+                # Self-contact: only later faces (each pair once) sharing no vertex with f
+                # (neighbours meet along their common edge by construction).
+                mine = set(small.mesh.face(int(f)).tolist())
+                ok &= cand > f
+                for k in np.flatnonzero(ok):
+                    if mine & set(big.mesh.face(int(cand[k])).tolist()):
+                        ok[k] = False
             for g in cand[ok]:
                 if small is A:
                     yield ma, int(f), mb, int(g)
@@ -374,6 +385,8 @@ def find_contact_curves(scene: Scene, *, tol: float | None = None) -> list[Curve
                 A, B = meshes[ma], meshes[mb]
                 if (A.receiver and B.occluder) or (B.receiver and A.occluder):
                     pairs.append((ma, mb))
+        # One mesh made of several touching parts (a joined object, an OBJ group of boxes).
+        pairs += [(m, m) for m in live if meshes[m].receiver and meshes[m].occluder]
 
     per_face: dict = {}  # (mesh, face) -> [(p, q, generator)]
 

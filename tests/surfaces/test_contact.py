@@ -491,3 +491,27 @@ def test_float32_rotation_keeps_random_curves(seed):
         match = [m for m in moved if key(m) == key(c) and (
             np.allclose(m.points, pts, atol=2 * tol) or np.allclose(m.points[::-1], pts, atol=2 * tol))]
         assert match
+
+
+def test_self_contact_within_one_mesh():
+    """A floor and a box joined into ONE mesh (as in the peer's OBJ groups): the footprint is
+    still a D0 curve on the floor face, length = perimeter (4 x 0.6), found by pairing faces
+    of the same mesh that share no vertex."""
+    import numpy as np
+
+    from core.curves import CurveKind
+    from core.scene import Light, Mesh, Scene
+    from core.surfaces.contact import find_contact_curves
+
+    v = [[-2, -2, 0], [2, -2, 0], [2, 2, 0], [-2, 2, 0]]
+    lo, hi = -0.3, 0.3
+    box = [[lo, lo, 0], [hi, lo, 0], [hi, hi, 0], [lo, hi, 0], [lo, lo, 1], [hi, lo, 1], [hi, hi, 1], [lo, hi, 1]]
+    faces = [[0, 1, 2, 3]] + [[4 + a for a in f] for f in
+                              [[0, 3, 2, 1], [4, 5, 6, 7], [0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7]]]
+    mesh = Mesh.from_faces("joined", v + box, faces)
+    sc = Scene(Light.rectangle([0, 0, 3], [1, 0, 0], [0, -1, 0]), [mesh])
+    curves = [c for c in find_contact_curves(sc) if c.receiver == (0, 0)]
+    assert all(c.kind == CurveKind.D0 for c in curves)
+    assert abs(sum(c.length for c in curves) - 2.4) < 1e-9
+    pts = np.concatenate([c.points for c in curves])
+    assert np.allclose(np.abs(pts[:, :2]).max(axis=1), 0.3)
