@@ -15,15 +15,16 @@ source1 are the cases "u or v on the source".
 
 Seeds: fully visible segments (§2.2: the whole source, found by the sweep). For every
 other segment the first cell is seeded by a direct visibility computation at its
-midpoint (filtered floats, exact Fraction fallback), then propagated cell to cell along
-the segment. (The paper's segment-to-segment propagation around u, Figure 7, is not
+midpoint (:class:`DirectSeeder`: numpy, filtered signs, error-bounded source
+parameters, exact Fraction only for the ambiguous signs and near-equal parameters), then
+propagated cell to cell along the segment. (The paper's segment-to-segment propagation around u, Figure 7, is not
 used; see the package docstring.)
 """
 from __future__ import annotations
 
 from fractions import Fraction
 
-from ..predicates import orient2d, orient2d_exact
+from ..predicates import _EPS, _ORIENT_BOUND, orient2d, orient2d_exact
 
 WHOLE = (("s", "source0"), ("e", "source1"))
 
@@ -175,163 +176,304 @@ def direct_tokens(scene, geom, x, own, blockers, markers, exact=False):
 
 
 class DirectSeeder:
-    """Vectorised (numpy) direct backprojection for seeds; falls back to the exact
-    scalar routine whenever any comparison is within its float error margin."""
+    """Direct backprojection for seeds (§2.2), vectorised with numpy over the blocking
+    segments: "exact predicates, inexact constructions". Every sign (height of an
+    endpoint against the viewpoint's, side of a segment's line) is a filtered float
+    determinant, recomputed exactly only when within its error bound; every source
+    parameter (projection of an endpoint from x) carries a forward error bound and the
+    parameters whose bounds overlap are ordered by their exact rational values. The
+    result therefore equals :func:`direct_tokens` with ``exact=True`` (the reference,
+    used as the oracle in tests/flatland/test_seeder.py).
+
+    Projection identity used (d = source direction, u = x - S0, v = p - S0)::
+
+        proj(x, p) = gx + (gp - gx) hx / (hx - hp) = (v x u) / (d x (x - p))
+
+    so both the band test (hp < hx <=> sig * d x (x - p) > 0) and the value are
+    2x2 determinants."""
 
     def __init__(self, scene, geom, blockers, markers):
         import numpy as np
         self.np = np
         self.sc, self.geom, self.blockers, self.markers = scene, geom, blockers, markers
+        P = scene.endpoints
         ids = list(blockers)
+        used = sorted({blockers[i][2] for i in ids} | {blockers[i][3] for i in ids}
+                      | set(markers))
+        loc = {e: k for k, e in enumerate(used)}
+        self.used = used
+        self.E = np.array([P[e] for e in used], dtype=float).reshape(-1, 2)
+        self.nE = nE = len(used)
+        self.nS = nS = len(ids)
         self.ids = np.array(ids, dtype=np.int64)
-        A = np.array([blockers[i][0] for i in ids], dtype=float).reshape(-1, 2)
-        B = np.array([blockers[i][1] for i in ids], dtype=float).reshape(-1, 2)
-        self.A, self.B = A, B
+        self.ia = np.array([loc[blockers[i][2]] for i in ids], dtype=np.int64)
+        self.ib = np.array([loc[blockers[i][3]] for i in ids], dtype=np.int64)
         self.la = np.array([blockers[i][2] for i in ids], dtype=np.int64)
         self.lb = np.array([blockers[i][3] for i in ids], dtype=np.int64)
         self.ca = np.array([blockers[i][4] for i in ids], dtype=np.int64)
         self.cb = np.array([blockers[i][5] for i in ids], dtype=np.int64)
-        self.g0 = np.array([float(blockers[i][6]) if blockers[i][6] is not None else np.nan
-                            for i in ids], dtype=float)
-        self.ga, self.ha = self._gh(A)
-        self.gb, self.hb = self._gh(B)
-        P = scene.endpoints
-        M = np.array([P[m] for m in markers], dtype=float).reshape(-1, 2)
+        self.A = self.E[self.ia]
+        self.B = self.E[self.ib]
+        cls_e = np.zeros(nE, dtype=np.int64)
+        cls_e[self.ia] = self.ca
+        cls_e[self.ib] = self.cb
+        self.im = np.array([loc[m] for m in markers], dtype=np.int64)
         self.mk = np.array(markers, dtype=np.int64)
-        self.gm, self.hm = self._gh(M)
-
-    def _gh(self, X):
-        g = self.geom
-        px, py = X[:, 0] - g.S0[0], X[:, 1] - g.S0[1]
-        dx, dy = g.d
-        dd = dx * dx + dy * dy
-        return (px * dx + py * dy) / dd, g.sig * (dx * py - dy * px) / dd
+        cls_e[self.im] = 1
+        self.cls_e = cls_e
+        self.g0x = [blockers[i][6] for i in ids]          # exact (Fraction) or None
+        g0f = np.array([float(g) if g is not None else np.nan for g in self.g0x])
+        # value table: endpoints (nE), segment line crossings g0 (nS), 0, 1, -inf, +inf
+        self.Z0, self.Z1, self.NI, self.PI = nE + nS, nE + nS + 1, nE + nS + 2, nE + nS + 3
+        self.base_f = np.concatenate([np.zeros(nE), g0f, [0.0, 1.0, -np.inf, np.inf]])
+        self.base_e = np.concatenate([np.zeros(nE), 2 * _EPS * np.abs(g0f) + 1e-300,
+                                      [0.0, 0.0, 0.0, 0.0]])
+        S0 = geom.S0
+        self.vx, self.vy = self.E[:, 0] - S0[0], self.E[:, 1] - S0[1]
+        # markers: hm > 0 exactly (sig * d x (m - S0) > 0)
+        dx, dy = geom.d
+        sig = geom.sig
+        mpos = []
+        for m in markers:
+            p = P[m]
+            l, r = dx * (p[1] - S0[1]), dy * (p[0] - S0[0])
+            v = l - r
+            if abs(v) <= _ORIENT_BOUND * (abs(l) + abs(r)):
+                v = _det_d(geom.d, p, S0)
+            mpos.append(sig * v > 0)
+        self.m_pos = np.array(mpos, dtype=bool)
+        # how often the exact fallbacks ran (tests check that they are exercised)
+        self.counts = {"exact_signs": 0, "exact_clusters": 0, "ties": 0}
 
     def tokens(self, x, own):
-        r = self._fast(x, own)
-        if r is None:
-            xe = (Fraction(x[0]), Fraction(x[1]))
-            return direct_tokens(self.sc, self.geom, xe, own, self.blockers, self.markers,
-                                 exact=True)
-        return r
-
-    def _fast(self, x, own):
         np = self.np
-        gx, hx = self.geom.gh(x)
+        geom = self.geom
+        gx, hx = geom.gh(x)
         if hx <= 0:
             return ()
-        tol = 1e-12 * (abs(hx) + 1.0)
+        sig = geom.sig
+        dx, dy = geom.d
+        xx, xy = x
+        E = self.E
+        # D = d x (x - p): sign gives the band test, also the projection denominator
+        l = dx * (xy - E[:, 1])
+        r = dy * (xx - E[:, 0])
+        D = l - r
+        eD = _ORIENT_BOUND * (np.abs(l) + np.abs(r))
+        sD = np.sign(D)
+        amb = np.nonzero(np.abs(D) <= eD)[0]
+        for k in amb:
+            if eD[k] > 0:
+                self.counts["exact_signs"] += 1
+                sD[k] = _sgn(_det_d(geom.d, x, tuple(E[k])))
+        up = (sig * sD > 0) & (self.cls_e > 0)        # strictly between source line and x
+        ia, ib, ca, cb = self.ia, self.ib, self.ca, self.cb
         keep = self.ids != own
-        ha, hb = self.ha, self.hb
-        if np.any(keep & (self.ca > 0) & (np.abs(ha - hx) < tol)) or \
-                np.any(keep & (self.cb > 0) & (np.abs(hb - hx) < tol)):
-            return None
-        ina = keep & (self.ca > 0) & (ha < hx)
-        inb = keep & (self.cb > 0) & (hb < hx)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            pa = gx + (self.ga - gx) * hx / (hx - ha)
-            pb = gx + (self.gb - gx) * hx / (hx - hb)
-        # direction of the unbounded end for segments leaving the band upward
-        ex, ey = x
-        A, B = self.A, self.B
-        # orient(in-band end, other end, x) for the in-band end being a / b
-        oab_l = (B[:, 0] - A[:, 0]) * (ey - A[:, 1])
-        oab_r = (B[:, 1] - A[:, 1]) * (ex - A[:, 0])
-        oab = oab_l - oab_r
-        if np.any(keep & (np.abs(oab) <= 1e-12 * (np.abs(oab_l) + np.abs(oab_r)))):
-            return None
-        sig = self.geom.sig
-        lo, hi, llo, lhi = [], [], [], []
-        inf = np.inf
+        ina = keep & (ca > 0) & up[ia]
+        inb = keep & (cb > 0) & up[ib]
+        one_a = ina & ~inb
+        one_b = inb & ~ina
+        neither = keep & ~ina & ~inb
+        span = neither & ((ca <= 0) != (cb <= 0))
+        need_o = (one_a & (cb > 0)) | (one_b & (ca > 0)) | span
+        sel_o = np.nonzero(need_o)[0]
+        so = np.zeros(self.nS)
+        if len(sel_o):
+            A, B = self.A[sel_o], self.B[sel_o]
+            ol = (B[:, 0] - A[:, 0]) * (xy - A[:, 1])
+            orr = (B[:, 1] - A[:, 1]) * (xx - A[:, 0])
+            o = ol - orr
+            so_s = np.sign(o)
+            bad = np.nonzero(np.abs(o) <= _ORIENT_BOUND * (np.abs(ol) + np.abs(orr)))[0]
+            self.counts["exact_signs"] += len(bad)
+            for k in bad:
+                so_s[k] = orient2d(tuple(A[k]), tuple(B[k]), x)
+            so[sel_o] = so_s
+        # projections of the endpoints that are needed: in-band ends, in-band markers
+        im = self.im
+        m_in = self.m_pos & up[im] if len(im) else np.zeros(0, bool)
+        needE = np.zeros(self.nE, dtype=bool)
+        needE[ia[ina]] = True
+        needE[ib[inb]] = True
+        needE[im[m_in]] = True
+        selE = np.nonzero(needE)[0]
+        vf = self.base_f.copy()
+        ve = self.base_e.copy()
+        exact_vals = {}
+        if len(selE):
+            vx, vy = self.vx[selE], self.vy[selE]
+            ux, uy = xx - geom.S0[0], xy - geom.S0[1]
+            nl = vx * uy
+            nr = vy * ux
+            N = nl - nr
+            eN = _ORIENT_BOUND * (np.abs(nl) + np.abs(nr))
+            Ds, eDs = D[selE], eD[selE]
+            good = np.abs(Ds) > 2.0 * eDs
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = N / Ds
+                es = 2.0 * ((eN + np.abs(s) * eDs) / (np.abs(Ds) - eDs) + 2 * _EPS * np.abs(s)) \
+                    + 1e-300
+            vf[selE] = s
+            ve[selE] = es
+            for j in np.nonzero(~good)[0]:
+                k = selE[j]
+                v = self._exact_proj(x, k)
+                exact_vals[int(k)] = v
+                f = float(v)
+                vf[k] = f
+                ve[k] = 2 * _EPS * abs(f) + 1e-300
+        # intervals, in blocker order (as direct_tokens builds them)
+        NI, PI, nE = self.NI, self.PI, self.nE
+        g_id = nE + np.arange(self.nS)
+        la, lb = self.la, self.lb
+        n = self.nS
+        lo = np.full(n, -1, np.int64)
+        hi = np.full(n, -1, np.int64)
+        llo = np.full(n, -1, np.int64)
+        lhi = np.full(n, -1, np.int64)
+        valid = ina | inb | span
         both = ina & inb
-        sel = np.nonzero(both)[0]
-        a_lo = pa[sel] <= pb[sel]
-        lo.append(np.where(a_lo, pa[sel], pb[sel]))
-        hi.append(np.where(a_lo, pb[sel], pa[sel]))
-        llo.append(np.where(a_lo, self.la[sel], self.lb[sel]))
-        lhi.append(np.where(a_lo, self.lb[sel], self.la[sel]))
-        # exactly one end in the band
-        for e_in, o_cls, pe, le, sgn in ((ina & ~inb, self.cb, pa, self.la, 1),
-                                        (inb & ~ina, self.ca, pb, self.lb, -1)):
-            sel = np.nonzero(e_in)[0]
-            if not len(sel):
-                continue
-            behind = o_cls[sel] <= 0
-            g = self.g0[sel]
-            p = pe[sel]
-            # other end at/below the source line: [pe, g0] ; above the band: to +-inf
-            dirn = sig * sgn * np.sign(oab[sel])        # orient(e, o, x) = sgn * orient(a, b, x)
-            up_lo = np.where(dirn > 0, p, -inf)
-            up_hi = np.where(dirn > 0, inf, p)
-            up_llo = np.where(dirn > 0, le[sel], -1)
-            up_lhi = np.where(dirn > 0, -1, le[sel])
-            b_lo = np.minimum(p, g)
-            b_hi = np.maximum(p, g)
-            b_llo = np.where(p <= g, le[sel], -1)
-            b_lhi = np.where(p <= g, -1, le[sel])
-            lo.append(np.where(behind, b_lo, up_lo))
-            hi.append(np.where(behind, b_hi, up_hi))
-            llo.append(np.where(behind, b_llo, up_llo))
-            lhi.append(np.where(behind, b_lhi, up_lhi))
-        # neither end in the band but spanning it (one end behind, the other above)
-        span = keep & ~ina & ~inb & (((self.ca <= 0) & (self.cb > 0)) | ((self.cb <= 0) & (self.ca > 0)))
-        sel = np.nonzero(span)[0]
-        if len(sel):
-            a_low = self.ca[sel] <= 0               # a behind: lo_pt = a, hi_pt = b
-            dirn = sig * np.where(a_low, 1, -1) * np.sign(oab[sel])
-            g = self.g0[sel]
-            lo.append(np.where(dirn > 0, g, -inf))
-            hi.append(np.where(dirn > 0, inf, g))
-            llo.append(np.full(len(sel), -1))
-            lhi.append(np.full(len(sel), -1))
-        lo = np.concatenate(lo) if lo else np.zeros(0)
-        hi = np.concatenate(hi) if hi else np.zeros(0)
-        llo = np.concatenate(llo).astype(np.int64) if llo else np.zeros(0, np.int64)
-        lhi = np.concatenate(lhi).astype(np.int64) if lhi else np.zeros(0, np.int64)
-        m_in = self.hm < hx            # markers are all strictly on the emit side
-        if np.any(np.abs(self.hm - hx) < tol):
-            return None
-        with np.errstate(divide="ignore", invalid="ignore"):
-            pm = gx + (self.gm - gx) * hx / (hx - self.hm)
-        pm, mk = pm[m_in], self.mk[m_in]
-        # certification: distinct labels' values in the window must be well separated
-        vals = np.concatenate([lo, hi, pm, [0.0, 1.0]])
-        labs = np.concatenate([llo, lhi, mk, [-2, -3]])
-        w = np.isfinite(vals) & (vals > -0.5) & (vals < 1.5)
-        vals, labs = vals[w], labs[w]
-        order = np.argsort(vals, kind="stable")
-        vs, ls = vals[order], labs[order]
-        close = (np.diff(vs) < 1e-9) & (ls[1:] != ls[:-1])
-        if np.any(close):
-            return None
-        # union of blocked intervals over [0, 1]
-        ov = (hi > 0) & (lo < 1)
-        lo, hi, llo, lhi = lo[ov], hi[ov], llo[ov], lhi[ov]
-        idx = np.lexsort((hi, lo))
+        # one end in: e = a (one_a) or b (one_b); other end behind -> [pe, g0]; above ->
+        # to +-inf by the side of x (dirn = sig * orient(e, o, x))
+        e_id = np.where(one_a, ia, ib)
+        e_lab = np.where(one_a, la, lb)
+        o_behind = np.where(one_a, cb <= 0, ca <= 0)
+        dirn = sig * np.where(one_a, so, -so)
+        # span: dirn = sig * orient(behind, above, x)
+        dspan = sig * np.where(ca <= 0, so, -so)
+        needed = [self.Z0, self.Z1]
+        needed.append(ia[both])
+        needed.append(ib[both])
+        one = one_a | one_b
+        needed.append(e_id[one])
+        needed.append(g_id[one & o_behind])
+        needed.append(g_id[span])
+        needed.append(im[m_in])
+        needed = np.unique(np.concatenate([np.atleast_1d(np.asarray(a, np.int64))
+                                           for a in needed]))
+        rank = self._ranks(needed, vf, ve, exact_vals, x)
+        rank[NI] = -1
+        rank[PI] = 1 << 60
+        # both in
+        ra, rb = rank[ia], rank[ib]
+        a_lo = ra <= rb
+        m = both
+        lo[m] = np.where(a_lo, ia, ib)[m]
+        hi[m] = np.where(a_lo, ib, ia)[m]
+        llo[m] = np.where(a_lo, la, lb)[m]
+        lhi[m] = np.where(a_lo, lb, la)[m]
+        m = one & o_behind
+        e_le = rank[e_id] <= rank[g_id]
+        lo[m] = np.where(e_le, e_id, g_id)[m]
+        hi[m] = np.where(e_le, g_id, e_id)[m]
+        llo[m] = np.where(e_le, e_lab, -1)[m]
+        lhi[m] = np.where(e_le, -1, e_lab)[m]
+        m = one & ~o_behind
+        pos = dirn > 0
+        lo[m] = np.where(pos, e_id, NI)[m]
+        hi[m] = np.where(pos, PI, e_id)[m]
+        llo[m] = np.where(pos, e_lab, -1)[m]
+        lhi[m] = np.where(pos, -1, e_lab)[m]
+        m = span
+        pos = dspan > 0
+        lo[m] = np.where(pos, g_id, NI)[m]
+        hi[m] = np.where(pos, PI, g_id)[m]
+        sel = np.nonzero(valid)[0]
+        rlo, rhi = rank[lo[sel]], rank[hi[sel]]
+        r0, r1 = rank[self.Z0], rank[self.Z1]
+        ov = (rhi > r0) & (rlo < r1)
+        sel, rlo, rhi = sel[ov], rlo[ov], rhi[ov]
+        order = np.lexsort((rhi, rlo))
         gaps = []
-        reach, rlab = 0.0, "source0"
-        for k in idx:
-            l, h = lo[k], hi[k]
+        reach, rlab = r0, "source0"
+        rlo_l, rhi_l = rlo.tolist(), rhi.tolist()
+        llo_l, lhi_l = llo[sel].tolist(), lhi[sel].tolist()
+        for k in order.tolist():
+            h = rhi_l[k]
             if h <= reach:
                 continue
-            if l > reach:
-                gaps.append((reach, rlab, l, int(llo[k])))
-            reach, rlab = h, int(lhi[k])
-            if reach >= 1:
+            lv = rlo_l[k]
+            if lv > reach:
+                gaps.append((reach, rlab, lv, _lab(llo_l[k])))
+            reach, rlab = h, _lab(lhi_l[k])
+            if reach >= r1:
                 break
-        if reach < 1:
-            gaps.append((reach, rlab, 1.0, "source1"))
+        if reach < r1:
+            gaps.append((reach, rlab, r1, "source1"))
+        mks = sorted(zip(rank[im[m_in]].tolist(), self.mk[m_in].tolist()))
         toks = []
-        mo = np.argsort(pm)
-        pm, mk = pm[mo], mk[mo]
         for g0_, l0, g1_, l1 in gaps:
             toks.append(("s", l0))
-            j0, j1 = np.searchsorted(pm, g0_, "right"), np.searchsorted(pm, g1_, "left")
-            for j in range(j0, j1):
-                toks.append(("e", int(mk[j])))
-                toks.append(("s", int(mk[j])))
+            for v, mm in mks:
+                if g0_ < v < g1_:
+                    toks.append(("e", mm))
+                    toks.append(("s", mm))
             toks.append(("e", l1))
         return tuple(toks)
+
+    def _exact_proj(self, x, k):
+        p = tuple(self.E[k])
+        return orient2d_exact(self.geom.S0, p, x) / _det_d(self.geom.d, x, p)
+
+    def _exact_value(self, i, x, exact_vals):
+        if i < self.nE:
+            v = exact_vals.get(i)
+            if v is None:
+                v = exact_vals[i] = self._exact_proj(x, i)
+            return v
+        if i == self.Z0:
+            return Fraction(0)
+        if i == self.Z1:
+            return Fraction(1)
+        return self.g0x[i - self.nE]
+
+    def _ranks(self, needed, vf, ve, exact_vals, x):
+        """Integer ranks of the needed values consistent with their exact order (equal
+        exact values share a rank). Floats decide whenever error intervals are disjoint."""
+        np = self.np
+        rank = np.zeros(len(vf), np.int64)
+        f = vf[needed]
+        order = np.argsort(f, kind="stable")
+        fs = f[order]
+        es = ve[needed][order]
+        lo, hi = fs - es, fs + es
+        starts = np.ones(len(fs), dtype=bool)
+        if len(fs) > 1:
+            starts[1:] = lo[1:] > np.maximum.accumulate(hi)[:-1]
+        ids_sorted = needed[order]
+        rank[ids_sorted] = np.arange(len(fs))
+        if starts.all():
+            return rank
+        st = np.nonzero(starts)[0].tolist() + [len(fs)]
+        for c0, c1 in zip(st, st[1:]):
+            if c1 - c0 < 2:
+                continue
+            mem = ids_sorted[c0:c1].tolist()
+            ex = sorted((self._exact_value(i, x, exact_vals), i) for i in mem)
+            self.counts["exact_clusters"] += 1
+            self.counts["ties"] += len(ex) - len({v for v, _ in ex})
+            g = -1
+            prev = None
+            for v, i in ex:
+                if prev is None or v != prev:
+                    g += 1
+                    prev = v
+                rank[i] = c0 + g
+        return rank
+
+
+def _lab(v):
+    return None if v == -1 else v
+
+
+def _sgn(v):
+    return (v > 0) - (v < 0)
+
+
+def _det_d(d, x, p):
+    """Exact d x (x - p) (Fraction)."""
+    F = Fraction
+    return F(d[0]) * (F(x[1]) - F(p[1])) - F(d[1]) * (F(x[0]) - F(p[0]))
 
 
 def line_update(sweep, pts, pstar, tokens, x_before):
