@@ -142,8 +142,9 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
             blockers[sg.id] = (sg.a, sg.b, sg.a_id, sg.b_id, sw.cls[sg.a_id], sw.cls[sg.b_id], g0)
     markers = [e for e, m in enumerate(sw.marker) if m and sw.cls[e] > 0]
     seeder = DirectSeeder(scene, geom, blockers, markers)
-    out = []
-    n_pts = n_cells = 0
+    # pass 1: points, dark cells and the seed viewpoints of every segment
+    plan = []
+    seeds_x, seeds_own, seeds_at = [], [], []
     for sg in scene.segments:
         deps = by_seg.get(sg.id, [])
         # group deposits by exact position (exact rational t, never a tolerance)
@@ -160,7 +161,6 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
             xy = (sg.a[0] + t * (sg.b[0] - sg.a[0]), sg.a[1] + t * (sg.b[1] - sg.a[1]))
             pts.append(DiscontinuityPoint(t, xy, [d.tag for d in ds], [d.line for d in ds], te))
         bounds = [0.0] + [p.t for p in pts] + [1.0]
-        cells = []
         emit = [True] * (len(bounds) - 1)
         if not sw.seg_ok[sg.id]:
             emit = [False] * len(emit)
@@ -174,6 +174,21 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
                     else:
                         for c in range(0, k + 1):
                             emit[c] = False
+        if not (fv and not markers):
+            for c in range(len(emit)):
+                if emit[c] and (c == 0 or not emit[c - 1]):
+                    tm = 0.5 * (bounds[c] + bounds[c + 1])
+                    seeds_x.append((sg.a[0] + tm * (sg.b[0] - sg.a[0]),
+                                    sg.a[1] + tm * (sg.b[1] - sg.a[1])))
+                    seeds_own.append(sg.id)
+                    seeds_at.append((sg.id, c))
+        plan.append((sg, groups, pts, bounds, emit, fv))
+    seeds = dict(zip(seeds_at, seeder.tokens_batch(seeds_x, seeds_own)))
+    # pass 2: seeds propagated cell to cell (§2.2 updates)
+    out = []
+    n_pts = n_cells = 0
+    for sg, groups, pts, bounds, emit, fv in plan:
+        cells = []
         toks = None
         for c in range(len(bounds) - 1):
             t0, t1 = bounds[c], bounds[c + 1]
@@ -182,22 +197,21 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
                 cells.append(Cell(t0, t1, [], ()))
                 continue
             if toks is None:
-                if fv and not markers:
-                    toks = WHOLE
-                else:
-                    tm = 0.5 * (t0 + t1)
-                    x = (sg.a[0] + tm * (sg.b[0] - sg.a[0]), sg.a[1] + tm * (sg.b[1] - sg.a[1]))
-                    toks = seeder.tokens(x, sg.id)
+                toks = WHOLE if fv and not markers else seeds[(sg.id, c)]
             else:
                 ds, te = groups[c - 1]
-                w = (Fraction(sg.a[0]) + te * (Fraction(sg.b[0]) - Fraction(sg.a[0])),
-                     Fraction(sg.a[1]) + te * (Fraction(sg.b[1]) - Fraction(sg.a[1])))
+                w = []
+
+                def pos_at_w(tk, dp, sg=sg, te=te, w=w):
+                    if not w:
+                        w.append((Fraction(sg.a[0]) + te * (Fraction(sg.b[0]) - Fraction(sg.a[0])),
+                                  Fraction(sg.a[1]) + te * (Fraction(sg.b[1]) - Fraction(sg.a[1]))))
+                    return _insert_pos(geom, scene, w[0], tk, dp)
                 for d in ds:
                     if d.horizon:
                         continue
                     before = d.a_side
-                    toks = tuple(replace_local(list(toks), d, before,
-                                               lambda tk, dp: _insert_pos(geom, scene, w, tk, dp)))
+                    toks = tuple(replace_local(list(toks), d, before, pos_at_w))
             cells.append(Cell(t0, t1, _pieces(geom, scene, sg, t0, t1, toks), toks))
         # a source-line crossing is a discontinuity only if the lit side sees something
         k = 0

@@ -246,170 +246,213 @@ class DirectSeeder:
         self.counts = {"exact_signs": 0, "exact_clusters": 0, "ties": 0}
 
     def tokens(self, x, own):
+        """Backprojection tokens seen from x on segment ``own`` (= direct_tokens)."""
+        return self.tokens_batch([x], [own])[0]
+
+    def tokens_batch(self, xs, owns):
+        """:meth:`tokens` for many viewpoints at once (rows of numpy arrays, in chunks
+        of bounded memory)."""
+        step = max(1, 250000 // (self.nE + self.nS + 4))
+        out = []
+        for i in range(0, len(xs), step):
+            out.extend(self._batch(xs[i:i + step], owns[i:i + step]))
+        return out
+
+    def _batch(self, xs, owns):
         np = self.np
         geom = self.geom
-        gx, hx = geom.gh(x)
-        if hx <= 0:
-            return ()
+        out = [()] * len(xs)
+        rows = [i for i, x in enumerate(xs) if geom.gh(x)[1] > 0]
+        if not rows:
+            return out
+        X = np.array([xs[i] for i in rows], dtype=float).reshape(-1, 2)
+        own = np.array([owns[i] for i in rows], dtype=np.int64)
+        q = len(rows)
         sig = geom.sig
         dx, dy = geom.d
-        xx, xy = x
+        xx, xy = X[:, 0:1], X[:, 1:2]
         E = self.E
-        # D = d x (x - p): sign gives the band test, also the projection denominator
-        l = dx * (xy - E[:, 1])
-        r = dy * (xx - E[:, 0])
+        nE, nS = self.nE, self.nS
+        # D = d x (x - p): its sign is the band test, it is also the projection denominator
+        l = dx * (xy - E[None, :, 1])
+        r = dy * (xx - E[None, :, 0])
         D = l - r
         eD = _ORIENT_BOUND * (np.abs(l) + np.abs(r))
         sD = np.sign(D)
-        amb = np.nonzero(np.abs(D) <= eD)[0]
-        for k in amb:
-            if eD[k] > 0:
-                self.counts["exact_signs"] += 1
-                sD[k] = _sgn(_det_d(geom.d, x, tuple(E[k])))
-        up = (sig * sD > 0) & (self.cls_e > 0)        # strictly between source line and x
-        ia, ib, ca, cb = self.ia, self.ib, self.ca, self.cb
-        keep = self.ids != own
-        ina = keep & (ca > 0) & up[ia]
-        inb = keep & (cb > 0) & up[ib]
+        for i, k in zip(*np.nonzero((np.abs(D) <= eD) & (eD > 0))):
+            self.counts["exact_signs"] += 1
+            sD[i, k] = _sgn(_det_d(geom.d, tuple(X[i]), tuple(E[k])))
+        up = (sig * sD > 0) & (self.cls_e > 0)[None, :]   # strictly between source line and x
+        ia, ib, ca, cb = self.ia, self.ib, self.ca[None, :], self.cb[None, :]
+        keep = self.ids[None, :] != own[:, None]
+        ina = keep & (ca > 0) & up[:, ia]
+        inb = keep & (cb > 0) & up[:, ib]
         one_a = ina & ~inb
         one_b = inb & ~ina
+        one = one_a | one_b
         neither = keep & ~ina & ~inb
         span = neither & ((ca <= 0) != (cb <= 0))
         need_o = (one_a & (cb > 0)) | (one_b & (ca > 0)) | span
-        sel_o = np.nonzero(need_o)[0]
-        so = np.zeros(self.nS)
-        if len(sel_o):
-            A, B = self.A[sel_o], self.B[sel_o]
-            ol = (B[:, 0] - A[:, 0]) * (xy - A[:, 1])
-            orr = (B[:, 1] - A[:, 1]) * (xx - A[:, 0])
-            o = ol - orr
-            so_s = np.sign(o)
-            bad = np.nonzero(np.abs(o) <= _ORIENT_BOUND * (np.abs(ol) + np.abs(orr)))[0]
-            self.counts["exact_signs"] += len(bad)
-            for k in bad:
-                so_s[k] = orient2d(tuple(A[k]), tuple(B[k]), x)
-            so[sel_o] = so_s
-        # projections of the endpoints that are needed: in-band ends, in-band markers
+        # sign of orient(a, b, x) where a direction to infinity is needed
+        A, B = self.A, self.B
+        ol = (B[None, :, 0] - A[None, :, 0]) * (xy - A[None, :, 1])
+        orr = (B[None, :, 1] - A[None, :, 1]) * (xx - A[None, :, 0])
+        o = ol - orr
+        so = np.sign(o)
+        for i, k in zip(*np.nonzero(need_o & (np.abs(o) <= _ORIENT_BOUND * (np.abs(ol) + np.abs(orr))))):
+            self.counts["exact_signs"] += 1
+            so[i, k] = orient2d(tuple(A[k]), tuple(B[k]), tuple(X[i]))
+        # source parameters of the needed endpoints, with forward error bounds
         im = self.im
-        m_in = self.m_pos & up[im] if len(im) else np.zeros(0, bool)
-        needE = np.zeros(self.nE, dtype=bool)
-        needE[ia[ina]] = True
-        needE[ib[inb]] = True
-        needE[im[m_in]] = True
-        selE = np.nonzero(needE)[0]
-        vf = self.base_f.copy()
-        ve = self.base_e.copy()
-        exact_vals = {}
-        if len(selE):
-            vx, vy = self.vx[selE], self.vy[selE]
-            ux, uy = xx - geom.S0[0], xy - geom.S0[1]
-            nl = vx * uy
-            nr = vy * ux
-            N = nl - nr
-            eN = _ORIENT_BOUND * (np.abs(nl) + np.abs(nr))
-            Ds, eDs = D[selE], eD[selE]
-            good = np.abs(Ds) > 2.0 * eDs
-            with np.errstate(divide="ignore", invalid="ignore"):
-                s = N / Ds
-                es = 2.0 * ((eN + np.abs(s) * eDs) / (np.abs(Ds) - eDs) + 2 * _EPS * np.abs(s)) \
-                    + 1e-300
-            vf[selE] = s
-            ve[selE] = es
-            for j in np.nonzero(~good)[0]:
-                k = selE[j]
-                v = self._exact_proj(x, k)
-                exact_vals[int(k)] = v
-                f = float(v)
-                vf[k] = f
-                ve[k] = 2 * _EPS * abs(f) + 1e-300
-        # intervals, in blocker order (as direct_tokens builds them)
-        NI, PI, nE = self.NI, self.PI, self.nE
-        g_id = nE + np.arange(self.nS)
-        la, lb = self.la, self.lb
-        n = self.nS
-        lo = np.full(n, -1, np.int64)
-        hi = np.full(n, -1, np.int64)
-        llo = np.full(n, -1, np.int64)
-        lhi = np.full(n, -1, np.int64)
-        valid = ina | inb | span
-        both = ina & inb
-        # one end in: e = a (one_a) or b (one_b); other end behind -> [pe, g0]; above ->
-        # to +-inf by the side of x (dirn = sig * orient(e, o, x))
-        e_id = np.where(one_a, ia, ib)
-        e_lab = np.where(one_a, la, lb)
+        m_in = self.m_pos[None, :] & up[:, im]
+        needE = np.zeros((q, nE), dtype=bool)
+        rr, jj = np.nonzero(ina)
+        needE[rr, ia[jj]] = True
+        rr, jj = np.nonzero(inb)
+        needE[rr, ib[jj]] = True
+        rr, jj = np.nonzero(m_in)
+        needE[rr, im[jj]] = True
+        ux, uy = xx - geom.S0[0], xy - geom.S0[1]
+        nl = self.vx[None, :] * uy
+        nr = self.vy[None, :] * ux
+        N = nl - nr
+        eN = _ORIENT_BOUND * (np.abs(nl) + np.abs(nr))
+        aD = np.abs(D)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = N / D
+            es = 2.0 * ((eN + np.abs(s) * eD) / (aD - eD) + 2 * _EPS * np.abs(s)) + 1e-300
+        nV = nE + nS + 4
+        vf = np.broadcast_to(self.base_f, (q, nV)).copy()
+        ve = np.broadcast_to(self.base_e, (q, nV)).copy()
+        vf[:, :nE] = s
+        ve[:, :nE] = es
+        exact_vals = [dict() for _ in range(q)]
+        for i, k in zip(*np.nonzero(needE & ~(aD > 2.0 * eD))):
+            v = self._exact_proj(tuple(X[i]), k)
+            exact_vals[i][int(k)] = v
+            f = float(v)
+            vf[i, k] = f
+            ve[i, k] = 2 * _EPS * abs(f) + 1e-300
+        NI, PI, Z0, Z1 = self.NI, self.PI, self.Z0, self.Z1
+        g_id = np.broadcast_to(nE + np.arange(nS), (q, nS))
+        IA = np.broadcast_to(ia, (q, nS))
+        IB = np.broadcast_to(ib, (q, nS))
+        LA = np.broadcast_to(self.la, (q, nS))
+        LB = np.broadcast_to(self.lb, (q, nS))
+        e_id = np.where(one_a, IA, IB)
+        e_lab = np.where(one_a, LA, LB)
         o_behind = np.where(one_a, cb <= 0, ca <= 0)
-        dirn = sig * np.where(one_a, so, -so)
-        # span: dirn = sig * orient(behind, above, x)
-        dspan = sig * np.where(ca <= 0, so, -so)
-        needed = [self.Z0, self.Z1]
-        needed.append(ia[both])
-        needed.append(ib[both])
-        one = one_a | one_b
-        needed.append(e_id[one])
-        needed.append(g_id[one & o_behind])
-        needed.append(g_id[span])
-        needed.append(im[m_in])
-        needed = np.unique(np.concatenate([np.atleast_1d(np.asarray(a, np.int64))
-                                           for a in needed]))
-        rank = self._ranks(needed, vf, ve, exact_vals, x)
-        rank[NI] = -1
-        rank[PI] = 1 << 60
-        # both in
-        ra, rb = rank[ia], rank[ib]
+        dirn = sig * np.where(one_a, so, -so)          # sig * orient(e, o, x)
+        dspan = sig * np.where(ca <= 0, so, -so)       # sig * orient(behind, above, x)
+        needed = np.zeros((q, nV), dtype=bool)
+        needed[:, :nE] = needE
+        needed[:, nE:nE + nS] = (one & o_behind) | span
+        needed[:, Z0] = needed[:, Z1] = True
+        rank = self._ranks_batch(needed, vf, ve, exact_vals, X)
+        rank[:, NI] = -1
+        rank[:, PI] = 1 << 60
+        ra = np.take_along_axis(rank, IA, 1)
+        rb = np.take_along_axis(rank, IB, 1)
+        rg = rank[:, nE:nE + nS]
+        re = np.take_along_axis(rank, e_id, 1)
+        both = ina & inb
         a_lo = ra <= rb
-        m = both
-        lo[m] = np.where(a_lo, ia, ib)[m]
-        hi[m] = np.where(a_lo, ib, ia)[m]
-        llo[m] = np.where(a_lo, la, lb)[m]
-        lhi[m] = np.where(a_lo, lb, la)[m]
-        m = one & o_behind
-        e_le = rank[e_id] <= rank[g_id]
-        lo[m] = np.where(e_le, e_id, g_id)[m]
-        hi[m] = np.where(e_le, g_id, e_id)[m]
-        llo[m] = np.where(e_le, e_lab, -1)[m]
-        lhi[m] = np.where(e_le, -1, e_lab)[m]
-        m = one & ~o_behind
+        e_le = re <= rg
+        beh = one & o_behind
         pos = dirn > 0
-        lo[m] = np.where(pos, e_id, NI)[m]
-        hi[m] = np.where(pos, PI, e_id)[m]
-        llo[m] = np.where(pos, e_lab, -1)[m]
-        lhi[m] = np.where(pos, -1, e_lab)[m]
-        m = span
-        pos = dspan > 0
-        lo[m] = np.where(pos, g_id, NI)[m]
-        hi[m] = np.where(pos, PI, g_id)[m]
-        sel = np.nonzero(valid)[0]
-        rlo, rhi = rank[lo[sel]], rank[hi[sel]]
-        r0, r1 = rank[self.Z0], rank[self.Z1]
-        ov = (rhi > r0) & (rlo < r1)
-        sel, rlo, rhi = sel[ov], rlo[ov], rhi[ov]
-        order = np.lexsort((rhi, rlo))
-        gaps = []
-        reach, rlab = r0, "source0"
-        rlo_l, rhi_l = rlo.tolist(), rhi.tolist()
-        llo_l, lhi_l = llo[sel].tolist(), lhi[sel].tolist()
-        for k in order.tolist():
-            h = rhi_l[k]
-            if h <= reach:
-                continue
-            lv = rlo_l[k]
-            if lv > reach:
-                gaps.append((reach, rlab, lv, _lab(llo_l[k])))
-            reach, rlab = h, _lab(lhi_l[k])
-            if reach >= r1:
-                break
-        if reach < r1:
-            gaps.append((reach, rlab, r1, "source1"))
-        mks = sorted(zip(rank[im[m_in]].tolist(), self.mk[m_in].tolist()))
-        toks = []
-        for g0_, l0, g1_, l1 in gaps:
-            toks.append(("s", l0))
-            for v, mm in mks:
-                if g0_ < v < g1_:
-                    toks.append(("e", mm))
-                    toks.append(("s", mm))
-            toks.append(("e", l1))
-        return tuple(toks)
+        spos = dspan > 0
+        # interval ends (value ids) and labels (-1 = None), one interval per segment
+        lo = np.select([both, beh, one, span],
+                       [np.where(a_lo, IA, IB), np.where(e_le, e_id, g_id),
+                        np.where(pos, e_id, NI), np.where(spos, g_id, NI)], NI)
+        hi = np.select([both, beh, one, span],
+                       [np.where(a_lo, IB, IA), np.where(e_le, g_id, e_id),
+                        np.where(pos, PI, e_id), np.where(spos, PI, g_id)], NI)
+        llo = np.select([both, beh, one], [np.where(a_lo, LA, LB), np.where(e_le, e_lab, -1),
+                                           np.where(pos, e_lab, -1)], -1)
+        lhi = np.select([both, beh, one], [np.where(a_lo, LB, LA), np.where(e_le, -1, e_lab),
+                                           np.where(pos, -1, e_lab)], -1)
+        valid = ina | inb | span
+        rlo = np.take_along_axis(rank, lo, 1)
+        rhi = np.take_along_axis(rank, hi, 1)
+        r0 = rank[:, Z0:Z0 + 1]
+        r1 = rank[:, Z1:Z1 + 1]
+        use = valid & (rhi > r0) & (rlo < r1)
+        BIG = 1 << 62
+        order = np.lexsort((np.where(use, rhi, BIG), np.where(use, rlo, BIG)), axis=1)
+        cnt = use.sum(axis=1)
+        mrank = rank[:, im] if len(im) else np.zeros((q, 0), np.int64)
+        mk = self.mk.tolist()
+        for i in range(q):
+            ordr = order[i, :cnt[i]]
+            rl, rh = rlo[i, ordr].tolist(), rhi[i, ordr].tolist()
+            ll, lh = llo[i, ordr].tolist(), lhi[i, ordr].tolist()
+            reach, rlab = int(r0[i, 0]), "source0"
+            end = int(r1[i, 0])
+            gaps = []
+            for k in range(len(rl)):
+                h = rh[k]
+                if h <= reach:
+                    continue
+                if rl[k] > reach:
+                    gaps.append((reach, rlab, rl[k], _lab(ll[k])))
+                reach, rlab = h, _lab(lh[k])
+                if reach >= end:
+                    break
+            if reach < end:
+                gaps.append((reach, rlab, end, "source1"))
+            sel = np.nonzero(m_in[i])[0]
+            mks = sorted(zip(mrank[i, sel].tolist(), [mk[j] for j in sel]))
+            toks = []
+            for g0_, l0, g1_, l1 in gaps:
+                toks.append(("s", l0))
+                for v, mm in mks:
+                    if g0_ < v < g1_:
+                        toks.append(("e", mm))
+                        toks.append(("s", mm))
+                toks.append(("e", l1))
+            out[rows[i]] = tuple(toks)
+        return out
+
+    def _ranks_batch(self, needed, vf, ve, exact_vals, X):
+        """Per row, integer ranks of the needed values consistent with their exact order
+        (equal exact values share a rank); floats decide where error intervals are
+        disjoint, exact rationals order each cluster of overlapping ones."""
+        np = self.np
+        f = np.where(needed, vf, np.inf)
+        e = np.where(needed, ve, 0.0)
+        order = np.argsort(f, axis=1, kind="stable")
+        fs = np.take_along_axis(f, order, 1)
+        es = np.take_along_axis(e, order, 1)
+        ns = np.take_along_axis(needed, order, 1)
+        q, n = f.shape
+        rank = np.empty((q, n), np.int64)
+        np.put_along_axis(rank, order, np.broadcast_to(np.arange(n), (q, n)), 1)
+        if n < 2:
+            return rank
+        lo, hi = fs - es, fs + es
+        with np.errstate(invalid="ignore"):
+            joined = ~(lo[:, 1:] > np.maximum.accumulate(hi, axis=1)[:, :-1]) & ns[:, 1:]
+        for i in np.nonzero(joined.any(axis=1))[0]:
+            m = int(ns[i].sum())              # needed values come first (finite)
+            starts = [0] + (np.nonzero(~joined[i, :m - 1])[0] + 1).tolist() + [m]
+            ids_sorted = order[i].tolist()
+            x = tuple(X[i])
+            for c0, c1 in zip(starts, starts[1:]):
+                if c1 - c0 < 2:
+                    continue
+                mem = ids_sorted[c0:c1]
+                ex = sorted((self._exact_value(k, x, exact_vals[i]), k) for k in mem)
+                self.counts["exact_clusters"] += 1
+                self.counts["ties"] += len(ex) - len({v for v, _ in ex})
+                g = -1
+                prev = None
+                for v, k in ex:
+                    if prev is None or v != prev:
+                        g += 1
+                        prev = v
+                    rank[i, k] = c0 + g
+        return rank
 
     def _exact_proj(self, x, k):
         p = tuple(self.E[k])
@@ -426,40 +469,6 @@ class DirectSeeder:
         if i == self.Z1:
             return Fraction(1)
         return self.g0x[i - self.nE]
-
-    def _ranks(self, needed, vf, ve, exact_vals, x):
-        """Integer ranks of the needed values consistent with their exact order (equal
-        exact values share a rank). Floats decide whenever error intervals are disjoint."""
-        np = self.np
-        rank = np.zeros(len(vf), np.int64)
-        f = vf[needed]
-        order = np.argsort(f, kind="stable")
-        fs = f[order]
-        es = ve[needed][order]
-        lo, hi = fs - es, fs + es
-        starts = np.ones(len(fs), dtype=bool)
-        if len(fs) > 1:
-            starts[1:] = lo[1:] > np.maximum.accumulate(hi)[:-1]
-        ids_sorted = needed[order]
-        rank[ids_sorted] = np.arange(len(fs))
-        if starts.all():
-            return rank
-        st = np.nonzero(starts)[0].tolist() + [len(fs)]
-        for c0, c1 in zip(st, st[1:]):
-            if c1 - c0 < 2:
-                continue
-            mem = ids_sorted[c0:c1].tolist()
-            ex = sorted((self._exact_value(i, x, exact_vals), i) for i in mem)
-            self.counts["exact_clusters"] += 1
-            self.counts["ties"] += len(ex) - len({v for v, _ in ex})
-            g = -1
-            prev = None
-            for v, i in ex:
-                if prev is None or v != prev:
-                    g += 1
-                    prev = v
-                rank[i] = c0 + g
-        return rank
 
 
 def _lab(v):

@@ -55,13 +55,18 @@ def _check_scene(sc, rng, counts):
             pts.append(((seg.a[0] + tm * (seg.b[0] - seg.a[0]),
                          seg.a[1] + tm * (seg.b[1] - seg.a[1])), seg.id))
     n = 0
+    wants = []
     for x, own in pts:
         if geom.gh(x)[1] <= 0:
-            continue            # both return () there (the seeder's early exit)
+            wants.append(())    # the seeder's early exit (behind or on the source line)
+            continue
         want = direct_tokens(sc, geom, (F(x[0]), F(x[1])), own, blockers, markers,
                              exact=True)
         assert seeder.tokens(x, own) == want, (x, own)
+        wants.append(want)
         n += 1
+    # the batched form (all viewpoints of the scene as rows, as compute() calls it)
+    assert seeder.tokens_batch([x for x, _ in pts], [o for _, o in pts]) == wants
     for k, v in seeder.counts.items():
         counts[k] += v
     return n
