@@ -114,16 +114,28 @@ def cast_d1_surface(scene: Scene, surface: D1Surface, *, tol: float | None = Non
 
     def add(p, q, label):
         a, b = fr.to2d(p), fr.to2d(q)
-        # Keep the part strictly on the emitting side (the flatland ignores the rest and
-        # refuses contact with the source segment).
+        # Keep the part on the emitting side (the flatland ignores the rest). A segment may
+        # end on the source line beside the source (exactly, so that D1 curves meet the
+        # light-plane curve), but must keep ``lim`` clear of the source segment itself,
+        # which the flatland refuses to touch.
         ya, yb = sigma * a[1], sigma * b[1]
         lim = 4.0 * eps
-        if ya <= lim and yb <= lim:
+        if ya <= 0 and yb <= 0:
             return
-        if ya < lim or yb < lim:
-            t = (lim - ya) / (yb - ya)
-            c = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
-            a, b = (c, b) if ya < lim else (a, c)
+        if ya < 0 or yb < 0:
+            t = ya / (ya - yb)
+            c = (a[0] + t * (b[0] - a[0]), 0.0)
+            a, b = (c, b) if ya < 0 else (a, c)
+            ya, yb = max(ya, 0.0), max(yb, 0.0)
+        for k, (pt, y) in enumerate(((a, ya), (b, yb))):
+            if y < lim and -lim <= pt[0] <= fr.length + lim:
+                other, yo = (b, yb) if k == 0 else (a, ya)
+                if yo <= lim:
+                    return
+                t = (lim - y) / (yo - y)
+                c = (pt[0] + t * (other[0] - pt[0]), pt[1] + t * (other[1] - pt[1]))
+                a, b = (c, b) if k == 0 else (a, c)
+                ya, yb = sigma * a[1], sigma * b[1]
         segs.append((a, b))
         labels.append(label)
 

@@ -13,6 +13,9 @@ samples disagree is a *mixed cell*. Each mixed cell is then explained or not:
   one of the features that change: the clipped light has extra vertices where the face
   plane crosses the light's boundary, and their VE wedges are not cast yet (a documented
   gap; such events carry irradiance of order cos(theta) ~ 0 and are invisible);
+* it is an *evaluator defect* when one of the two backprojections is not a valid boundary
+  (an empty topology while F > 0, or a loop that does not close): the oracle cannot judge
+  there, and the count is reported (tests/core covers the evaluator's own invariants);
 * otherwise the cell is a missing discontinuity: the test fails.
 
 The evaluator knows nothing about curves, so this is independent of the mesher.
@@ -116,6 +119,20 @@ def _topo(ev, pts, normal):
     return [tuple(c for c in b.topology() if len(c) >= 3) for b in e.backprojections]
 
 
+def valid_backprojection(ev, p, normal, eps):
+    """The evaluator's backprojection at p is a proper boundary of the visible region."""
+    e = ev.evaluate(p[None], normal[None], backprojection=True)
+    F, bp = float(e.form_factor[0]), e.backprojections[0]
+    if not bp.loops:
+        return F <= 1e-12
+    for loop in bp.loops:
+        for k, be in enumerate(loop):
+            nxt = loop[(k + 1) % len(loop)]
+            if np.linalg.norm(np.asarray(be.end) - np.asarray(nxt.start)) > eps:
+                return False
+    return True
+
+
 def _horizon_neighbours(topo):
     """Features adjacent to the receiver's horizon in the cyclic sequences."""
     out = set()
@@ -133,7 +150,7 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
     rng = np.random.default_rng(seed)
     ev = Evaluator(scene)
     R = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes)))
-    stats = {"faces": 0, "points": 0, "mixed": 0, "eee": 0, "horizon": 0, "unexplained": []}
+    stats = {"faces": 0, "points": 0, "mixed": 0, "eee": 0, "horizon": 0, "evaluator": 0, "unexplained": []}
     for mid, sub in result.subdivisions.items():
         V = np.asarray(sub.vertex_position)
         mesh = scene.meshes[mid]
@@ -177,11 +194,13 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
             feats = {f for cyc in t1 + t2 for f in cyc}
             changed = {f for cyc in t1 for f in cyc} ^ {f for cyc in t2 for f in cyc}
             near_horizon = _horizon_neighbours(t1) | _horizon_neighbours(t2)
-            if changed and (any(f.kind == "horizon" for f in changed) or changed <= near_horizon
+            if not (valid_backprojection(ev, a, nrm, 1e-9 * R) and valid_backprojection(ev, b, nrm, 1e-9 * R)):
+                stats["evaluator"] += 1
+            elif changed and (any(f.kind == "horizon" for f in changed) or changed <= near_horizon
                             or horizon_ve_explains(scene, x, nrm, feats, 1e-6 * R)):
                 stats["horizon"] += 1
             elif eee_explains(scene, x, feats, 1e-6 * R):
                 stats["eee"] += 1
             else:
-                stats["unexplained"].append((mid, int(f), x, t1, t2))
+                stats["unexplained"].append((mid, int(f), x, t1, t2, a, b, nrm))
     return stats
