@@ -153,6 +153,7 @@ class Sweep:
         self.seg_orients = {sg.id: orient2d_val(sg.a, sg.b, S0) + orient2d_val(sg.a, sg.b, S1)
                             for sg in scene.segments}
         self.rays = [e for e, c in enumerate(self.cls) if c > 0]
+        self.src_orient = [orient2d_val(S0, S1, p) for p in P]   # (value, error bound)
         self.deposits: list[Deposit] = []
         self.not_fv = [not ok for ok in self.seg_ok]
         for sid in self.clipped:
@@ -384,8 +385,12 @@ class Sweep:
         cb = self.cls[self.sc.segments[g].b_id]
         if ca > 0 and cb > 0:
             return True
-        # partly behind the source line: height of X = L ∩ g, exactly
+        # partly behind the source line: height of X = L ∩ g (filtered, else exact)
         L0, L1 = B["L0"], B["L1"]
+        sg = self.sc.segments[g]
+        v = _cross_height(L0, L1, a, b, self.src_orient[sg.a_id], self.src_orient[sg.b_id])
+        if v is not None and abs(v[0]) > v[1]:
+            return sig * v[0] > 0
         A = orient2d_exact(L0, L1, a)
         Bv = orient2d_exact(L0, L1, b)
         t = A / (A - Bv)
@@ -691,9 +696,39 @@ def _line_seg_param(L0, L1, a, b) -> float:
     return oa / (oa - ob)
 
 
+def _cross_height(L0, L1, a, b, Oa, Ob):
+    """(value, error bound) of orient(S0, S1, L ∩ ab) = (A Ob - B Oa) / (A - B), with
+    A, B = orient(L0, L1, a / b) and (Oa, Ob) the filtered orient(S0, S1, a / b) (orient
+    is affine in its last point); None when the float denominator is not certain."""
+    A, eA = orient2d_val(L0, L1, a)
+    Bv, eB = orient2d_val(L0, L1, b)
+    oa, ea = Oa
+    ob, eb = Ob
+    D = A - Bv
+    eD = eA + eB + _EPS * abs(D)
+    if not abs(D) > 2.0 * eD:
+        return None
+    p1 = A * ob
+    p2 = Bv * oa
+    N = p1 - p2
+    eN = (eA * abs(ob) + abs(A) * eb + eA * eb + eB * abs(oa) + abs(Bv) * ea + eB * ea
+          + 4 * _EPS * (abs(p1) + abs(p2)))
+    v = N / D
+    return v, 2.0 * ((eN + abs(v) * eD) / (abs(D) - eD) + 2 * _EPS * abs(v)) + 1e-300
+
+
 def _cross_order(B, sw, g, X):
     """-1 if segment g crosses line L nearer to p* than segment X (both cross L)."""
     L0, L1 = B["L0"], B["L1"]
+    ov = sw.src_orient
+    segs = sw.sc.segments
+    sg, sx = segs[g], segs[X]
+    vg = _cross_height(L0, L1, sg.a, sg.b, ov[sg.a_id], ov[sg.b_id])
+    if vg is not None:
+        vx = _cross_height(L0, L1, sx.a, sx.b, ov[sx.a_id], ov[sx.b_id])
+        if vx is not None and abs(vg[0] - vx[0]) > vg[1] + vx[1]:
+            # heights are sigma * these values
+            return -1 if sw.sc.sigma * (vg[0] - vx[0]) < 0 else 1
 
     def crossing(seg):
         a, b = sw.seg_xy[seg]

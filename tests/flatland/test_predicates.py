@@ -5,7 +5,7 @@ from __future__ import annotations
 import random
 from fractions import Fraction as F
 
-from core.predicates import (line_source_param, line_source_param_exact, orient2d,
+from core.predicates import (line_source_param, line_source_param_exact, orient2d, orient2d_val,
                              orient2d_exact, orient_at_line_point)
 
 
@@ -67,3 +67,51 @@ def test_orient_at_line_point_matches_rational():
         s = line_source_param_exact(u, v, s0, s1)
         p = (F(s0[0]) + s * (F(s1[0]) - F(s0[0])), F(s0[1]) + s * (F(s1[1]) - F(s0[1])))
         assert orient_at_line_point(a, b, u, v, s0, s1) == exact_sign(a, b, p)
+
+
+def test_cross_height_filter_matches_exact_crossings():
+    """sweep._cross_order (filtered heights of line/segment crossings, §2.1 grazing
+    receivers) equals the comparison of the exactly constructed crossing points, on
+    near-degenerate input (segments whose crossings with L nearly or exactly coincide)."""
+    from types import SimpleNamespace
+
+    from core.flatland.sweep import _cross_order
+    rng = random.Random(11)
+    ties = 0
+    for _ in range(3000):
+        S0 = (rng.choice([0.0, rng.uniform(-2, 0)]), 5.0)
+        S1 = (rng.uniform(1, 3), rng.choice([5.0, rng.uniform(4, 6)]))
+        sigma = rng.choice([1, -1])
+        L0 = (rng.randint(-4, 4) * 0.5, rng.randint(-4, 4) * 0.5)
+        L1 = (L0[0] + rng.randint(1, 4) * 0.5, L0[1] + rng.randint(-4, 4) * 0.5)
+        segs, P = [], []
+        for _k in range(2):
+            # a crossing point on L (shared by both segments half the time), segment through it
+            t = rng.choice([0.5, 1.5, rng.uniform(-1, 2)])
+            c = (L0[0] + t * (L1[0] - L0[0]), L0[1] + t * (L1[1] - L0[1]))
+            dv = (rng.uniform(-1, 1), rng.uniform(-1, 1))
+            u = rng.choice([0.5, rng.uniform(0.1, 0.9)])
+            a = (c[0] - u * dv[0], c[1] - u * dv[1])
+            b = (a[0] + dv[0], a[1] + dv[1])
+            segs.append(SimpleNamespace(a=a, b=b, a_id=len(P), b_id=len(P) + 1))
+            P += [a, b]
+
+        def o_ex(p, q, r):
+            return (F(q[0]) - F(p[0])) * (F(r[1]) - F(p[1])) - \
+                (F(q[1]) - F(p[1])) * (F(r[0]) - F(p[0]))
+
+        def h(sg):
+            A, B = o_ex(L0, L1, sg.a), o_ex(L0, L1, sg.b)
+            t = A / (A - B)
+            X = (F(sg.a[0]) + t * (F(sg.b[0]) - F(sg.a[0])),
+                 F(sg.a[1]) + t * (F(sg.b[1]) - F(sg.a[1])))
+            return sigma * o_ex(S0, S1, X)
+        if any(o_ex(L0, L1, sg.a) == o_ex(L0, L1, sg.b) for sg in segs):
+            continue
+        sw = SimpleNamespace(src_orient=[orient2d_val(S0, S1, p) for p in P], S0=S0, S1=S1,
+                             sc=SimpleNamespace(segments=segs, sigma=sigma),
+                             seg_xy={0: (segs[0].a, segs[0].b), 1: (segs[1].a, segs[1].b)})
+        hg, hx = h(segs[0]), h(segs[1])
+        ties += hg == hx
+        assert _cross_order({"L0": L0, "L1": L1}, sw, 0, 1) == (-1 if hg < hx else 1)
+    assert ties > 20, ties
