@@ -31,6 +31,12 @@ build: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m benchmarks.irradiance
 	$(PY) -m benchmarks.flatland
+	$(PY) -m benchmarks.d1
+	$(PY) -m benchmarks.peer_agreement
+	$(PY) -m benchmarks.arrangement
+	-$(PY) -m benchmarks.mesh_error
+	$(PY) -m benchmarks.propagation
+	$(PY) -m benchmarks.d1_update_stability
 
 # Rebuild the committed sample .blend files.
 scenes: $(STAMP)
