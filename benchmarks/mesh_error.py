@@ -611,11 +611,20 @@ def plot(results, path):
     plt.close(fig)
 
 
+READING = ("Reading: the DM only adds vertices where discontinuity curves are, and faces no curve reaches keep "
+           "their input vertices. On receivers in shadow (the floors) it beats the equal-count uniform mesh by 3-30x "
+           "in RMS; on large unshadowed faces (box and block faces, the table top, the tetrahedra) it is just the "
+           "input mesh, whose linear interpolation over a whole face misses the smooth variation of F, and a "
+           "uniform mesh spends its vertices there. Where such faces carry much of the sampled area the DM loses "
+           "overall (see the per-receiver table). Winning everywhere needs refinement inside large cells, which "
+           "the pipeline does not do.")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--samples", type=int, default=10_000)
     ap.add_argument("--cap", type=int, default=4_000_000, help="largest uniform vertex count tried")
-    ap.add_argument("--budget", type=float, default=40.0, help="seconds per scene for the uniform sweep")
+    ap.add_argument("--budget", type=float, default=90.0, help="seconds per scene for the uniform sweep")
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("scenes", nargs="*", default=list(SCENES))
     a = ap.parse_args(argv)
@@ -635,7 +644,7 @@ def main(argv=None):
              f"`python -m benchmarks.mesh_error --samples {a.samples} --cap {a.cap} --budget {a.budget:g}` "
              f"({total:.0f} s on 2 shared CPUs). Errors are relative to the largest exact value at the samples.", ""]
     lines += table(results)
-    lines += ["", "![error vs vertices](mesh_error.png)", "", "## Per receiver", "",
+    lines += ["", READING, "", "![error vs vertices](mesh_error.png)", "", "## Per receiver", "",
               "RMS over the samples on each receiver (same normalisation as above): DM, the input mesh unchanged "
               "(the uniform family's coarsest member), and the equal-count uniform mesh.", "",
               "| scene | receiver | samples | DM RMS | input mesh RMS | uniform (equal count) RMS |",
