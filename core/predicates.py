@@ -46,7 +46,19 @@ def orient2d(a, b, c) -> int:
     d = l - r
     if abs(d) > _ORIENT_BOUND * (abs(l) + abs(r)):
         return 1 if d > 0 else -1
-    e = orient2d_exact(a, b, c)
+    return orient2d_exact_sign(a, b, c)
+
+
+def orient2d_exact_sign(a, b, c) -> int:
+    """Exact sign of (b-a) x (c-a) (integer arithmetic on floats' binary values)."""
+    xs = (a[0], a[1], b[0], b[1], c[0], c[1])
+    if all(type(x) is float for x in xs):
+        r = [x.as_integer_ratio() for x in xs]
+        D = max(d for _, d in r)
+        ax, ay, bx, by, cx, cy = [n * (D // d) for n, d in r]
+        e = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    else:
+        e = orient2d_exact(a, b, c)
     return (e > 0) - (e < 0)
 
 

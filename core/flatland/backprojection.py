@@ -214,6 +214,10 @@ class DirectSeeder:
         self.cb = np.array([blockers[i][5] for i in ids], dtype=np.int64)
         self.A = self.E[self.ia]
         self.B = self.E[self.ib]
+        self.bx0 = np.minimum(self.A[:, 0], self.B[:, 0])
+        self.bx1 = np.maximum(self.A[:, 0], self.B[:, 0])
+        self.by0 = np.minimum(self.A[:, 1], self.B[:, 1])
+        self.by1 = np.maximum(self.A[:, 1], self.B[:, 1])
         cls_e = np.zeros(nE, dtype=np.int64)
         cls_e[self.ia] = self.ca
         cls_e[self.ib] = self.cb
@@ -243,20 +247,120 @@ class DirectSeeder:
             mpos.append(sig * v > 0)
         self.m_pos = np.array(mpos, dtype=bool)
         # how often the exact fallbacks ran (tests check that they are exercised)
-        self.counts = {"exact_signs": 0, "exact_clusters": 0, "ties": 0}
+        self.counts = {"exact_signs": 0, "exact_clusters": 0, "ties": 0, "culled": 0}
 
     def tokens(self, x, own):
         """Backprojection tokens seen from x on segment ``own`` (= direct_tokens)."""
         return self.tokens_batch([x], [own])[0]
 
     def tokens_batch(self, xs, owns):
-        """:meth:`tokens` for many viewpoints at once (rows of numpy arrays, in chunks
-        of bounded memory)."""
-        step = max(1, 250000 // (self.nE + self.nS + 4))
+        """:meth:`tokens` for many viewpoints at once (rows of numpy arrays), in chunks
+        of bounded memory. Each chunk only looks at the blocking segments and markers
+        whose bounding box meets the bounding box of some row's triangle (x, S0, S1):
+        anything else blocks no ray from x to the source, projects outside [0, 1], and
+        cannot change the result (bounding-box comparisons of floats are exact)."""
+        np = self.np
         out = []
-        for i in range(0, len(xs), step):
-            out.extend(self._batch(xs[i:i + step], owns[i:i + step]))
+        n = len(xs)
+        if not n:
+            return out
+        X = np.array(xs, dtype=float).reshape(-1, 2)
+        S0, S1 = self.geom.S0, self.geom.S1
+        tx0 = np.minimum(X[:, 0], min(S0[0], S1[0]))
+        tx1 = np.maximum(X[:, 0], max(S0[0], S1[0]))
+        ty0 = np.minimum(X[:, 1], min(S0[1], S1[1]))
+        ty1 = np.maximum(X[:, 1], max(S0[1], S1[1]))
+        stack = [(0, n)]
+        res = {}
+        while stack:
+            i0, i1 = stack.pop()
+            if i1 - i0 > 64:
+                h = (i0 + i1) // 2
+                stack += [(h, i1), (i0, h)]
+                continue
+            bx0, bx1, by0, by1 = tx0[i0:i1].min(), tx1[i0:i1].max(), ty0[i0:i1].min(), \
+                ty1[i0:i1].max()
+            segsel = np.nonzero((self.bx1 >= bx0) & (self.bx0 <= bx1) & (self.by1 >= by0)
+                                & (self.by0 <= by1))[0]
+            M = self.E[self.im]
+            mksel = np.nonzero((M[:, 0] >= bx0) & (M[:, 0] <= bx1) & (M[:, 1] >= by0)
+                               & (M[:, 1] <= by1))[0]
+            segsel, mksel = self._cull(X[i0:i1], segsel, mksel)
+            width = 2 * len(segsel) + len(mksel) + 4
+            if (i1 - i0) * width > 250000 and i1 - i0 > 1:
+                h = (i0 + i1) // 2
+                stack += [(h, i1), (i0, h)]
+                continue
+            sub = self._sub(segsel, mksel)
+            res[i0] = sub._batch(xs[i0:i1], owns[i0:i1])
+        for i0 in sorted(res):
+            out.extend(res[i0])
         return out
+
+    def _cull(self, X, segsel, mksel):
+        """Drop the segments (markers) that lie, for every row x, strictly beyond the
+        line (x, S0) or the line (x, S1) on the side away from the triangle (x, S0, S1):
+        certified float signs only (filter bound), so kept sets are supersets."""
+        np = self.np
+        S0, S1 = self.geom.S0, self.geom.S1
+        xs_, ys_ = X[:, 0:1], X[:, 1:2]
+
+        def side(px, py, qx, qy, rx, ry):
+            # certified sign of orient(p, q, r) (0 = uncertain)
+            l_ = (qx - px) * (ry - py)
+            r_ = (qy - py) * (rx - px)
+            d_ = l_ - r_
+            return np.where(np.abs(d_) > _ORIENT_BOUND * (np.abs(l_) + np.abs(r_)),
+                            np.sign(d_), 0)
+        # sign of the third vertex for each edge: orient(x, S0, S1), orient(x, S1, S0)
+        t0 = side(xs_, ys_, S0[0], S0[1], S1[0], S1[1])       # (q, 1)
+        t1 = -t0
+
+        def outside(P):
+            px, py = P[None, :, 0], P[None, :, 1]
+            o0 = side(xs_, ys_, S0[0], S0[1], px, py)
+            o1 = side(xs_, ys_, S1[0], S1[1], px, py)
+            return (o0 * t0 < 0), (o1 * t1 < 0)
+        if len(segsel):
+            a0, a1 = outside(self.A[segsel])
+            b0, b1 = outside(self.B[segsel])
+            gone = ((a0 & b0) | (a1 & b1)).all(axis=0)
+            self.counts["culled"] += int(gone.sum())
+            segsel = segsel[~gone]
+        if len(mksel):
+            m0, m1 = outside(self.E[self.im[mksel]])
+            mksel = mksel[~(m0 | m1).all(axis=0)]
+        return segsel, mksel
+
+    def _sub(self, segsel, mksel):
+        """The seeder restricted to blocking segments ``segsel`` and markers ``mksel``
+        (positions in this seeder's arrays); shares the counters."""
+        np = self.np
+        if len(segsel) == self.nS and len(mksel) == len(self.im):
+            return self
+        sub = object.__new__(DirectSeeder)
+        sub.np, sub.sc, sub.geom, sub.counts = np, self.sc, self.geom, self.counts
+        ia, ib, im = self.ia[segsel], self.ib[segsel], self.im[mksel]
+        used = np.unique(np.concatenate([ia, ib, im]))
+        remap = np.full(self.nE, -1, np.int64)
+        remap[used] = np.arange(len(used))
+        sub.E = self.E[used]
+        sub.nE = nE = len(used)
+        sub.nS = nS = len(segsel)
+        sub.ids = self.ids[segsel]
+        sub.ia, sub.ib, sub.im = remap[ia], remap[ib], remap[im]
+        for k in ("la", "lb", "ca", "cb", "A", "B", "bx0", "bx1", "by0", "by1"):
+            setattr(sub, k, getattr(self, k)[segsel])
+        sub.mk, sub.m_pos = self.mk[mksel], self.m_pos[mksel]
+        sub.cls_e = self.cls_e[used]
+        sub.vx, sub.vy = self.vx[used], self.vy[used]
+        sub.g0x = [self.g0x[k] for k in segsel.tolist()]
+        sub.Z0, sub.Z1, sub.NI, sub.PI = nE + nS, nE + nS + 1, nE + nS + 2, nE + nS + 3
+        g = self.nE + segsel
+        tail = np.arange(self.Z0, self.Z0 + 4)
+        sub.base_f = np.concatenate([np.zeros(nE), self.base_f[g], self.base_f[tail]])
+        sub.base_e = np.concatenate([np.zeros(nE), self.base_e[g], self.base_e[tail]])
+        return sub
 
     def _batch(self, xs, owns):
         np = self.np

@@ -4,7 +4,8 @@ rational reference (direct_tokens with exact=True) on degenerate integer-grid sc
 viewpoints chosen to create ties: grid and half-grid points (on lines through two
 endpoints, at an endpoint's height, on a segment's line), plus the cell midpoints the
 engine uses. The exact fallbacks (ambiguous signs, near-equal source parameters, exact
-ties) must actually be exercised."""
+ties) and the batch's cull of segments outside the triangle (x, S0, S1) must actually be
+exercised."""
 from __future__ import annotations
 
 import random
@@ -73,7 +74,7 @@ def _check_scene(sc, rng, counts):
 
 
 def test_seeder_equals_exact_reference_on_degenerate_scenes():
-    counts = {"exact_signs": 0, "exact_clusters": 0, "ties": 0}
+    counts = {"exact_signs": 0, "exact_clusters": 0, "ties": 0, "culled": 0}
     n = 0
     for seed in range(300):
         rng = random.Random(seed)
@@ -89,6 +90,7 @@ def test_seeder_equals_exact_reference_on_degenerate_scenes():
     # the float filters were not always enough: every exact fallback ran, exact ties too
     assert counts["exact_signs"] > 50 and counts["exact_clusters"] > 50 \
         and counts["ties"] > 50, counts
+    assert counts["culled"] > 100, counts      # the triangle cull of tokens_batch ran
 
 
 def test_projection_identity():
