@@ -546,9 +546,10 @@ class DirectSeeder:
                 if c1 - c0 < 2:
                     continue
                 mem = ids_sorted[c0:c1]
-                ex = sorted((self._exact_value(k, x, exact_vals[i]), k) for k in mem)
+                ex = sorted(((self._exact_value(k, x, exact_vals[i]), k) for k in mem),
+                            key=lambda vk: vk[0])
                 self.counts["exact_clusters"] += 1
-                self.counts["ties"] += len(ex) - len({v for v, _ in ex})
+                self.counts["ties"] += sum(1 for (u, _), (v, _) in zip(ex, ex[1:]) if u == v)
                 g = -1
                 prev = None
                 for v, k in ex:
@@ -559,8 +560,16 @@ class DirectSeeder:
         return rank
 
     def _exact_proj(self, x, k):
+        """Exact proj(x, E[k]) = orient(S0, p, x) / (d x (x - p)) as a :class:`_Q`."""
         p = tuple(self.E[k])
-        return orient2d_exact(self.geom.S0, p, x) / _det_d(self.geom.d, x, p)
+        S0, d = self.geom.S0, self.geom.d
+        vals = (S0[0], S0[1], p[0], p[1], x[0], x[1], d[0], d[1])
+        r = [float(v).as_integer_ratio() for v in vals]
+        M = max(q for _, q in r)            # denominators are powers of two
+        s0x, s0y, px, py, xx, xy, dx, dy = [n * (M // q) for n, q in r]
+        num = (px - s0x) * (xy - s0y) - (py - s0y) * (xx - s0x)
+        den = dx * (xy - py) - dy * (xx - px)
+        return _Q(num, den)
 
     def _exact_value(self, i, x, exact_vals):
         if i < self.nE:
@@ -569,10 +578,33 @@ class DirectSeeder:
                 v = exact_vals[i] = self._exact_proj(x, i)
             return v
         if i == self.Z0:
-            return Fraction(0)
+            return _Q(0, 1)
         if i == self.Z1:
-            return Fraction(1)
-        return self.g0x[i - self.nE]
+            return _Q(1, 1)
+        g = self.g0x[i - self.nE]
+        return _Q(g.numerator, g.denominator)
+
+
+class _Q:
+    """Exact rational n / d (not reduced; d != 0), compared by cross-multiplication."""
+    __slots__ = ("n", "d")
+
+    def __init__(self, n, d):
+        if d < 0:
+            n, d = -n, -d
+        self.n, self.d = n, d
+
+    def __lt__(self, o):
+        return self.n * o.d < o.n * self.d
+
+    def __eq__(self, o):
+        return self.n * o.d == o.n * self.d
+
+    def __hash__(self):
+        return hash(Fraction(self.n, self.d))
+
+    def __float__(self):
+        return self.n / self.d
 
 
 def _lab(v):

@@ -337,9 +337,26 @@ class Sweep:
             X = C[0]
             receivers.append((X, B["ins"].count(0)))
         # grazing receivers nearer than the first blocking crossing segment
+        lx, ly = L0
+        dx, dy = L1[0] - lx, L1[1] - ly
+        bound = 8.0 * _EPS
         for g in self.graz:
             a, b = self.seg_xy[g]
-            oa, ob = orient2d(L0, L1, a), orient2d(L0, L1, b)
+            # orient2d(L0, L1, a / b), float filter inlined (exact when uncertain)
+            l_, r_ = dx * (a[1] - ly), dy * (a[0] - lx)
+            d_ = l_ - r_
+            if abs(d_) > bound * (abs(l_) + abs(r_)):
+                oa = 1 if d_ > 0 else -1
+            else:
+                oa = orient2d(L0, L1, a)
+            if oa == 0:
+                continue
+            l_, r_ = dx * (b[1] - ly), dy * (b[0] - lx)
+            d_ = l_ - r_
+            if abs(d_) > bound * (abs(l_) + abs(r_)):
+                ob = 1 if d_ > 0 else -1
+            else:
+                ob = orient2d(L0, L1, b)
             if oa * ob >= 0:
                 continue
             sg = self.sc.segments[g]
