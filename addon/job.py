@@ -13,6 +13,7 @@ import time
 
 import bpy
 import numpy as np
+from mathutils import Matrix
 
 from ..core import subdivision
 from ..core.curves import CurveKind
@@ -189,7 +190,9 @@ def place(obj, snap) -> None:
         obj.matrix_parent_inverse = parent_inverse
         obj.matrix_basis = basis
     else:
-        obj.matrix_world = [list(row) for row in snap.matrix]
+        # A nested sequence assigned to a matrix property is read column-major; a
+        # mathutils.Matrix built from the rows is unambiguous.
+        obj.matrix_world = Matrix(np.asarray(snap.matrix, dtype=np.float64).tolist())
 
 
 def start(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments: int, *, chunk_size: int = 1024,

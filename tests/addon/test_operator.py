@@ -404,3 +404,14 @@ def test_parented_receiver_keeps_world_transform(empty_scene, dm):
     pts, nrm = world_corners(floor)
     scene = Scene(square_light((0, 0, 2), 0.5, 100 / math.pi), [core_mesh(floor, True)])
     np.testing.assert_allclose(corner_colors(out)[:, :3], Evaluator(scene).evaluate(pts, nrm).bake_value, rtol=1e-6)
+
+
+def test_output_keeps_a_translated_rotated_receivers_transform(empty_scene, dm):
+    """Regression: the output object must sit exactly where the receiver is (a nested list
+    assigned to matrix_world is read column-major, which once dropped the translation)."""
+    light = add_area_light(location=(0.5, 0.2, 3.0), energy=100)
+    floor = add_plane("Floor", 1.0, location=(0.7, -0.3, 0.25), rotation=(0.1, -0.2, 0.3))
+    select([floor, light], active=light)
+    assert run() == {"FINISHED"}
+    out = bpy.data.objects["Floor DM"]
+    np.testing.assert_allclose(np.array(out.matrix_world), np.array(floor.matrix_world), atol=1e-6)
