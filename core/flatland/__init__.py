@@ -41,8 +41,11 @@ Counters: ``events`` = lines swept over (blocks of collinear endpoints, §2.1 St
 ``swaps`` = adjacent ray exchanges, ``rays`` = emit-side endpoints.
 
 Backprojections (§2.2): seeds are the fully visible segments (whole source) and, for the
-other segments, a direct visibility computation at one cell (numpy, certified, exact
-fallback); each seed is propagated cell to cell along its segment with the update rules.
+other segments, a direct visibility computation at one cell; all seeds of a scene are
+computed in one batched numpy pass (backprojection.DirectSeeder: certified float signs,
+error-bounded source parameters, exact rationals only for ambiguous signs and near-equal
+parameters; segments outside the viewpoint's triangle to the source are culled). Each
+seed is propagated cell to cell along its segment with the update rules.
 The segment-to-segment propagation around an endpoint u (Figure 7) is available as
 :func:`backprojection.line_update` (tested on a Figure-7 scene) but ``compute`` does not
 rely on it: rotating around u reproduces the backprojection *next to u*; reaching C_w

@@ -168,6 +168,11 @@ class FlatlandScene:
                     raise FlatlandError(f"point {k} lies on segment {sg.id}")
 
     def _check_pair(self, s, t):
+        # disjoint bounding boxes: no contact (exact float comparisons)
+        if (max(s.a[0], s.b[0]) < min(t.a[0], t.b[0]) or max(t.a[0], t.b[0]) < min(s.a[0], s.b[0])
+                or max(s.a[1], s.b[1]) < min(t.a[1], t.b[1])
+                or max(t.a[1], t.b[1]) < min(s.a[1], s.b[1])):
+            return
         kind = segment_intersection_kind(s.a, s.b, t.a, t.b)
         if kind == "none":
             return
