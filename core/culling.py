@@ -63,7 +63,13 @@ def _newell(P):
 
 def _ear_clip(pts2):
     """Triangulate a simple polygon (list of 2D points, either orientation) by ear
-    clipping; returns index triples. Falls back to a fan if no ear is found."""
+    clipping; returns index triples. Falls back to a fan if no ear is found.
+
+    Ears are taken robustly first: a clear turn (twice the area above ``1e-9 ext^2``)
+    and no other vertex inside or within that margin of the triangle. Only if no such
+    ear exists is the exact test used. This keeps near-collinear vertex triples (a
+    reflex vertex on the line of two others, as in an L-shape, blurred by float32) from
+    becoming zero-area triangles whose diagonals would show in the backprojection."""
     n = len(pts2)
     idx = list(range(n))
     area = 0.0
@@ -72,37 +78,45 @@ def _ear_clip(pts2):
         x1, y1 = pts2[(i + 1) % n]
         area += x0 * y1 - x1 * y0
     sgn = 1.0 if area >= 0 else -1.0
+    xs = [p[0] for p in pts2]
+    ys = [p[1] for p in pts2]
+    ext = max(max(xs) - min(xs), max(ys) - min(ys))
+    margins = (1e-9 * ext * ext, 0.0)
 
     def cross(o, a, b):
         return sgn * ((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
 
-    tris = []
-    guard = 0
-    while len(idx) > 3 and guard < 10 * n * n:
-        guard += 1
+    def find_ear(mg):
         m = len(idx)
-        found = False
         for k in range(m):
             i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % m]
             a, b, c = pts2[i0], pts2[i1], pts2[i2]
-            if cross(a, b, c) <= 0:
+            if cross(a, b, c) <= mg:
                 continue
             inside = False
             for j in idx:
                 if j in (i0, i1, i2):
                     continue
                 p = pts2[j]
-                if cross(a, b, p) >= 0 and cross(b, c, p) >= 0 and cross(c, a, p) >= 0:
+                if cross(a, b, p) >= -mg and cross(b, c, p) >= -mg and cross(c, a, p) >= -mg:
                     inside = True
                     break
-            if inside:
-                continue
-            tris.append((i0, i1, i2))
-            del idx[k]
-            found = True
+            if not inside:
+                return k
+        return None
+
+    tris = []
+    while len(idx) > 3:
+        k = None
+        for mg in margins:
+            k = find_ear(mg)
+            if k is not None:
+                break
+        if k is None:
             break
-        if not found:
-            break
+        m = len(idx)
+        tris.append((idx[k - 1], idx[k], idx[(k + 1) % m]))
+        del idx[k]
     if len(idx) > 3:  # degenerate input: fan the rest
         for k in range(1, len(idx) - 1):
             tris.append((idx[0], idx[k], idx[k + 1]))
@@ -525,13 +539,22 @@ def clip_padded(P, T, cnt, f, plane_tag):
     return P3, T3, newcnt
 
 
-def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag):
+def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.0):
     """Clip part ``fi[m]`` to the pyramid of point ``pi[m]`` and project it.
 
     ``X``, ``Nrm`` (N, 3) points and unit normals, ``H`` (N,) heights above the light
     plane (> 0). ``light`` (k, 3) vertices; ``frame`` = (o, u, v, nL) light-plane frame.
     Returns ``(rows, Q2, T, cnt)``: the pair indices that survive, their projected
     polygons in light-plane coordinates (M, W, 2), tags and counts.
+
+    Part vertices within ``tol`` of the horizon plane of ``x`` are moved onto it (the
+    plane-tolerance rule: a face edge shared with the receiver's own face, or any vertex
+    lying in the receiver's tangent plane up to float32 noise, is *on* the horizon).
+    Without this, noise of either sign leaves slivers: the neighbouring face of a convex
+    fold would shadow a strip ~1e-10 wide along the horizon, and one of a concave fold
+    would leave a visible strip between its edge and the horizon, so the backprojection's
+    topology would depend on rounding. A polygon with no vertex strictly inside a
+    clipping plane is dropped (it has no area).
     """
     o, u, v, nL = frame
     k = len(light)
@@ -551,7 +574,7 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag):
         valid = np.arange(fvals.shape[1])[None, :] < cnt[:, None]
         some_out = np.any((fvals < 0) & valid, axis=1)
         some_in = np.any((fvals >= 0) & valid, axis=1)
-        alive = some_in
+        alive = np.any((fvals > 0) & valid, axis=1)
         cr = np.nonzero(some_out & some_in)[0]
         if len(cr):
             Qc, Tc, cc = clip_padded(Q[cr], T[cr], cnt[cr], fvals[cr], tag[cr])
@@ -570,8 +593,13 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag):
         if not np.all(alive):
             Q, T, cnt, rows, x, h, nrm = Q[alive], T[alive], cnt[alive], rows[alive], x[alive], h[alive], nrm[alive]
 
-    # horizon: q . n >= 0
-    step(np.einsum("mwk,mk->mw", Q, nrm), np.full(len(rows), horizon_tag))
+    # horizon: q . n >= 0, vertices within tol snapped onto the plane
+    fh = np.einsum("mwk,mk->mw", Q, nrm)
+    near = np.abs(fh) <= tol
+    if np.any(near):
+        Q = Q - np.where(near, fh, 0.0)[..., None] * nrm[:, None, :]
+        fh = np.where(near, 0.0, fh)
+    step(fh, np.full(len(rows), horizon_tag))
     # light plane: q . nL + h >= 0
     if len(rows):
         step(Q @ nL + h[:, None], parts.pierce[fi[rows]])

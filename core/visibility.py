@@ -39,8 +39,14 @@ projected occluders overlap):
    coincident edges are resolved by 1D interval arithmetic per supporting line (a side
    is visible iff inside ``L'`` and not inside a ``B`` with an edge there), and the rest is
    chained into loops. Each surviving segment is a piece of a real edge, so its tag is
-   right even where collinear edges of different faces meet. The tests check that
-   Lambert over these loops equals the sum over the pieces of step 4.
+   right even where collinear edges of different faces meet. A segment is never tested
+   against a ``B`` with an edge of its own feature (it lies on that edge's line, so not
+   inside ``B``; extrapolating a short edge's line would say otherwise), and line
+   coincidence tests the shorter representative against the longer one's line. ``B``s,
+   ``L'`` and output loops thinner than ~4 ``eps`` are left out (their opposite edges
+   would be merged as one line, losing the boundary: open chains). Every loop is closed;
+   the tests check that Lambert over the loops equals ``F`` (up to the left-out slivers,
+   ``<= 2 eps D / (pi h^2)`` each).
 
 Features and orientation. A boundary edge lies on a light edge (``Feature('light', -1,
 -1, i)``), on an occluder edge (``Feature('occluder', m, f, e)``; a mesh edge shared by
@@ -62,7 +68,11 @@ the backprojection; the resulting error in ``F`` is of order ``eps`` times the l
 perimeter over ``h**2`` — far below float32 input noise. Otherwise the result is exact up
 to floating-point rounding (unoccluded lights match closed forms to ~1e-15).
 Consequences and the other thresholds: a point within ``tol`` of a face plane it does not
-lie on (a floor point 1e-7 R from the foot of a wall) is treated as lying on it; a face
+lie on (a floor point 1e-7 R from the foot of a wall) is treated as lying on it; occluder
+vertices within ``tol`` of the receiver's tangent plane are moved onto it before the
+horizon clip (an edge shared with the receiver's face is *on* the horizon, whatever the
+sign of its float32 noise: no noise slivers along the horizon, topology independent of
+rounding; see :func:`core.culling.clip_to_pyramids`); a face
 deviating from its plane by more than ``tol`` is triangulated; the overlap test proves
 separation only with edges longer than ``1e-6 R`` (shorter ones just send a pair to the
 exact, slower path); the convex-solid check allows ``tol``.
@@ -162,6 +172,19 @@ def _dedup(pts, tags, eps):
     return keep_p, keep_t
 
 
+def _thin(pts, eps) -> bool:
+    """A polygon of width below ~4 eps (2 |area| / bbox diagonal <= 4 eps; for a convex
+    polygon that ratio lies between width / sqrt 2 and 2 width). A convex one's opposite edges
+    would be merged as one line by :func:`_cancel`, which then sees it on both sides of
+    that line and loses the boundary there; dropped from the backprojection instead
+    (it changes the region by a set of measure ~eps x diameter; ``F`` is computed
+    without this)."""
+    xs = [p[0] for p in pts]
+    ys = [p[1] for p in pts]
+    diag = math.hypot(max(xs) - min(xs), max(ys) - min(ys))
+    return 2.0 * abs(poly2d.signed_area(pts)) <= 4.0 * eps * diag
+
+
 def _ccw_tagged(pts, tags):
     if poly2d.signed_area(pts) >= 0:
         return pts, tags
@@ -227,11 +250,11 @@ class Evaluator:
         """clip_to_pyramids in blocks of pairs (bounded memory), results concatenated."""
         k = self.k
         if len(pi) <= block:
-            return clip_to_pyramids(self.parts, pi, fi, X, Nrm, H, self.light_verts, self.frame, k)
+            return clip_to_pyramids(self.parts, pi, fi, X, Nrm, H, self.light_verts, self.frame, k, self.tol)
         outs = []
         for s in range(0, len(pi), block):
             r, Q, T, c = clip_to_pyramids(
-                self.parts, pi[s : s + block], fi[s : s + block], X, Nrm, H, self.light_verts, self.frame, k
+                self.parts, pi[s : s + block], fi[s : s + block], X, Nrm, H, self.light_verts, self.frame, k, self.tol
             )
             outs.append((r + s, Q, T, c))
         Wd = max(o[1].shape[1] for o in outs)
@@ -500,21 +523,21 @@ class Evaluator:
         Lpts = [tuple(p) for p in Lrow[:Lcnt].tolist()]
         Ltag = LTrow[:Lcnt].tolist()
         Lpts, Ltag = _dedup(Lpts, Ltag, eps)
-        if len(Lpts) < 3:
+        if len(Lpts) < 3 or _thin(Lpts, eps):
             return Backprojection([])
-        Bs = []  # (pts, tags, lines, bbox)
+        Bs = []  # (pts, tags, lines, bbox, tag set)
         local = {}
         for j, (Q, T, c, ar) in enumerate(Brows):
             pts = [tuple(p) for p in Q[:c].tolist()]
             tg = T[:c].tolist()
             pts, tg = _dedup(pts, tg, eps)
-            if len(pts) < 3:
+            if len(pts) < 3 or _thin(pts, eps):
                 continue
             pts, tg = _ccw_tagged(pts, tg)
             xs = [p[0] for p in pts]
             ys = [p[1] for p in pts]
             local[j] = len(Bs)
-            Bs.append((pts, tg, poly2d.edge_lines(pts), (min(xs), max(xs), min(ys), max(ys))))
+            Bs.append((pts, tg, poly2d.edge_lines(pts), (min(xs), max(xs), min(ys), max(ys)), frozenset(tg)))
         if over is None:
             cand_of = [list(range(len(Bs))) for _ in Bs]
         else:
@@ -532,8 +555,13 @@ class Evaluator:
             for bi in cands:
                 if not ivs:
                     break
-                _, _, lines, (bx0, bx1, by0, by1) = Bs[bi]
+                _, _, lines, (bx0, bx1, by0, by1), btags = Bs[bi]
                 if sx1 <= bx0 or sx0 >= bx1 or sy1 <= by0 or sy0 >= by1:
+                    continue
+                if tag in btags:
+                    # the segment lies on the line of one of B's edges (same feature,
+                    # hence the same line exactly): never in B's open interior. Testing
+                    # it numerically would extrapolate a possibly short edge's line.
                     continue
                 cut = poly2d.clip_segment(p, q, lines, eps)
                 if cut is None:
@@ -559,13 +587,16 @@ class Evaluator:
         m = len(Lpts)
         for j in range(m):
             emit(Lpts[j], Lpts[(j + 1) % m], Ltag[j], all_b, True)
-        for bi, (pts, tg, _, _) in enumerate(Bs):
+        for bi, (pts, tg, _, _, _) in enumerate(Bs):
             mb = len(pts)
             cands = [c for c in cand_of[bi] if c != bi]
             for j in range(mb):
                 emit(pts[(j + 1) % mb], pts[j], tg[j], cands, False)
         segs = _cancel(segs, eps)
-        loops = _chain(segs, eps)
+        # a loop thinner than ~4 eps bounds no real region: the gap left where a thin B
+        # (dropped above) separated two others, or two nearly collinear edges the chain
+        # closed up; each loop is closed, so dropping whole loops keeps the rest closed
+        loops = [lp for lp in _chain(segs, eps) if not _thin([e[0] for e in lp], eps)]
         o, u, v, nL = self.frame
         out = []
         for lp in loops:
@@ -602,13 +633,14 @@ def _cancel(segs, eps):
     # Segments with one tag share a line. Groups of different tags on one line (edges of
     # different meshes that coincide, or a point lying on a D-surface) are merged too:
     # candidates come from a sweep over the line angle, then the exact endpoint test.
-    lines = []  # (angle in [0, pi), offset, tag, p, unit dir, longest seg)
+    lines = []  # (angle in [0, pi), tag, p, unit dir, longest seg, its length)
     for tag in sorted(groups):
         gs = groups[tag]
         longest = max(gs, key=lambda s: math.hypot(s[1][0] - s[0][0], s[1][1] - s[0][1]))
         p0, d = _line_of(longest[0], longest[1])
         ang = math.atan2(d[1], d[0]) % math.pi
-        lines.append((ang, tag, p0, d, longest))
+        ln = math.hypot(longest[1][0] - longest[0][0], longest[1][1] - longest[0][1])
+        lines.append((ang, tag, p0, d, longest, ln))
     lines.sort(key=lambda t: t[0])
     parent = {t[1]: t[1] for t in lines}
 
@@ -619,6 +651,10 @@ def _cancel(segs, eps):
         return t
 
     def coincide(a, b):
+        # test the shorter representative against the longer one's line: the line of a
+        # short piece is only known to ~1e-16 / its length and must not be extrapolated
+        if b[5] > a[5]:
+            a, b = b, a
         c0, cd = a[2], a[3]
         return all(abs((pt[0] - c0[0]) * cd[1] - (pt[1] - c0[1]) * cd[0]) <= eps for pt in b[4][:2])
 
@@ -638,7 +674,7 @@ def _cancel(segs, eps):
                 if coincide(t, t2):
                     parent[find(t2[1])] = find(t[1])
     clusters = {}
-    for ang, tag, p0, d, longest in lines:
+    for ang, tag, p0, d, longest, _ in lines:
         root = find(tag)
         if root not in clusters:
             clusters[root] = [p0, d, []]
