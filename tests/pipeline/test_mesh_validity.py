@@ -1,0 +1,52 @@
+"""Mesh validity of the complete pipeline's output (the issue's "Mesh validity" list), on the
+sample scenes and peer scenes, with the independent oracles of tests/arrangement:
+no new non-manifold edges, no degenerate or flipped triangles, boundary and Euler
+characteristic kept per component, new vertices on the original surface to 1e-9 relative,
+UVs (weights) at original corners unchanged, every curve covered by output edges."""
+
+import glob
+import os
+import sys
+
+import pytest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+sys.path.insert(0, os.path.join(ROOT, "tests", "arrangement"))
+sys.path.insert(0, os.path.join(ROOT, "tools"))
+
+from arrangement_oracles import check_subdivision  # noqa: E402
+from core.pipeline import build_mesh  # noqa: E402
+
+PEER = os.path.join(ROOT, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh")
+SAMPLES = sorted(os.path.basename(p)[:-6] for p in glob.glob(os.path.join(ROOT, "sample_scenes", "*.blend")))
+
+
+def _check(scene):
+    result = build_mesh(scene)
+    assert not any(st.faces_failed for st in result.split_stats.values())
+    for mid, sub in result.subdivisions.items():
+        mesh = scene.meshes[mid]
+        curves = [c for c in result.curves.curves if c.receiver[0] == mid]
+        check_subdivision(mesh, mid, curves, sub, result.split_stats[mid].tol)
+    return result
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["box_on_floor", "tetrahedra"])  # the oracles are O(n^2) Python
+def test_sample_scene_output_is_valid(name):
+    import bpy
+
+    import cycles_bake as cb
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_scenes", name + ".blend"))
+    result = _check(cb.core_scene())
+    assert sum(st.vertices_added for st in result.split_stats.values()) > 0
+
+
+@pytest.mark.parametrize("name", ["cube", "two-cubes", "penetrating-cube", "contact-shadow-d0-coincident",
+                                  "coplanar", "triangle-four-square", "shadow-creep-bug"])
+def test_peer_scene_output_is_valid(name):
+    from peer_scenes import load_obj
+
+    _check(load_obj(os.path.join(PEER, name + ".obj"))[0])
