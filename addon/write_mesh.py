@@ -167,6 +167,8 @@ def build_mesh(snap: MeshSnapshot, sub, colors: np.ndarray, name: str):
         if snap.uv_render and snap.uv_render in me.uv_layers:
             me.uv_layers[snap.uv_render].active_render = True
 
+        _keep_shading_normals(me, snap, sub, co)
+
         rgba = np.ones((C, 4), dtype=np.float32)
         rgba[:, :3] = colors
         col = me.color_attributes.new(ATTRIBUTE_NAME, "FLOAT_COLOR", "CORNER")
@@ -177,6 +179,29 @@ def build_mesh(snap: MeshSnapshot, sub, colors: np.ndarray, name: str):
         bpy.data.meshes.remove(me)
         raise
     return me, warnings
+
+
+def _keep_shading_normals(me, snap, sub, co) -> None:
+    """Smooth (or custom) shading survives the split: a new vertex inside a smooth face would
+    otherwise get that face's flat normal from Blender, and the corners would no longer be
+    shaded with the normals their values were computed for (``output_corner_normals``).
+    Where any corner normal differs from its face's normal, the interpolated normals are
+    written as custom split normals."""
+    nrm = output_corner_normals(snap, sub)
+    length = np.linalg.norm(nrm, axis=1)
+    if not len(nrm) or np.any(length == 0):
+        return
+    nrm = nrm / length[:, None]
+    P = np.asarray(co, dtype=np.float64)[sub.face_indices]
+    nxt = np.arange(len(P)) + 1
+    nxt[sub.face_offsets[1:] - 1] = sub.face_offsets[:-1]
+    fn = np.add.reduceat(np.cross(P, P[nxt]), sub.face_offsets[:-1], axis=0)
+    fl = np.linalg.norm(fn, axis=1)
+    fl[fl == 0] = 1.0
+    fn = (fn / fl[:, None])[sub.corner_face()]
+    if np.all(np.abs(np.einsum("ij,ij->i", nrm, fn)) > 1 - 1e-9):
+        return  # flat shading: Blender's own normals are these
+    me.normals_split_custom_set(nrm.astype(np.float32).tolist())
 
 
 def set_active_render_color(me, name: str) -> None:

@@ -133,10 +133,11 @@ def _run(name, run_dir):
     assert len(jobs) == 1
     job = jobs[0]
     points = {it["input"].obj_name: it["points"].copy() for it in job.items}
+    normals = {it["input"].obj_name: it["normals"].copy() for it in job.items}
     assert sorted(points) == sorted(o.name for o in meshes)
     path = run_dir / f"{name}_out.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True)
-    _RUNS[name] = {"path": path, "ref": ref, "points": points, "radius": max(ref.scale, max(
+    _RUNS[name] = {"path": path, "ref": ref, "points": points, "normals": normals, "radius": max(ref.scale, max(
         float(np.abs(m.vertices).max()) for m in ref.meshes)), "seconds": seconds}
     return _RUNS[name]
 
@@ -195,7 +196,9 @@ def test_corner_values_are_exact_at_their_shading_points(name, run_dir):
         pos, nrm = cb.corner_geometry(out)
         # Shading points: the written vertex, or (D0 corners) nudged into the own face.
         moved = np.linalg.norm(pts - pos, axis=1)
-        d0 = np.flatnonzero(moved > 0)
+        # Non-D0 corners sit on the written vertex up to float32 rounding of the object's
+        # matrix (~1e-8 R); D0 corners are moved by about D0_NUDGE_REL * R.
+        d0 = np.flatnonzero(moved > 0.1 * D0_NUDGE_REL * run["radius"])
         if len(d0):
             # core.shading walks at most half way to the face centroid.
             V = _world_vertices(out)
@@ -207,9 +210,18 @@ def test_corner_values_are_exact_at_their_shading_points(name, run_dir):
                 f"{src}: D0 shading point beyond half way to its face centroid"
             inside = _inside_own_face(pts[d0], out, d0)
             assert inside.all(), f"{src}: {int((~inside).sum())} D0 shading points outside their own face"
-        ref = ev.evaluate(pts, nrm).bake_value
+        # The written custom split normals of smooth receivers are Blender's quantised encoding
+        # of the job's normals (measured up to 2.2e-3 rad): they must agree to 5e-3 rad, and the values are exact
+        # for the job's normals.
+        job_nrm = run["normals"][src]
+        cosang = np.einsum("ij,ij->i", job_nrm, nrm)
+        assert np.all(cosang > np.cos(5e-3)), (src, float(np.degrees(np.arccos(np.clip(cosang.min(), -1, 1)))))
+        ref = ev.evaluate(pts, job_nrm).bake_value
         scale = max(float(ref.max()), 1e-30)
-        np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-9 * scale, err_msg=f"{name}: {src} DM")
+        # rtol: the attribute is float32. atol 1e-6 of the peak: the reference scene is read
+        # independently (float32 world transforms applied here), and corners of a leg
+        # touching the table top sit where F ~ 1e-7 is decided by the coplanarity tolerance.
+        np.testing.assert_allclose(got, ref, rtol=1e-6, atol=1e-6 * scale, err_msg=f"{name}: {src} DM")
         report.append(f"{src}: {len(pts)} corners, {len(d0)} D0, max |diff| {np.max(np.abs(got - ref)) / scale:.1e} rel")
     main = run["points"][MAIN]
     assert len(main) > len(bpy.data.objects[MAIN].data.loops)  # the floor really was split
