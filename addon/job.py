@@ -159,7 +159,7 @@ class BakeJob:
                     "seconds": {
                         "read": r.read_seconds,
                         **self.mesh.seconds,
-                        "evaluate": it["evaluate"],
+                        "shading": it["evaluate"],
                         "write": time.perf_counter() - t0,
                     },
                 }

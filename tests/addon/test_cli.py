@@ -70,7 +70,7 @@ def test_cli_end_to_end(small_blend, tmp_path, dm):
     assert data["receivers"]["Box"]["output_triangles"] == 12
     for rec in data["receivers"].values():
         assert all(isinstance(v, float) and v >= 0 for v in rec["seconds"].values())
-        assert {"read", "evaluate", "write"} <= set(rec["seconds"])
+        assert {"read", "finding", "casting", "splitting", "shading", "write"} <= set(rec["seconds"])
     # PNG written: signature and 800 x 600 from the IHDR chunk.
     head = png.read_bytes()[:24]
     assert head[:8] == b"\x89PNG\r\n\x1a\n"

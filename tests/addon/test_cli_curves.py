@@ -37,7 +37,7 @@ def test_curves_object_and_d1_stats(box_blend, tmp_path):
     assert st["d1_surfaces_cast"] == 8
     assert st["curves"]["D1"] == 12
     assert st["d1_surfaces_found"] >= 8
-    assert set(st["seconds"]) >= {"finding", "casting", "evaluate"}
+    assert set(st["seconds"]) >= {"finding", "casting", "splitting", "shading"}
 
     bpy.ops.wm.open_mainfile(filepath=str(out))
     obj = bpy.data.objects["Floor DM curves"]
