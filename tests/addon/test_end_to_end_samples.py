@@ -76,7 +76,10 @@ K = 8.0
 FLOOR_REL = 2e-3
 MAX_BAKE_CORNERS = 15000  # larger outputs are baked on every k-th face
 DISK_SEGMENTS = 32  # the add-on's default
-FINE_SEGMENTS = 512
+# Cycles samples a true disk: the reference uses an equal-area 128-gon. Its difference from
+# the disk (the 1/n^4 law of tests/addon: 1.5e-7 at 64 sides) is ~1e-8 unoccluded and moves
+# shadow outlines by ~2e-4 of the radius, far below FLOOR_REL; a 512-gon costs 12x more.
+FINE_SEGMENTS = 128
 D0_NUDGE_REL = 1e-5
 RES = (160, 120)
 
