@@ -133,47 +133,25 @@ def load_obj_lights(path):
 
 
 def _light_polys(path):
-    base = os.path.dirname(path)
-    verts, normals, emit, mat, faces = [], [], {}, None, []
-    with open(path) as fh:
-        for line in fh:
-            t = line.split()
-            if not t:
-                continue
-            if t[0] == "v":
-                verts.append([float(x) for x in t[1:4]])
-            elif t[0] == "vn":
-                normals.append([float(x) for x in t[1:4]])
-            elif t[0] == "mtllib":
-                emit.update(_read_mtl(os.path.join(base, " ".join(t[1:]))))
-            elif t[0] == "usemtl":
-                mat = t[1] if len(t) > 1 else None
-            elif t[0] == "f" and emit.get(mat, 0.0) > 0:
-                vi, ni = [], []
-                for c in t[1:]:
-                    parts = c.split("/")
-                    k = int(parts[0])
-                    vi.append(k - 1 if k > 0 else len(verts) + k)
-                    if len(parts) >= 3 and parts[2]:
-                        k = int(parts[2])
-                        ni.append(k - 1 if k > 0 else len(normals) + k)
-                faces.append((vi, ni))
-    V = np.array(verts, dtype=np.float64)
-    N = np.array(normals, dtype=np.float64) if normals else np.zeros((0, 3))
-    polys = []
-    for vi, ni in faces:
-        p = V[vi]
-        if ni and _newell(p) @ N[ni].sum(axis=0) < 0:
-            p = p[::-1]
-        polys.append(p)
-    return polys
+    """The light faces of an OBJ file, each oriented to emit along its file normals."""
+    V, N, _, light_faces = _parse(path)
+    return [_oriented(V, N, vi, ni) for vi, ni in light_faces]
 
 
-def load_obj(path):
-    """Return ``(scene, notes)`` for an OBJ file with its MTL (module docstring)."""
+def _oriented(V, N, vi, ni):
+    p = V[vi]
+    if ni and _newell(p) @ N[ni].sum(axis=0) < 0:
+        p = p[::-1]
+    return p
+
+
+def _parse(path):
+    """``(vertices, normals, groups, light_faces)`` of an OBJ file with its MTL: ``groups``
+    maps each o/g name to its non-emissive faces (vertex index lists); ``light_faces`` are
+    (vertex indices, normal indices) of faces whose material has Ke > 0."""
     base = os.path.dirname(path)
     verts, normals = [], []
-    groups = {}  # name -> list of (vertex indices, normal indices)
+    groups = {}
     light_faces = []
     emit = {}
     mat = None
@@ -208,19 +186,16 @@ def load_obj(path):
                     groups.setdefault(group, []).append(vi)
     V = np.array(verts, dtype=np.float64)
     N = np.array(normals, dtype=np.float64) if normals else np.zeros((0, 3))
+    return V, N, groups, light_faces
+
+
+def load_obj(path):
+    """Return ``(scene, notes)`` for an OBJ file with its MTL (module docstring)."""
+    V, N, groups, light_faces = _parse(path)
     notes = []
     if not light_faces:
         raise ValueError(f"{path}: no face with an emissive (Ke > 0) material")
-    polys = []
-    for vi, ni in light_faces:
-        p = V[vi]
-        nn = _newell(p)
-        if ni:
-            want = N[ni].sum(axis=0)
-            if nn @ want < 0:
-                p = p[::-1]
-                nn = -nn
-        polys.append(p)
+    polys = [_oriented(V, N, vi, ni) for vi, ni in light_faces]
     light_pts = None
     if len(polys) > 1:
         light_pts = _merge_light(polys, _newell(polys[0]))
