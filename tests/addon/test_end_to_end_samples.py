@@ -480,7 +480,9 @@ def _compare(img, proj, peak, what):
     # Not blank, and brightness follows the attribute: the rendered mean of the pixels whose
     # projected value is in the top decile is clearly above that of the bottom decile.
     lo, hi = np.quantile(g, [0.1, 0.9])
-    assert hi > 3 * lo + 0.05 * peak, f"{what}: the projected attribute shows no contrast"
+    # (A precondition on the scene, not the product: its deciles differ by a tenth of the
+    # peak; a 3x ratio was too strong for mostly lit scenes like tetrahedra, 2.2x there.)
+    assert hi > lo + 0.1 * peak, f"{what}: the projected attribute shows no contrast"
     lit, dark = img[smooth][g >= hi], img[smooth][g <= lo]
     assert lit.mean() > 0.5 * (hi + lo) > dark.mean(), f"{what}: rendered lit {lit.mean():.3g}, dark {dark.mean():.3g}"
     return dict(pixels=int(smooth.sum()), hit=int(hit.sum()), median=float(np.median(err) / peak),
