@@ -51,9 +51,17 @@ def _edge_of(scene, feat):
 
 def eee_explains(scene, x, feats, tol):
     """Is there a line through x meeting three of the given edges (within the segments)?"""
-    segs = [s for s in (_edge_of(scene, f) for f in feats) if s is not None]
+    segs = [s for s in (_edge_of(scene, f) for f in sorted(feats)) if s is not None]
+
+    def share(P, Q):
+        return min(np.linalg.norm(p - q) for p in P for q in Q) <= tol
+
     for a, b, c in itertools.combinations(range(len(segs)), 3):
         A, B, C = segs[a], segs[b], segs[c]
+        # Three edges of which two meet at a vertex give a line through that vertex: a VE/EV
+        # event, not EEE (and the construction below would depend on the order).
+        if share(A, B) or share(A, C) or share(B, C):
+            continue
         # The line through x meeting lines A and B: intersection of planes (x, A), (x, B).
         n1 = np.cross(A[1] - A[0], A[0] - x)
         n2 = np.cross(B[1] - B[0], B[0] - x)
