@@ -33,6 +33,7 @@ from .culling import build_parts
 from .lambert import edge_terms
 from .scene import Scene
 from .visibility import HORIZON, Feature
+from .visibility import light_frame as visibility_light_frame
 
 __all__ = ["FeatureTable", "CellBackprojection", "canonical", "light_frame"]
 
@@ -42,15 +43,7 @@ _LIGHT, _SEG, _HORIZON, _PIERCE = 0, 1, 2, 3
 
 def light_frame(scene: Scene):
     """The evaluator's light-plane frame ``(o, u, v, nL)`` and the light in 2D."""
-    light = scene.light
-    nL = light.normal
-    o = light.centroid
-    u = light.vertices[1] - light.vertices[0]
-    u = u - (u @ nL) * nL
-    u /= np.linalg.norm(u)
-    v = np.cross(nL, u)
-    L2 = np.stack([(light.vertices - o) @ u, (light.vertices - o) @ v], axis=1)
-    return (o, u, v, nL), L2
+    return visibility_light_frame(scene.light)
 
 
 def _canonical_cycle(seq: tuple) -> tuple:

@@ -194,6 +194,19 @@ def _ccw_tagged(pts, tags):
     return pts[::-1], [tags[(m - 2 - j) % m] for j in range(m)]
 
 
+def light_frame(light):
+    """The light-plane frame ``(o, u, v, nL)`` (``o`` the centroid, ``u`` along the first
+    edge, ``u x v = nL``) and the light's vertices in it, (k, 2): step 1 of the method."""
+    nL = light.normal
+    o = light.centroid
+    u = light.vertices[1] - light.vertices[0]
+    u = u - (u @ nL) * nL
+    u /= np.linalg.norm(u)
+    v = np.cross(nL, u)
+    L2 = np.stack([(light.vertices - o) @ u, (light.vertices - o) @ v], axis=1)
+    return (o, u, v, nL), L2
+
+
 class Evaluator:
     """Exact direct irradiance for one scene; builds the culling structure once."""
 
@@ -206,14 +219,7 @@ class Evaluator:
         light = scene.light
         self.light_verts = light.vertices
         self.k = len(light.vertices)
-        nL = light.normal
-        o = light.centroid
-        u = light.vertices[1] - light.vertices[0]
-        u = u - (u @ nL) * nL
-        u /= np.linalg.norm(u)
-        v = np.cross(nL, u)
-        self.frame = (o, u, v, nL)
-        self.L2 = np.stack([(light.vertices - o) @ u, (light.vertices - o) @ v], axis=1)
+        self.frame, self.L2 = light_frame(light)
         coords = [np.max(np.abs(light.vertices))] + [np.max(np.abs(m.vertices)) for m in scene.meshes if len(m.vertices)]
         self.R = max(scene.scale, float(max(coords)))
         self.tol = 1e-6 * self.R
