@@ -71,10 +71,14 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cmp_to_key
 
-from ..predicates import (_EPS, line_source_param, line_source_param_exact, orient2d,
-                          orient2d_exact, orient2d_val, orient_at_line_point)
+import numpy as np
+
+from ..predicates import (_EPS, _ORIENT_BOUND, line_source_param, line_source_param_exact,
+                          orient2d, orient2d_exact, orient2d_exact_sign, orient2d_val,
+                          orient_at_line_point)
 
 F0, FPI = -1, -2      # sentinel rays: along +source direction / along -source direction
+_TOK2 = {}            # local-structure templates of two-point blocks (labels 0, 1), see _swap2
 
 
 @dataclass
@@ -103,6 +107,9 @@ class SweepResult:
 
 
 class Sweep:
+    force_kinetic = False     # tests / benchmarks: skip the batch event precomputation
+    batch_limit = 20_000_000  # max candidate pairs for the batch event queue
+
     def __init__(self, scene):
         self.sc = scene
         S0, S1 = scene.s0, scene.s1
@@ -161,6 +168,13 @@ class Sweep:
         self.events = 0
         self.swaps = 0
         self._last_blocks = []
+        # flat per-segment / per-endpoint data for the m = 2 fast path (_swap2)
+        nseg = len(scene.segments)
+        self._seg_flat = [None] * nseg      # (ax, ay, bx, by, O0, e0, O1, e1)
+        for sg in scene.segments:
+            self._seg_flat[sg.id] = (sg.a[0], sg.a[1], sg.b[0], sg.b[1]) + self.seg_orients[sg.id]
+        self._inc_set = [frozenset(seg for seg, _ in lst) for lst in self.inc]
+        self.mode = None                    # 'batch' or 'kinetic' once run (see _events)
 
     # ----------------------------------------------------------------- helpers
     def _line_param_of_segment(self, sg) -> Fraction:
@@ -496,6 +510,7 @@ class Sweep:
         S0 = self.S0
         P = self.sc.endpoints
         groups = self._radial_groups(S0)
+        self._groups0 = groups
         # region 0 stack: segments with an F0-fixed end
         fs = sorted(self.fixed_start, key=cmp_to_key(self._cmp_fixed))
         active = [sid for _, sid, _ in fs]
@@ -577,7 +592,18 @@ class Sweep:
         heapq.heappush(self.heap, (s, err, a, b))
 
     def _events(self):
-        """Step 3: process collinearity events in exact order."""
+        """Step 3: process the collinearity events in exact order (batch mode when the
+        candidate set is small enough, else the kinetic heap; see the module docstring)."""
+        ev = None if self.force_kinetic else self._swap_events()
+        if ev is None:
+            self.mode = "kinetic"
+            self._events_kinetic()
+        else:
+            self.mode = "batch"
+            self._events_batch(ev)
+
+    def _events_kinetic(self):
+        """Step 3, kinetic form: a heap of the adjacent pairs' collinearity parameters."""
         self.heap = []
         self.s_now_pair, self.s_now_f, self.s_now_e = None, -1.0, 0.0
         self._s_now_cache = None
@@ -625,7 +651,11 @@ class Sweep:
                     j += 1
                 # block occupies positions i0..j
                 x = starts[i0]
-                self._process_block(i0, j + 1 - i0, (x[2], x[3]), s_exact)
+                if j == i0 + 1 and not self.graz:
+                    self._swap2(i0, s_exact)
+                    self._last_blocks.append((i0, 2))
+                else:
+                    self._process_block(i0, j + 1 - i0, (x[2], x[3]), s_exact)
             self.s_now_pair = (a, b)
             self._s_now_cache = s_exact
             self.s_now_f, self.s_now_e = s, err
@@ -636,6 +666,404 @@ class Sweep:
                 if i_lo + m - 1 < n - 1:
                     self._push(i_lo + m - 1)
             self._last_blocks = []
+
+    # ------------------------------------------------------- batch event queue
+    def _swap_events(self):
+        """All swap events of Step 3, precomputed (numpy), in exact order.
+
+        Two rays swap inside the source iff their radial orders around source0 and
+        source1 differ strictly (then orient(u, v, S0) and orient(u, v, S1) have opposite
+        signs, i.e. line uv meets the open source), and then exactly once. The candidates
+        are the inversions between the initial order (just after source0, exact) and the
+        exact radial groups around source1; their parameters get a certified float
+        interval, intervals are sorted by lower bound, and runs of overlapping intervals
+        are ordered (and split into equal-parameter groups) with exact rationals.
+
+        Returns (EA, EB, multi): pair lists in event order and {start index: (length,
+        [(s_exact, pairs), ...])} for the overlapping runs; None when the candidate set is
+        too large (or a radial order fails its exact check): the kinetic heap then runs.
+        """
+        seq = self.order[1:-1]
+        R = len(seq)
+        if R < 2:
+            return [], [], {}
+        P = self.sc.endpoints
+        XY = np.array(P, dtype=float).reshape(-1, 2)
+        g0 = np.full(len(P), -1, dtype=np.int64)
+        for gi, gr in enumerate(self._groups0):
+            for e in gr:
+                g0[e] = gi
+        seq_a = np.array(seq, dtype=np.int64)
+        if not self._sorted_check(self.S0, seq_a, g0, XY):
+            return None
+        g1 = self._radial_rank(self.S1, XY)
+        h = g1[seq_a]
+        prefmax = np.maximum.accumulate(h)
+        lo = np.searchsorted(prefmax, h, side="right")
+        c = np.maximum(np.arange(R) - lo, 0)
+        T = int(c.sum())
+        if T > self.batch_limit:
+            return None
+        qs = np.repeat(np.arange(R), c)
+        ps = np.repeat(lo, c) + (np.arange(T) - np.repeat(np.cumsum(c) - c, c))
+        g0s = g0[seq_a]
+        keep = (h[ps] > h[qs]) & (g0s[ps] != g0s[qs])
+        a = seq_a[ps[keep]]
+        b = seq_a[qs[keep]]
+        K = len(a)
+        if K == 0:
+            return [], [], {}
+        (S0x, S0y), (S1x, S1y) = self.S0, self.S1
+        ax, ay, bx, by = XY[a, 0], XY[a, 1], XY[b, 0], XY[b, 1]
+        dx, dy = bx - ax, by - ay
+        l_, r_ = dx * (S0y - ay), dy * (S0x - ax)
+        A, eA = l_ - r_, _ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
+        l_, r_ = dx * (S1y - ay), dy * (S1x - ax)
+        Bv, eB = l_ - r_, _ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
+        D = A - Bv
+        aD = np.abs(D)
+        eD = eA + eB + _EPS * aD
+        good = aD > 4.0 * eD
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = A / D
+            err = 4.0 * ((eA + np.abs(s) * eD) / (aD - eD) + _EPS * np.abs(s)) + 1e-300
+        exact = {}
+        for k in np.flatnonzero(~good).tolist():       # ill-conditioned: exact value
+            ex = line_source_param_exact(P[int(a[k])], P[int(b[k])], self.S0, self.S1)
+            exact[k] = ex
+            s[k] = float(ex)
+            err[k] = 4.0 * _EPS * abs(s[k]) + 1e-300
+        lo_ = s - err
+        o = np.argsort(lo_, kind="stable")
+        hi_s = (s + err)[o]
+        lo_s = lo_[o]
+        brk = np.empty(K, dtype=bool)
+        brk[0] = True
+        brk[1:] = lo_s[1:] > np.maximum.accumulate(hi_s)[:-1]
+        starts = np.flatnonzero(brk)
+        lens = np.diff(np.append(starts, K))
+        EA = a[o].tolist()
+        EB = b[o].tolist()
+        multi = {}
+        if len(starts) < K:
+            orig = o.tolist()
+            for st, ln in zip(starts[lens > 1].tolist(), lens[lens > 1].tolist()):
+                vals = []
+                for k in range(st, st + ln):
+                    ex = exact.get(orig[k])
+                    if ex is None:
+                        ex = line_source_param_exact(P[EA[k]], P[EB[k]], self.S0, self.S1)
+                    vals.append((ex, EA[k], EB[k]))
+                vals.sort(key=lambda x: x[0])
+                groups = []
+                for ex, u, v in vals:
+                    if groups and groups[-1][0] == ex:
+                        groups[-1][1].append((u, v))
+                    else:
+                        groups.append((ex, [(u, v)]))
+                multi[st] = (ln, groups)
+        return EA, EB, multi
+
+    def _sorted_check(self, S, seq, grp, XY):
+        """Exact check that ``seq`` (endpoint ids) is in radial order around S with the
+        group ids ``grp`` (equal ids = collinear with S, consecutive; increasing ids = a
+        sigma-CCW turn). Float filter, exact sign when uncertain."""
+        if len(seq) < 2:
+            return True
+        a, b = seq[:-1], seq[1:]
+        ga, gb = grp[a], grp[b]
+        Sx, Sy = S
+        l_ = (XY[a, 0] - Sx) * (XY[b, 1] - Sy)
+        r_ = (XY[a, 1] - Sy) * (XY[b, 0] - Sx)
+        d = self.sc.sigma * (l_ - r_)
+        bnd = _ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
+        sure = np.where(d > bnd, 1, np.where(d < -bnd, -1, 2))
+        want = np.where(gb == ga + 1, 1, np.where(gb == ga, 0, 9))
+        if np.any(want == 9):
+            return False
+        P = self.sc.endpoints
+        for k in np.flatnonzero(sure != want).tolist():
+            if sure[k] != 2:
+                return False
+            o = self.sc.sigma * orient2d_exact_sign(S, P[int(a[k])], P[int(b[k])])
+            if o != want[k]:
+                return False
+        return True
+
+    def _radial_rank(self, S, XY):
+        """Exact radial group id (sigma-CCW from +d around S, collinear rays share an id)
+        of every ray, as an array over endpoint ids (-1 for non-rays)."""
+        rays = np.array(self.rays, dtype=np.int64)
+        sig = self.sc.sigma
+        dx, dy = self.S1[0] - self.S0[0], self.S1[1] - self.S0[1]
+        vx, vy = XY[rays, 0] - S[0], XY[rays, 1] - S[1]
+        ang = np.arctan2(sig * (dx * vy - dy * vx), dx * vx + dy * vy)
+        srt = rays[np.argsort(ang, kind="stable")]
+        P = self.sc.endpoints
+        g = np.full(len(P), -1, dtype=np.int64)
+        if len(srt) == 0:
+            return g
+        a, b = srt[:-1], srt[1:]
+        l_ = (XY[a, 0] - S[0]) * (XY[b, 1] - S[1])
+        r_ = (XY[a, 1] - S[1]) * (XY[b, 0] - S[0])
+        d = sig * (l_ - r_)
+        bnd = _ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
+        step = np.where(d > bnd, 1, np.where(d < -bnd, -1, 2))
+        for k in np.flatnonzero(step == 2).tolist():
+            step[k] = sig * orient2d_exact_sign(S, P[int(a[k])], P[int(b[k])])
+        if np.any(step < 0):       # float angles misordered: exact comparison sort
+            def cmp(x, y):
+                o = sig * orient2d(S, P[x], P[y])
+                return -1 if o > 0 else (1 if o < 0 else 0)
+            srt = np.array(sorted(srt.tolist(), key=cmp_to_key(cmp)), dtype=np.int64)
+            step = np.array([sig * orient2d(S, P[x], P[y])
+                             for x, y in zip(srt[:-1].tolist(), srt[1:].tolist())], dtype=np.int64)
+        g[srt] = np.concatenate(([0], np.cumsum(step)))
+        self._g1 = g
+        return g
+
+    def _events_batch(self, ev):
+        """Step 3, batch form: every swap in exact order (see _swap_events)."""
+        EA, EB, multi = ev
+        order, pos = self.order, self.pos
+        K = len(EA)
+        bounds = sorted(multi) + [K]
+        k = 0
+        fast = not self.graz
+        swap2 = self._swap2
+        for nxt in bounds:
+            for j in range(k, nxt):
+                a = EA[j]
+                b = EB[j]
+                pa = pos[a]
+                pb = pos[b]
+                if pb - pa == 1:
+                    i = pa
+                elif pa - pb == 1:
+                    i = pb
+                else:
+                    raise AssertionError(f"swap event ({a}, {b}) of non-adjacent rays")
+                if fast:
+                    swap2(i, None)
+                else:
+                    self._process_block(i, 2, (order[i], order[i + 1]), None)
+            if nxt == K:
+                break
+            ln, groups = multi[nxt]
+            for s_exact, pairs in groups:
+                self._batch_group(pairs, s_exact)
+            k = nxt + ln
+        self._last_blocks = []
+        if K:
+            g1 = self._g1.tolist()
+            seq = order[1:-1]
+            if any(g1[x] > g1[y] for x, y in zip(seq, seq[1:])):
+                raise AssertionError("final radial order disagrees with source1's")
+
+    def _batch_group(self, pairs, s_exact):
+        """Pairs collinear at one exact parameter: chain adjacent ones into blocks."""
+        order, pos = self.order, self.pos
+        starts = {}
+        for a, b in pairs:
+            pa, pb = pos[a], pos[b]
+            if abs(pa - pb) == 1:
+                i0 = min(pa, pb)
+                starts[i0] = (order[i0], order[i0 + 1])
+        blocks = []
+        used = set()
+        total = 0
+        for i0 in sorted(starts):
+            if i0 in used:
+                continue
+            j = i0
+            while j in starts:
+                used.add(j)
+                j += 1
+            m = j + 1 - i0
+            blocks.append((i0, m))
+            total += m * (m - 1) // 2
+        if total != len(pairs):
+            raise AssertionError("simultaneous swap events do not form collinear blocks")
+        for i0, m in blocks:
+            if m == 2 and not self.graz:
+                self._swap2(i0, s_exact)
+            else:
+                self._process_block(i0, m, starts[i0], s_exact)
+
+    def _swap2(self, i, s_exact):
+        """One swap of two rays u = order[i], v = order[i+1] (block m = 2, no grazing
+        segments): :meth:`_process_block` with _block / _deposit_block /
+        _inner_stacks_after inlined and specialised (same predicates, same results)."""
+        order, stacks = self.order, self.stacks
+        P = self.sc.endpoints
+        u = order[i]
+        v = order[i + 1]
+        self.events += 1
+        self.swaps += 1
+        L0, L1 = P[u], P[v]
+        ux, uy = L0
+        dx, dy = L1[0] - ux, L1[1] - uy
+        (S0x, S0y), (S1x, S1y) = self.S0, self.S1
+        l_, r_ = dx * (S1y - uy), dy * (S1x - ux)
+        d_ = l_ - r_
+        if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
+            p2sign = 1 if d_ > 0 else -1
+        else:
+            p2sign = orient2d(L0, L1, self.S1)
+            if p2sign == 0:
+                p2sign = -orient2d(L0, L1, self.S0)
+        # edges at u and v: S1 side (plus) / S0 side (minus) of L, or on L (coll)
+        collseg = None
+        pu, mu_n, pv_n, mv = [], 0, 0, []
+        for seg, other, oxy in self.inc_xy[u]:
+            if other == v:
+                if collseg is None:
+                    collseg = seg
+                continue
+            l_, r_ = dx * (oxy[1] - uy), dy * (oxy[0] - ux)
+            d_ = l_ - r_
+            if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
+                lr = 1 if d_ > 0 else -1
+            else:
+                lr = orient2d(L0, L1, oxy)
+                if lr == 0:
+                    continue
+            if lr == p2sign:
+                pu.append((seg, oxy, lr))
+            else:
+                mu_n += 1
+        for seg, other, oxy in self.inc_xy[v]:
+            if other == u:
+                continue
+            l_, r_ = dx * (oxy[1] - uy), dy * (oxy[0] - ux)
+            d_ = l_ - r_
+            if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
+                lr = 1 if d_ > 0 else -1
+            else:
+                lr = orient2d(L0, L1, oxy)
+                if lr == 0:
+                    continue
+            if lr == p2sign:
+                pv_n += 1
+            else:
+                mv.append((seg, oxy, lr))
+        hpu = bool(pu)
+        hmv = bool(mv)
+        if len(pu) == 1:
+            pu = [pu[0][0]]
+        elif pu:
+            pu = self._sort2(u, pu)
+        if len(mv) == 1:
+            mv = [mv[0][0]]
+        elif mv:
+            mv = self._sort2(v, mv)
+        if collseg is not None:
+            pu.append(collseg)
+        st = stacks[i]
+        if st:
+            iu, iv = self._inc_set[u], self._inc_set[v]
+            C = [x for x in st if x not in iu and x not in iv]
+        else:
+            C = st
+        if not C:
+            stacks[i] = pu + mv
+        else:
+            # insertion indices (binary search with the sign of orient(seg, p*))
+            l_, r_ = dx * (S0y - uy), dy * (S0x - ux)
+            A = l_ - r_
+            eA = _ORIENT_BOUND * (abs(l_) + abs(r_))
+            l_, r_ = dx * (S1y - uy), dy * (S1x - ux)
+            Bv = l_ - r_
+            eB = _ORIENT_BOUND * (abs(l_) + abs(r_))
+            D = A - Bv
+            eD = eA + eB + _EPS * abs(D)
+            sD = 1 if D > 0 else -1
+            good_D = abs(D) > 2.0 * eD
+            segf = self._seg_flat
+            cache = {}
+            ins = []
+            for e in (u, v):
+                ex_, ey_ = P[e]
+                lo, hi = 0, len(C)
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    sg = C[mid]
+                    sax, say, sbx, sby, O0, e0, O1, e1 = segf[sg]
+                    sp = cache.get(sg)
+                    if sp is None:
+                        p1 = A * O1
+                        p2 = Bv * O0
+                        N = p1 - p2
+                        eN = (eA * abs(O1) + abs(A) * e1 + eA * e1 + eB * abs(O0) + abs(Bv) * e0
+                              + eB * e0 + 4 * _EPS * (abs(p1) + abs(p2)))
+                        if good_D and abs(N) > 2.0 * eN:
+                            sp = sD if N > 0 else -sD
+                        else:
+                            sp = orient_at_line_point((sax, say), (sbx, sby), L0, L1,
+                                                      self.S0, self.S1)
+                        cache[sg] = sp
+                    l_ = (sbx - sax) * (ey_ - say)
+                    r_ = (sby - say) * (ex_ - sax)
+                    d_ = l_ - r_
+                    if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
+                        oe = 1 if d_ > 0 else -1
+                    else:
+                        oe = orient2d_exact_sign((sax, say), (sbx, sby), P[e])
+                    if oe != sp:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                ins.append(lo)
+            i_u, i_v = ins
+            # deposit on X = C[0]: only when both points are nearer than X (n = 2;
+            # n = 1 gives equal local structures on both sides)
+            if i_u == 0 and i_v == 0:
+                mk = self.marker
+                key = (hpu, mu_n > 0, mk[u], pv_n > 0, hmv, mk[v], collseg is not None)
+                tt = _TOK2.get(key)
+                if tt is None:
+                    info = [(0, key[0], key[1], key[2]), (1, key[3], key[4], key[5])]
+                    cl = {0} if key[6] else set()
+                    t1 = local_tokens(info, cl, "p1", "all", None)
+                    t2 = local_tokens(info, cl, "p2", "all", None)
+                    tt = _TOK2[key] = (t1, t2) if t1 != t2 else None
+                if tt is not None:
+                    X = C[0]
+                    lab = (u, v)
+                    t1 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[0])
+                    t2 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[1])
+                    a, b = self.seg_xy[X]
+                    oa = orient2d(L0, L1, a)
+                    a_side = "p2" if oa == p2sign else "p1"
+                    t = _line_seg_param(L0, L1, a, b)
+                    s_star = s_exact
+                    if s_star is None:
+                        s_star = line_source_param_exact(L0, L1, self.S0, self.S1)
+                    self.deposits.append(Deposit(X, t, (u, v), (u, v), t1, t2, a_side, s_star,
+                                                 L0=L0, L1=L1))
+            if i_u <= i_v:
+                stacks[i] = C[:i_u] + pu + C[i_u:i_v] + mv + C[i_v:]
+            else:
+                stacks[i] = C[:i_v] + mv + C[i_v:i_u] + pu + C[i_u:]
+        new = stacks[i]
+        if len(new) > 1:
+            nf = self.not_fv
+            for x in new[1:]:
+                nf[x] = True
+        order[i] = v
+        order[i + 1] = u
+        pos = self.pos
+        pos[v] = i
+        pos[u] = i + 1
+
+    def _sort2(self, e, edges):
+        """_sort_group with the two-edge case inlined (same comparisons as sorted())."""
+        if len(edges) == 2:
+            x0, x1 = edges
+            if orient2d(self.sc.endpoints[e], x0[1], x1[1]) * x1[2] > 0:
+                return [x1[0], x0[0]]
+            return [x0[0], x1[0]]
+        return self._sort_group(e, edges)
 
     def _s_now_exact(self):
         if self._s_now_cache is None:
