@@ -62,6 +62,29 @@ def orient2d_exact_sign(a, b, c) -> int:
     return (e > 0) - (e < 0)
 
 
+def cross_diff_sign(a, b, c, d) -> int:
+    """Sign of (b-a) x (d-c) (the direction of cd relative to ab), exact.
+
+    Same float filter as :func:`orient2d` (each factor is one rounded difference of
+    inputs, so Shewchuk's orientation error bound applies); integer arithmetic on the
+    floats' binary values when uncertain."""
+    l = (b[0] - a[0]) * (d[1] - c[1])
+    r = (b[1] - a[1]) * (d[0] - c[0])
+    e = l - r
+    if abs(e) > _ORIENT_BOUND * (abs(l) + abs(r)):
+        return 1 if e > 0 else -1
+    xs = (a[0], a[1], b[0], b[1], c[0], c[1], d[0], d[1])
+    if all(type(x) is float for x in xs):
+        q = [x.as_integer_ratio() for x in xs]
+        D = max(den for _, den in q)
+        ax, ay, bx, by, cx, cy, dx, dy = [n * (D // den) for n, den in q]
+        e = (bx - ax) * (dy - cy) - (by - ay) * (dx - cx)
+    else:
+        e = ((_F(b[0]) - _F(a[0])) * (_F(d[1]) - _F(c[1]))
+             - (_F(b[1]) - _F(a[1])) * (_F(d[0]) - _F(c[0])))
+    return (e > 0) - (e < 0)
+
+
 def _sign(x) -> int:
     return (x > 0) - (x < 0)
 

@@ -74,11 +74,13 @@ from functools import cmp_to_key
 import numpy as np
 
 from ..predicates import (_EPS, _ORIENT_BOUND, line_source_param, line_source_param_exact,
-                          orient2d, orient2d_exact, orient2d_exact_sign, orient2d_val,
+                          cross_diff_sign, orient2d, orient2d_exact, orient2d_exact_sign,
+                          orient2d_val,
                           orient_at_line_point)
 
 F0, FPI = -1, -2      # sentinel rays: along +source direction / along -source direction
 _TOK2 = {}            # local-structure templates of two-point blocks (labels 0, 1), see _swap2
+_TOK1 = {}            # ... of one-point blocks through a source endpoint, see _src1
 
 
 @dataclass
@@ -518,8 +520,16 @@ class Sweep:
         stacks = [None]
         stacks[0] = active
         self._check_tops(active)
+        fast = not self.graz
         for gr in groups:
             m = len(gr)
+            if m == 1 and fast:
+                after = self._src1(gr[0], active, S0, "gt")
+                order.append(gr[0])
+                stacks.append(after)
+                self._check_tops(after)
+                active = after
+                continue
             inc_ids = set()
             for e in gr:
                 for seg, _ in self.inc[e]:
@@ -552,6 +562,76 @@ class Sweep:
         self.order = order
         self.stacks = stacks
         self.pos = {e: i for i, e in enumerate(order)}
+
+    def _src1(self, e, stack, S, domain):
+        """A one-point block on the line S -> e through a source endpoint (Steps 2 / 4;
+        no grazing segments): _block + _deposit_block specialised. Returns the stack
+        after the ray (C with e's S0-side edges inserted) for domain 'gt'."""
+        P = self.sc.endpoints
+        L1 = P[e]
+        ex_, ey_ = L1
+        Sx, Sy = S
+        dx, dy = ex_ - Sx, ey_ - Sy
+        p2sign = orient2d(S, L1, self.S1)
+        if p2sign == 0:
+            p2sign = -orient2d(S, L1, self.S0)
+        BND = _ORIENT_BOUND
+        pl, mi = [], []
+        for seg, other, oxy in self.inc_xy[e]:
+            l_ = dx * (oxy[1] - Sy)
+            r_ = dy * (oxy[0] - Sx)
+            d_ = l_ - r_
+            if abs(d_) > BND * (abs(l_) + abs(r_)):
+                lr = 1 if d_ > 0 else -1
+            else:
+                lr = orient2d(S, L1, oxy)
+                if lr == 0:
+                    continue
+            (pl if lr == p2sign else mi).append((seg, oxy, lr))
+        iset = self._inc_set[e]
+        C = [x for x in stack if x not in iset]
+        ins = 0
+        if C:
+            segf = self._seg_flat
+            cache = {}
+            lo, hi = 0, len(C)
+            while lo < hi:
+                mid = (lo + hi) >> 1
+                sg = C[mid]
+                sax, say, sbx, sby = segf[sg][:4]
+                sp = cache.get(sg)
+                if sp is None:
+                    sp = cache[sg] = orient2d((sax, say), (sbx, sby), S)
+                if orient2d((sax, say), (sbx, sby), L1) != sp:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            ins = lo
+            if ins == 0:
+                src = "source0" if domain == "gt" else "source1"
+                key = (bool(pl), bool(mi), self.marker[e], domain)
+                tt = _TOK1.get(key)
+                if tt is None:
+                    info = [(0, key[0], key[1], key[2])]
+                    t1 = local_tokens(info, set(), "p1", domain, "S")
+                    t2 = local_tokens(info, set(), "p2", domain, "S")
+                    tt = _TOK1[key] = (t1, t2) if t1 != t2 else False
+                if tt:
+                    X = C[0]
+                    lab = {0: e, None: None, "S": src}
+                    t1 = tuple((k_, lab[x]) for k_, x in tt[0])
+                    t2 = tuple((k_, lab[x]) for k_, x in tt[1])
+                    a, b = self.seg_xy[X]
+                    a_side = "p2" if orient2d(S, L1, a) == p2sign else "p1"
+                    t = _line_seg_param(S, L1, a, b)
+                    self.deposits.append(Deposit(X, t, (src, e), (e,), t1, t2, a_side,
+                                                 0 if domain == "gt" else 1, L0=S, L1=L1))
+        if domain != "gt":
+            return None
+        if not mi:
+            return C
+        segs = [mi[0][0]] if len(mi) == 1 else self._sort2(e, mi)
+        return C[:ins] + segs + C[ins:]
 
     def _cmp_fixed(self, x, y):
         gx, sx, hx = x
@@ -604,6 +684,7 @@ class Sweep:
 
     def _events_kinetic(self):
         """Step 3, kinetic form: a heap of the adjacent pairs' collinearity parameters."""
+        self._swap2 = self._make_swap2()
         self.heap = []
         self.s_now_pair, self.s_now_f, self.s_now_e = None, -1.0, 0.0
         self._s_now_cache = None
@@ -652,6 +733,8 @@ class Sweep:
                 # block occupies positions i0..j
                 x = starts[i0]
                 if j == i0 + 1 and not self.graz:
+                    self.events += 1
+                    self.swaps += 1
                     self._swap2(i0, s_exact)
                     self._last_blocks.append((i0, 2))
                 else:
@@ -830,8 +913,11 @@ class Sweep:
         bounds = sorted(multi) + [K]
         k = 0
         fast = not self.graz
-        swap2 = self._swap2
+        self._swap2 = swap2 = self._make_swap2()
         for nxt in bounds:
+            if fast:
+                self.events += nxt - k
+                self.swaps += nxt - k
             for j in range(k, nxt):
                 a = EA[j]
                 b = EB[j]
@@ -886,175 +972,217 @@ class Sweep:
             raise AssertionError("simultaneous swap events do not form collinear blocks")
         for i0, m in blocks:
             if m == 2 and not self.graz:
+                self.events += 1
+                self.swaps += 1
                 self._swap2(i0, s_exact)
             else:
                 self._process_block(i0, m, starts[i0], s_exact)
 
-    def _swap2(self, i, s_exact):
-        """One swap of two rays u = order[i], v = order[i+1] (block m = 2, no grazing
-        segments): :meth:`_process_block` with _block / _deposit_block /
-        _inner_stacks_after inlined and specialised (same predicates, same results)."""
-        order, stacks = self.order, self.stacks
+    def _make_swap2(self):
+        """The two-ray swap (block m = 2, no grazing segments) as a closure over the sweep
+        state: :meth:`_process_block` with _block / _deposit_block / _inner_stacks_after
+        inlined and specialised; same predicates, same results. ``swap2(i, s_exact)``
+        exchanges u = order[i] and v = order[i+1] (the caller counts the event).
+
+        Stack insertion ("is segment X of C nearer to p* than u / v?") uses the position
+        tau of X's crossing along L (u at 0, v at 1): X is nearer than point e iff
+        sign(orient(X, e)) != sign((X.b - X.a) x (u - v)) -- the general code's test
+        orient(X, e) != orient(X, p*) with the constructed point p* replaced by the
+        direction of L, equivalent because every X of C crosses L beyond p* (tau > tau*).
+        """
+        order, stacks, pos = self.order, self.stacks, self.pos
         P = self.sc.endpoints
-        u = order[i]
-        v = order[i + 1]
-        self.events += 1
-        self.swaps += 1
-        L0, L1 = P[u], P[v]
-        ux, uy = L0
-        dx, dy = L1[0] - ux, L1[1] - uy
-        (S0x, S0y), (S1x, S1y) = self.S0, self.S1
-        l_, r_ = dx * (S1y - uy), dy * (S1x - ux)
-        d_ = l_ - r_
-        if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
-            p2sign = 1 if d_ > 0 else -1
-        else:
-            p2sign = orient2d(L0, L1, self.S1)
-            if p2sign == 0:
-                p2sign = -orient2d(L0, L1, self.S0)
-        # edges at u and v: S1 side (plus) / S0 side (minus) of L, or on L (coll)
-        collseg = None
-        pu, mu_n, pv_n, mv = [], 0, 0, []
-        for seg, other, oxy in self.inc_xy[u]:
-            if other == v:
-                if collseg is None:
-                    collseg = seg
-                continue
-            l_, r_ = dx * (oxy[1] - uy), dy * (oxy[0] - ux)
+        inc_xy, inc_set, segf = self.inc_xy, self._inc_set, self._seg_flat
+        marker, not_fv, deposits, seg_xy = self.marker, self.not_fv, self.deposits, self.seg_xy
+        S0, S1 = self.S0, self.S1
+        (S0x, S0y), (S1x, S1y) = S0, S1
+        sort2 = self._sort2
+        BND = _ORIENT_BOUND
+        tok2 = _TOK2
+
+        def swap2(i, s_exact):
+            u = order[i]
+            v = order[i + 1]
+            L0 = P[u]
+            L1 = P[v]
+            ux, uy = L0
+            vx, vy = L1
+            dx = vx - ux
+            dy = vy - uy
+            l_ = dx * (S1y - uy)
+            r_ = dy * (S1x - ux)
             d_ = l_ - r_
-            if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
-                lr = 1 if d_ > 0 else -1
+            if d_ > BND * (abs(l_) + abs(r_)):
+                p2sign = 1
+            elif -d_ > BND * (abs(l_) + abs(r_)):
+                p2sign = -1
             else:
-                lr = orient2d(L0, L1, oxy)
-                if lr == 0:
+                p2sign = orient2d(L0, L1, S1)
+                if p2sign == 0:
+                    p2sign = -orient2d(L0, L1, S0)
+            # edges at u and v: S1 side (plus) / S0 side (minus) of L, or on L (coll)
+            collseg = None
+            pu = []
+            mv = []
+            mu_n = pv_n = 0
+            for seg, other, oxy in inc_xy[u]:
+                if other == v:
+                    if collseg is None:
+                        collseg = seg
                     continue
-            if lr == p2sign:
-                pu.append((seg, oxy, lr))
-            else:
-                mu_n += 1
-        for seg, other, oxy in self.inc_xy[v]:
-            if other == u:
-                continue
-            l_, r_ = dx * (oxy[1] - uy), dy * (oxy[0] - ux)
-            d_ = l_ - r_
-            if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
-                lr = 1 if d_ > 0 else -1
-            else:
-                lr = orient2d(L0, L1, oxy)
-                if lr == 0:
+                l_ = dx * (oxy[1] - uy)
+                r_ = dy * (oxy[0] - ux)
+                d_ = l_ - r_
+                if abs(d_) > BND * (abs(l_) + abs(r_)):
+                    lr = 1 if d_ > 0 else -1
+                else:
+                    lr = orient2d(L0, L1, oxy)
+                    if lr == 0:
+                        continue
+                if lr == p2sign:
+                    pu.append((seg, oxy, lr))
+                else:
+                    mu_n += 1
+            for seg, other, oxy in inc_xy[v]:
+                if other == u:
                     continue
-            if lr == p2sign:
-                pv_n += 1
+                l_ = dx * (oxy[1] - uy)
+                r_ = dy * (oxy[0] - ux)
+                d_ = l_ - r_
+                if abs(d_) > BND * (abs(l_) + abs(r_)):
+                    lr = 1 if d_ > 0 else -1
+                else:
+                    lr = orient2d(L0, L1, oxy)
+                    if lr == 0:
+                        continue
+                if lr == p2sign:
+                    pv_n += 1
+                else:
+                    mv.append((seg, oxy, lr))
+            hpu = bool(pu)
+            hmv = bool(mv)
+            if len(pu) == 1:
+                pu = [pu[0][0]]
+            elif pu:
+                pu = sort2(u, pu)
+            if len(mv) == 1:
+                mv = [mv[0][0]]
+            elif mv:
+                mv = sort2(v, mv)
+            if collseg is not None:
+                pu.append(collseg)
+            st = stacks[i]
+            if st:
+                iu = inc_set[u]
+                iv = inc_set[v]
+                C = [x for x in st if x not in iu and x not in iv]
             else:
-                mv.append((seg, oxy, lr))
-        hpu = bool(pu)
-        hmv = bool(mv)
-        if len(pu) == 1:
-            pu = [pu[0][0]]
-        elif pu:
-            pu = self._sort2(u, pu)
-        if len(mv) == 1:
-            mv = [mv[0][0]]
-        elif mv:
-            mv = self._sort2(v, mv)
-        if collseg is not None:
-            pu.append(collseg)
-        st = stacks[i]
-        if st:
-            iu, iv = self._inc_set[u], self._inc_set[v]
-            C = [x for x in st if x not in iu and x not in iv]
-        else:
-            C = st
-        if not C:
-            stacks[i] = pu + mv
-        else:
-            # insertion indices (binary search with the sign of orient(seg, p*))
-            l_, r_ = dx * (S0y - uy), dy * (S0x - ux)
-            A = l_ - r_
-            eA = _ORIENT_BOUND * (abs(l_) + abs(r_))
-            l_, r_ = dx * (S1y - uy), dy * (S1x - ux)
-            Bv = l_ - r_
-            eB = _ORIENT_BOUND * (abs(l_) + abs(r_))
-            D = A - Bv
-            eD = eA + eB + _EPS * abs(D)
-            sD = 1 if D > 0 else -1
-            good_D = abs(D) > 2.0 * eD
-            segf = self._seg_flat
-            cache = {}
-            ins = []
-            for e in (u, v):
-                ex_, ey_ = P[e]
-                lo, hi = 0, len(C)
+                C = st
+            if not C:
+                new = pu + mv
+            else:
+                nC = len(C)
+                wcache = {}
+                # u: binary search over C
+                lo, hi = 0, nC
                 while lo < hi:
-                    mid = (lo + hi) // 2
+                    mid = (lo + hi) >> 1
                     sg = C[mid]
-                    sax, say, sbx, sby, O0, e0, O1, e1 = segf[sg]
-                    sp = cache.get(sg)
-                    if sp is None:
-                        p1 = A * O1
-                        p2 = Bv * O0
-                        N = p1 - p2
-                        eN = (eA * abs(O1) + abs(A) * e1 + eA * e1 + eB * abs(O0) + abs(Bv) * e0
-                              + eB * e0 + 4 * _EPS * (abs(p1) + abs(p2)))
-                        if good_D and abs(N) > 2.0 * eN:
-                            sp = sD if N > 0 else -sD
-                        else:
-                            sp = orient_at_line_point((sax, say), (sbx, sby), L0, L1,
-                                                      self.S0, self.S1)
-                        cache[sg] = sp
-                    l_ = (sbx - sax) * (ey_ - say)
-                    r_ = (sby - say) * (ex_ - sax)
+                    sax, say, sbx, sby = segf[sg][:4]
+                    ex = sbx - sax
+                    ey = sby - say
+                    l_ = ex * (uy - vy)
+                    r_ = ey * (ux - vx)
                     d_ = l_ - r_
-                    if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
+                    if abs(d_) > BND * (abs(l_) + abs(r_)):
+                        sw = 1 if d_ > 0 else -1
+                    else:
+                        sw = cross_diff_sign((sax, say), (sbx, sby), L1, L0)
+                        if sw == 0:
+                            sw = orient_at_line_point((sax, say), (sbx, sby), L0, L1, S0, S1)
+                    wcache[sg] = sw
+                    l_ = ex * (uy - say)
+                    r_ = ey * (ux - sax)
+                    d_ = l_ - r_
+                    if abs(d_) > BND * (abs(l_) + abs(r_)):
                         oe = 1 if d_ > 0 else -1
                     else:
-                        oe = orient2d_exact_sign((sax, say), (sbx, sby), P[e])
-                    if oe != sp:
+                        oe = orient2d_exact_sign((sax, say), (sbx, sby), L0)
+                    if oe != sw:
                         lo = mid + 1
                     else:
                         hi = mid
-                ins.append(lo)
-            i_u, i_v = ins
-            # deposit on X = C[0]: only when both points are nearer than X (n = 2;
-            # n = 1 gives equal local structures on both sides)
-            if i_u == 0 and i_v == 0:
-                mk = self.marker
-                key = (hpu, mu_n > 0, mk[u], pv_n > 0, hmv, mk[v], collseg is not None)
-                tt = _TOK2.get(key)
-                if tt is None:
-                    info = [(0, key[0], key[1], key[2]), (1, key[3], key[4], key[5])]
-                    cl = {0} if key[6] else set()
-                    t1 = local_tokens(info, cl, "p1", "all", None)
-                    t2 = local_tokens(info, cl, "p2", "all", None)
-                    tt = _TOK2[key] = (t1, t2) if t1 != t2 else None
-                if tt is not None:
-                    X = C[0]
-                    lab = (u, v)
-                    t1 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[0])
-                    t2 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[1])
-                    a, b = self.seg_xy[X]
-                    oa = orient2d(L0, L1, a)
-                    a_side = "p2" if oa == p2sign else "p1"
-                    t = _line_seg_param(L0, L1, a, b)
-                    s_star = s_exact
-                    if s_star is None:
-                        s_star = line_source_param_exact(L0, L1, self.S0, self.S1)
-                    self.deposits.append(Deposit(X, t, (u, v), (u, v), t1, t2, a_side, s_star,
-                                                 L0=L0, L1=L1))
-            if i_u <= i_v:
-                stacks[i] = C[:i_u] + pu + C[i_u:i_v] + mv + C[i_v:]
-            else:
-                stacks[i] = C[:i_v] + mv + C[i_v:i_u] + pu + C[i_u:]
-        new = stacks[i]
-        if len(new) > 1:
-            nf = self.not_fv
-            for x in new[1:]:
-                nf[x] = True
-        order[i] = v
-        order[i + 1] = u
-        pos = self.pos
-        pos[v] = i
-        pos[u] = i + 1
+                i_u = lo
+                lo, hi = 0, nC
+                while lo < hi:
+                    mid = (lo + hi) >> 1
+                    sg = C[mid]
+                    sax, say, sbx, sby = segf[sg][:4]
+                    ex = sbx - sax
+                    ey = sby - say
+                    sw = wcache.get(sg)
+                    if sw is None:
+                        l_ = ex * (uy - vy)
+                        r_ = ey * (ux - vx)
+                        d_ = l_ - r_
+                        if abs(d_) > BND * (abs(l_) + abs(r_)):
+                            sw = 1 if d_ > 0 else -1
+                        else:
+                            sw = cross_diff_sign((sax, say), (sbx, sby), L1, L0)
+                            if sw == 0:
+                                sw = orient_at_line_point((sax, say), (sbx, sby), L0, L1,
+                                                          S0, S1)
+                    l_ = ex * (vy - say)
+                    r_ = ey * (vx - sax)
+                    d_ = l_ - r_
+                    if abs(d_) > BND * (abs(l_) + abs(r_)):
+                        oe = 1 if d_ > 0 else -1
+                    else:
+                        oe = orient2d_exact_sign((sax, say), (sbx, sby), L1)
+                    if oe != sw:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                i_v = lo
+                # deposit on X = C[0] only when both points are nearer than X (n = 2;
+                # n = 1 gives equal local structures on both sides, n = 0 none)
+                if i_u == 0 and i_v == 0:
+                    key = (hpu, mu_n > 0, marker[u], pv_n > 0, hmv, marker[v],
+                           collseg is not None)
+                    tt = tok2.get(key)
+                    if tt is None:
+                        info = [(0, key[0], key[1], key[2]), (1, key[3], key[4], key[5])]
+                        cl = {0} if key[6] else set()
+                        t1 = local_tokens(info, cl, "p1", "all", None)
+                        t2 = local_tokens(info, cl, "p2", "all", None)
+                        tt = tok2[key] = (t1, t2) if t1 != t2 else False
+                    if tt:
+                        X = C[0]
+                        lab = (u, v)
+                        t1 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[0])
+                        t2 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[1])
+                        a, b = seg_xy[X]
+                        a_side = "p2" if orient2d(L0, L1, a) == p2sign else "p1"
+                        t = _line_seg_param(L0, L1, a, b)
+                        s_star = s_exact
+                        if s_star is None:
+                            s_star = line_source_param_exact(L0, L1, S0, S1)
+                        deposits.append(Deposit(X, t, lab, lab, t1, t2, a_side, s_star,
+                                                L0=L0, L1=L1))
+                if i_u <= i_v:
+                    new = C[:i_u] + pu + C[i_u:i_v] + mv + C[i_v:]
+                else:
+                    new = C[:i_v] + mv + C[i_v:i_u] + pu + C[i_u:]
+            stacks[i] = new
+            if len(new) > 1:
+                for x in new[1:]:
+                    not_fv[x] = True
+            order[i] = v
+            order[i + 1] = u
+            pos[v] = i
+            pos[u] = i + 1
+
+        return swap2
 
     def _sort2(self, e, edges):
         """_sort_group with the two-edge case inlined (same comparisons as sorted())."""
@@ -1112,6 +1240,10 @@ class Sweep:
                 j += 1
             pts = order[i:j]
             m = len(pts)
+            if m == 1 and not self.graz:
+                self._src1(pts[0], stacks[i - 1], S1, "lt")
+                i = j
+                continue
             inc_ids = set()
             for e in pts:
                 for seg, _ in self.inc[e]:
