@@ -120,6 +120,11 @@ class FlatlandMesh:
     rays: int
     discontinuity_points: int
     cells: int
+    seeding: str = "propagate"
+    direct_seeds: int = 0         # seeds computed by the direct visibility computation
+    propagated_seeds: int = 0     # seeds reached by segment-to-segment propagation (§2.2)
+    fully_visible_seeds: int = 0  # seeds on fully visible segments (whole source)
+    trace: dict = None            # per segment id: how its seed was obtained (debugging)
 
 
 def _exact_t(dep, a, b):
@@ -128,8 +133,18 @@ def _exact_t(dep, a, b):
     return A / (A - B)
 
 
-def compute(scene: FlatlandScene) -> FlatlandMesh:
-    """Sweep (§2.1) then backprojections (§2.2); see the module docstring."""
+def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = False
+            ) -> FlatlandMesh:
+    """Sweep (§2.1) then backprojections (§2.2); see the module docstring.
+
+    ``seeding="propagate"`` (default): fully visible segments are the seeds and the
+    backprojection travels from segment to segment around endpoints (Figure 7, with the
+    walk from u to w, :class:`backprojection.Propagator`); segments no link reaches are
+    seeded directly (counted in ``FlatlandMesh.direct_seeds``). ``seeding="direct"``:
+    every segment that is not fully visible is seeded by the direct computation (the
+    reference). ``verify=True`` checks every propagated seed against the direct one."""
+    if seeding not in ("propagate", "direct"):
+        raise ValueError(f"seeding must be 'propagate' or 'direct', got {seeding!r}")
     sw = Sweep(scene)
     res = sw.run()
     geom = Geometry(scene)
@@ -145,9 +160,8 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
             blockers[sg.id] = (sg.a, sg.b, sg.a_id, sg.b_id, sw.cls[sg.a_id], sw.cls[sg.b_id], g0)
     markers = [e for e, m in enumerate(sw.marker) if m and sw.cls[e] > 0]
     seeder = DirectSeeder(scene, geom, blockers, markers)
-    # pass 1: points, dark cells and the seed viewpoints of every segment
+    # pass 1: points and dark cells of every segment
     plan = []
-    seeds_x, seeds_own, seeds_at = [], [], []
     for sg in scene.segments:
         deps = by_seg.get(sg.id, [])
         # group deposits by exact position (exact rational t, never a tolerance)
@@ -177,44 +191,83 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
                     else:
                         for c in range(0, k + 1):
                             emit[c] = False
-        if not (fv and not markers):
-            for c in range(len(emit)):
-                if emit[c] and (c == 0 or not emit[c - 1]):
-                    tm = 0.5 * (bounds[c] + bounds[c + 1])
-                    seeds_x.append((sg.a[0] + tm * (sg.b[0] - sg.a[0]),
-                                    sg.a[1] + tm * (sg.b[1] - sg.a[1])))
-                    seeds_own.append(sg.id)
-                    seeds_at.append((sg.id, c))
         plan.append((sg, groups, pts, bounds, emit, fv))
-    seeds = dict(zip(seeds_at, seeder.tokens_batch(seeds_x, seeds_own)))
-    # pass 2: seeds propagated cell to cell (§2.2 updates)
+    # pass 2: seeds, propagated cell to cell along each segment (§2.2 updates)
+    toks_of = [[None] * (len(p[3]) - 1) for p in plan]
+    trace: dict = {}
+
+    def midpoint(sid, c):
+        sg, bounds = plan[sid][0], plan[sid][3]
+        tm = 0.5 * (bounds[c] + bounds[c + 1])
+        return (sg.a[0] + tm * (sg.b[0] - sg.a[0]), sg.a[1] + tm * (sg.b[1] - sg.a[1]))
+
+    def fill(sid, c, toks):
+        sg, groups, _, _, emit, _ = plan[sid]
+        row = toks_of[sid]
+        row[c] = toks
+        for k in range(c + 1, len(row)):
+            if not emit[k] or row[k] is not None:
+                break
+            row[k] = _cross_group(geom, scene, sg, groups[k - 1], row[k - 1], True)
+        for k in range(c - 1, -1, -1):
+            if not emit[k] or row[k] is not None:
+                break
+            row[k] = _cross_group(geom, scene, sg, groups[k], row[k + 1], False)
+
+    def open_cells(sid):
+        emit, row = plan[sid][4], toks_of[sid]
+        return [c for c in range(len(row)) if emit[c] and row[c] is None
+                and (c == 0 or not emit[c - 1] or row[c - 1] is not None)]
+
+    def seed_directly(sids, kind="direct"):
+        xs, owns, at = [], [], []
+        for sid in sids:
+            for c in open_cells(sid):
+                xs.append(midpoint(sid, c))
+                owns.append(sid)
+                at.append((sid, c))
+        sd = seeder if kind == "direct" else DirectSeeder(scene, geom, {}, markers)
+        for (sid, c), tk in zip(at, sd.tokens_batch(xs, owns)):
+            if toks_of[sid][c] is None:
+                fill(sid, c, tk)
+                trace[sid] = {"seed": kind, "cell": c}
+        return len(at)
+
+    n_direct = n_prop = n_fv = 0
+    need = [p[0].id for p in plan if any(p[4])]
+    fvs = [sid for sid in need if plan[sid][5]]
+    if seeding == "direct":
+        if markers:
+            n_direct += seed_directly(need)
+        else:
+            for sid in fvs:
+                fill(sid, open_cells(sid)[0], WHOLE)
+                trace[sid] = {"seed": "whole", "cell": 0}
+                n_fv += 1
+            n_direct += seed_directly([s for s in need if not plan[s][5]])
+    else:
+        if markers:
+            n_fv += seed_directly(fvs, kind="markers")
+        else:
+            for sid in fvs:
+                c = open_cells(sid)[0]
+                fill(sid, c, WHOLE)
+                trace[sid] = {"seed": "whole", "cell": c}
+                n_fv += 1
+        n_direct_, n_prop = _propagate(scene, sw, geom, plan, toks_of, trace, need, fill,
+                                       seed_directly, seeder, midpoint, verify)
+        n_direct += n_direct_
     out = []
     n_pts = n_cells = 0
     for sg, groups, pts, bounds, emit, fv in plan:
         cells = []
-        toks = None
+        row = toks_of[sg.id]
         for c in range(len(bounds) - 1):
             t0, t1 = bounds[c], bounds[c + 1]
             if not emit[c]:
-                toks = None
                 cells.append(Cell(t0, t1, [], ()))
                 continue
-            if toks is None:
-                toks = WHOLE if fv and not markers else seeds[(sg.id, c)]
-            else:
-                ds, te = groups[c - 1]
-                w = []
-
-                def pos_at_w(tk, dp, sg=sg, te=te, w=w):
-                    if not w:
-                        w.append((Fraction(sg.a[0]) + te * (Fraction(sg.b[0]) - Fraction(sg.a[0])),
-                                  Fraction(sg.a[1]) + te * (Fraction(sg.b[1]) - Fraction(sg.a[1]))))
-                    return _insert_pos(geom, scene, w[0], tk, dp)
-                for d in ds:
-                    if d.horizon:
-                        continue
-                    before = d.a_side
-                    toks = tuple(replace_local(list(toks), d, before, pos_at_w))
+            toks = row[c]
             cells.append(Cell(t0, t1, _pieces(geom, scene, sg, t0, t1, toks), toks))
         # a source-line crossing is a discontinuity only if the lit side sees something
         k = 0
@@ -233,7 +286,185 @@ def compute(scene: FlatlandScene) -> FlatlandMesh:
         n_cells += len(cells)
         out.append(SegmentMesh(sg.id, sg.a, sg.b, sg.a_id, sg.b_id, sg.kind, sg.blocking, fv,
                                pts, cells))
-    return FlatlandMesh(scene, out, res.events, res.swaps, res.rays, n_pts, n_cells)
+    return FlatlandMesh(scene, out, res.events, res.swaps, res.rays, n_pts, n_cells,
+                        seeding=seeding, direct_seeds=n_direct, propagated_seeds=n_prop,
+                        fully_visible_seeds=n_fv, trace=trace)
+
+
+def _cross_group(geom, scene, sg, group, toks, forward):
+    """Tokens of the next cell along ``sg`` across one group of deposits at a point."""
+    ds, te = group
+    w = []
+
+    def pos_at_w(tk, dp):
+        if not w:
+            w.append((Fraction(sg.a[0]) + te * (Fraction(sg.b[0]) - Fraction(sg.a[0])),
+                      Fraction(sg.a[1]) + te * (Fraction(sg.b[1]) - Fraction(sg.a[1]))))
+        return _insert_pos(geom, scene, w[0], tk, dp)
+    for d in ds:
+        if d.horizon:
+            continue
+        before = d.a_side if forward else ("p1" if d.a_side == "p2" else "p2")
+        toks = tuple(replace_local(list(toks), d, before, pos_at_w))
+    return toks
+
+
+def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly, seeder,
+               midpoint, verify):
+    """Segment-to-segment propagation (§2.2, Figure 7) as a breadth-first search from the
+    segments already seeded; returns (direct seeds, propagated seeds)."""
+    from collections import deque
+    from functools import cmp_to_key
+    from .backprojection import Propagator, _Arc
+    from ..predicates import orient2d
+    P = scene.endpoints
+    S0, S1 = sw.S0, sw.S1
+    prop = Propagator(sw, geom)
+    inc: dict = {}
+    for sg in scene.segments:
+        if sw.seg_ok[sg.id]:
+            inc.setdefault(sg.a_id, []).append(sg)
+            inc.setdefault(sg.b_id, []).append(sg)
+
+    def misses_source(sg):
+        return orient2d(sg.a, sg.b, S0) * orient2d(sg.a, sg.b, S1) > 0
+
+    # candidate links, indexed by the segment T they start from
+    links_by_T: dict = {}
+    has_link = set()
+    for sid in need:
+        sg, groups, _, _, emit, fv = plan[sid]
+        if fv or not misses_source(sg) and sg.blocking:
+            continue
+        if not sg.blocking and not misses_source(sg):
+            continue
+        for k, (ds, te) in enumerate(groups):
+            for d in ds:
+                if d.horizon:
+                    continue
+                u = d.line[-1]
+                if len(d.line) >= 2:
+                    vpt = P[d.line[-2]]
+                else:
+                    vpt = S0 if d.tag[0] == "source0" else S1
+                up = P[u]
+                d_w = (vpt, -1)
+                for T in inc.get(u, []):
+                    if T.id == sid or not misses_source(T):
+                        continue
+                    o = T.b if T.a_id == u else T.a
+                    rots = ([1 if orient2d(up, o, S0) > 0 else -1] if T.blocking else [1, -1])
+                    for rot in rots:
+                        arc = _Arc(up, (o, 1), rot)
+                        if any(E.blocking and E.id != T.id and
+                               arc.strictly_inside((E.b if E.a_id == u else E.a, 1), d_w)
+                               for E in inc.get(u, [])):
+                            continue
+                        sigma = -rot
+                        c = k if orient2d(vpt, up, sg.a) == sigma else k + 1
+                        if not emit[c]:
+                            continue
+                        wx = float(sg.a[0] + float(te) * (sg.b[0] - sg.a[0]))
+                        wy = float(sg.a[1] + float(te) * (sg.b[1] - sg.a[1]))
+                        cost = (wx - up[0]) ** 2 + (wy - up[1]) ** 2
+                        links_by_T.setdefault(T.id, []).append(
+                            (cost, sid, c, k, d, u, vpt, T, rot, sigma))
+                        has_link.add(sid)
+    for lst in links_by_T.values():
+        lst.sort(key=lambda x: x[0])
+
+    def known(sid):
+        return all(t is not None for t, e in zip(toks_of[sid], plan[sid][4]) if e)
+
+    def run_link(link):
+        cost, sid, c, k, d, u, vpt, T, rot, sigma = link
+        sg, groups = plan[sid][0], plan[sid][1]
+        up = P[u]
+        rowT = toks_of[T.id]
+        start = rowT[0] if T.a_id == u else rowT[-1]
+        if start is None:
+            return None
+        toks = tuple(start)
+        tr = {"seed": "link", "cell": c, "u": u, "T": T.id, "line": d.tag, "point": k,
+              "rot": rot, "rotation": [], "walk": [], "at_w": []}
+        arc = _Arc(up, ((T.b if T.a_id == u else T.a), 1), rot)
+        d_w = (vpt, -1)
+        sel = [x for x in prop.around(u) if arc.strictly_inside(x[0], d_w)]
+        sel.sort(key=cmp_to_key(lambda a, b: arc.cmp(a[0], b[0])))
+        for dr, pts, src in sel:
+            def side_of(L0, L1, dr=dr):
+                return -rot * dr[1] * _dot(L0, L1, up, dr[0])
+            toks, ch = prop.apply(pts, src, toks, side_of, up)
+            tr["rotation"].append((pts, src, ch))
+        te = groups[k][1]
+        F = Fraction
+        w = (F(sg.a[0]) + te * (F(sg.b[0]) - F(sg.a[0])),
+             F(sg.a[1]) + te * (F(sg.b[1]) - F(sg.a[1])))
+        for tt, pts, src, z in prop.walk(u, vpt, w):
+            toks, ch = prop.apply(pts, src, toks, lambda L0, L1: orient2d(L0, L1, up), z)
+            tr["walk"].append((pts, src, ch))
+        ws = []
+
+        def pos_at_w(tk, dp):
+            return _insert_pos(geom, scene, w, tk, dp)
+        for d2 in groups[k][0]:
+            if d2 is d or d2.horizon:
+                continue
+            if orient2d(vpt, up, P[d2.line[0]]) != sigma:
+                continue
+            same = orient2d(d2.L0, d2.L1, up) == orient2d(d2.L0, d2.L1, sg.a)
+            before = d2.a_side if same else ("p1" if d2.a_side == "p2" else "p2")
+            toks = tuple(replace_local(list(toks), d2, before, pos_at_w))
+            ws.append(d2.tag)
+        tr["at_w"] = ws
+        return toks, tr
+
+    n_direct = n_prop = 0
+    # segments no link can reach: seeded directly, in one batch
+    lone = [sid for sid in need if not known(sid) and sid not in has_link]
+    n_direct += seed_directly(lone)
+    queue = deque()
+    for sid in need:
+        if known(sid):
+            queue.extend(links_by_T.get(sid, []))
+    pending = [sid for sid in need if not known(sid)]
+    while True:
+        while queue:
+            link = queue.popleft()
+            sid, c = link[1], link[2]
+            if toks_of[sid][c] is not None:
+                continue
+            try:
+                got = run_link(link)
+            except AssertionError:
+                got = None
+            if got is None:
+                continue
+            toks, tr = got
+            if verify:
+                ref = seeder.tokens(midpoint(sid, c), sid)
+                if tuple(ref) != tuple(toks):
+                    raise AssertionError(f"propagated seed of segment {sid} cell {c}: "
+                                         f"{toks} != direct {ref} (link {tr})")
+            fill(sid, c, toks)
+            trace[sid] = tr
+            n_prop += 1
+            if known(sid):
+                queue.extend(links_by_T.get(sid, []))
+        pending = [sid for sid in pending if not known(sid)]
+        if not pending:
+            break
+        # stuck: seed one segment directly (the one opening most links), then go on
+        best = max(pending, key=lambda s: (len(links_by_T.get(s, [])), -s))
+        n_direct += seed_directly([best])
+        if known(best):
+            queue.extend(links_by_T.get(best, []))
+    return n_direct, n_prop
+
+
+def _dot(a0, a1, b0, b1):
+    from .backprojection import _dot_sign
+    return _dot_sign(a0, a1, b0, b1)
 
 
 def strip_markers(tokens):

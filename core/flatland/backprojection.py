@@ -688,3 +688,432 @@ def _crosses(a, b, p, q) -> bool:
         k = 0 if a[0] != b[0] else 1
         return max(min(a[k], b[k]), min(p[k], q[k])) <= min(max(a[k], b[k]), max(p[k], q[k]))
     return True
+
+
+# --------------------------------------------------------------------------------------
+# §2.2 segment-to-segment propagation (Figure 7), with the free-space walk from u to w.
+# --------------------------------------------------------------------------------------
+
+def _dot_sign(a0, a1, b0, b1) -> int:
+    """Exact sign of (a1 - a0) . (b1 - b0) (float filter, Fraction fallback)."""
+    ax, ay = a1[0] - a0[0], a1[1] - a0[1]
+    bx, by = b1[0] - b0[0], b1[1] - b0[1]
+    l_, r_ = ax * bx, ay * by
+    v = l_ + r_
+    if abs(v) > 32 * _EPS * (abs(l_) + abs(r_)):
+        return 1 if v > 0 else -1
+    F = Fraction
+    v = ((F(a1[0]) - F(a0[0])) * (F(b1[0]) - F(b0[0]))
+         + (F(a1[1]) - F(a0[1])) * (F(b1[1]) - F(b0[1])))
+    return (v > 0) - (v < 0)
+
+
+class _Arc:
+    """Exact angular order of directions around a point u, measured from ``d0`` in the
+    sense ``rot`` (+1 counter-clockwise, -1 clockwise). A direction is (p, sgn) meaning
+    sgn * (p - u) for a float point p."""
+
+    def __init__(self, u, d0, rot):
+        self.u, self.d0, self.rot = u, d0, rot
+
+    def cross(self, d1, d2):
+        return d1[1] * d2[1] * orient2d(self.u, d1[0], d2[0])
+
+    def key(self, d):
+        c = self.rot * self.cross(self.d0, d)
+        if c > 0:
+            return 0
+        if c == 0 and self.d0[1] * d[1] * _dot_sign(self.u, self.d0[0], self.u, d[0]) > 0:
+            return 0
+        return 1
+
+    def cmp(self, a, b):
+        ha, hb = self.key(a), self.key(b)
+        if ha != hb:
+            return -1 if ha < hb else 1
+        c = self.rot * self.cross(a, b)
+        return -1 if c > 0 else (1 if c < 0 else 0)
+
+    def strictly_inside(self, d, d1):
+        """d lies strictly between d0 and d1 (in the sense rot)."""
+        same0 = self.cross(self.d0, d) == 0 and \
+            self.d0[1] * d[1] * _dot_sign(self.u, self.d0[0], self.u, d[0]) > 0
+        return not same0 and self.cmp(d, d1) < 0
+
+
+class Propagator:
+    """§2.2 propagation of a backprojection from the cell C_u of a known segment T next to
+    its endpoint u to the cell C_w of another segment S beside a discontinuity point w of
+    S on a line <..u> (u the endpoint of the line nearest to w; Figure 7):
+
+    1. *rotation around u* (the paper): from T's direction, turning into T's lit side
+       (the side holding the whole source; T's line must miss the closed source), across
+       the discontinuity lines through u in radial order, until just beside the ray u->w.
+       A line through u is crossed twice per turn: below u (the viewpoint beyond u: its
+       endpoints nearer the source plus u form the local structure) and above u (u not
+       included; a change only for collinear runs or lines through a source end). The
+       turn must not cross u's other blocking edges.
+    2. *walk from u to w* (what the paper leaves out): along the open stretch (u, w) the
+       viewpoint crosses every discontinuity line through two endpoints (or an endpoint
+       and a source end) that meets it beyond those endpoints, unobstructed towards the
+       source; each is applied in order along u->w.
+    3. *turn around w* onto S: the other lines through w (further deposits on S at w) whose
+       endpoints lie on the arrival side of <uv> are crossed as well.
+
+    Every update is the §2.2 rule (:func:`replace_local` on the local structures of
+    :func:`sweep.local_tokens`), and every sign is exact (float filters, Fraction
+    fallback). Candidate lines are found with numpy: all lines through pairs of emit-side
+    endpoints (and through a source end and an endpoint) that meet the closed source,
+    culled by orientation tests, then confirmed exactly; "unobstructed" is a batched
+    segment-crossing test with an exact fallback."""
+
+    def __init__(self, sweep, geom):
+        import numpy as np
+        self.np = np
+        self.sw, self.geom = sweep, geom
+        sc = sweep.sc
+        self.sc = sc
+        P = sc.endpoints
+        self.P = P
+        self.S0, self.S1 = sweep.S0, sweep.S1
+        self.emit = [e for e, c in enumerate(sweep.cls) if c > 0]
+        self.XY = np.array(P, dtype=float).reshape(-1, 2)
+        dx, dy = geom.d
+        S0 = self.S0
+        self.H = sc.sigma * (dx * (self.XY[:, 1] - S0[1]) - dy * (self.XY[:, 0] - S0[0]))
+        blk = [sg for sg in sc.segments if sg.blocking and sweep.seg_ok[sg.id]]
+        self.blk_ids = [sg.id for sg in blk]
+        self.BA = np.array([sg.a for sg in blk], dtype=float).reshape(-1, 2)
+        self.BB = np.array([sg.b for sg in blk], dtype=float).reshape(-1, 2)
+        self.blk_inc = [[] for _ in P]          # endpoint -> rows of blocking segments
+        for k, sg in enumerate(blk):
+            self.blk_inc[sg.a_id].append(k)
+            self.blk_inc[sg.b_id].append(k)
+        self._around = {}
+        self._pairs = None
+        self.counts = {"rotation_updates": 0, "walk_updates": 0, "w_updates": 0,
+                       "exact_obstruction": 0}
+
+    # ------------------------------------------------------------------ helpers
+    def height_exact(self, p):
+        return self.sc.sigma * orient2d_exact(self.S0, self.S1, p)
+
+    def src_point(self, s):
+        S0, S1 = self.S0, self.S1
+        F = Fraction
+        return (F(S0[0]) + s * (F(S1[0]) - F(S0[0])), F(S0[1]) + s * (F(S1[1]) - F(S0[1])))
+
+    def clear(self, rows):
+        """For each row (p_star exact, view exact, excluded endpoint ids): True iff no
+        blocking segment other than those incident to the excluded endpoints meets the
+        closed segment p_star-view (case vi)."""
+        np = self.np
+        m = len(rows)
+        out = [True] * m
+        if not m or not len(self.blk_ids):
+            return out
+        PS = np.array([(float(r[0][0]), float(r[0][1])) for r in rows])
+        Z = np.array([(float(r[1][0]), float(r[1][1])) for r in rows])
+        A, B = self.BA, self.BB
+        n = len(A)
+        step = max(1, 200000 // max(n, 1))
+        for i0 in range(0, m, step):
+            ps, z = PS[i0:i0 + step, None, :], Z[i0:i0 + step, None, :]
+            a, b = A[None, :, :], B[None, :, :]
+
+            def ori(p, q, r):
+                l_ = (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+                r_ = (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+                d_ = l_ - r_
+                sure = np.abs(d_) > 1e-9 * (np.abs(l_) + np.abs(r_)) + 1e-300
+                return np.where(sure, np.sign(d_), 0), sure
+            o1, s1 = ori(ps, z, a)
+            o2, s2 = ori(ps, z, b)
+            o3, s3 = ori(a, b, ps)
+            o4, s4 = ori(a, b, z)
+            sep = (s1 & s2 & (o1 * o2 > 0)) | (s3 & s4 & (o3 * o4 > 0))
+            hit = s1 & s2 & s3 & s4 & (o1 * o2 < 0) & (o3 * o4 < 0)
+            unsure = ~sep & ~hit
+            for r in range(ps.shape[0]):
+                row = rows[i0 + r]
+                excl = set()
+                for e in row[2]:
+                    excl.update(self.blk_inc[e])
+                hr = np.nonzero(hit[r])[0]
+                if any(int(k) not in excl for k in hr):
+                    out[i0 + r] = False
+                    continue
+                for k in np.nonzero(unsure[r])[0].tolist():
+                    if k in excl:
+                        continue
+                    self.counts["exact_obstruction"] += 1
+                    if _crosses(tuple(A[k]), tuple(B[k]), row[0], row[1]):
+                        out[i0 + r] = False
+                        break
+        return out
+
+    def apply(self, pts, src, tokens, side_of, view):
+        """The §2.2 update across the line through ``pts`` (endpoints between the source
+        and the viewpoint, nearest to the source first; ``src`` = "source0"/"source1"
+        when the line passes through that source end) for a viewpoint near ``view``
+        beyond them, coming from the side ``side_of(L0, L1)`` (orientation sign)."""
+        from .sweep import Deposit, local_tokens
+        sw, P = self.sw, self.P
+        if src is None:
+            L0, L1 = P[pts[0]], P[pts[-1]]
+            pstar = ("event", pts[0], pts[-1])
+            domain = "all"
+            from ..predicates import line_source_param_exact
+            s_star = line_source_param_exact(L0, L1, self.S0, self.S1)
+        else:
+            S = self.S0 if src == "source0" else self.S1
+            L0, L1 = (S, P[pts[0]]) if len(pts) == 1 else (P[pts[0]], P[pts[-1]])
+            pstar = ("src", S)
+            domain = "gt" if src == "source0" else "lt"
+            s_star = 0 if src == "source0" else 1
+        B = sw._block(list(pts), [], pstar, L0, L1)
+        info, coll = sw._point_info(B, len(pts))
+        t1 = local_tokens(info, coll, "p1", domain, src)
+        t2 = local_tokens(info, coll, "p2", domain, src)
+        if t1 == t2:
+            return tuple(tokens), False
+        side = "p2" if side_of(L0, L1) == B["p2sign"] else "p1"
+        tag = (src, pts[-1]) if src else (pts[0], pts[-1])
+        dep = Deposit(-1, 0.0, tag, tuple(pts), t1, t2, side, s_star, L0=L0, L1=L1)
+        geom = self.geom
+        w = (Fraction(view[0]), Fraction(view[1]))
+
+        def pos(tk, dp):
+            k = 0
+            for i, (kind, lab) in enumerate(tk):
+                v = 0 if lab == "source0" else (1 if lab == "source1" else
+                                                 geom.proj(w, P[lab], True))
+                if v < dp.s_star:
+                    k = i + 1
+            return k
+        new = tuple(replace_local(list(tokens), dep, side, pos))
+        return new, new != tuple(tokens)
+
+    # --------------------------------------------------------- lines through u
+    def around(self, u):
+        """Discontinuity-line crossings of a viewpoint turning around endpoint u:
+        [(direction (p, sgn), pts, src)], unobstructed ones only (cached per u)."""
+        if u in self._around:
+            return self._around[u]
+        np = self.np
+        P, S0, S1 = self.P, self.S0, self.S1
+        up = P[u]
+        hu = self.H[u]
+        others = [e for e in self.emit if e != u]
+        groups = []          # (members, src)
+        if others:
+            X = self.XY[others]
+            vx, vy = X[:, 0] - up[0], X[:, 1] - up[1]
+
+            def ori_s(S):
+                l_ = vx * (S[1] - up[1])
+                r_ = vy * (S[0] - up[0])
+                d_ = l_ - r_
+                sure = np.abs(d_) > 8 * _EPS * (np.abs(l_) + np.abs(r_))
+                return np.where(sure, np.sign(d_), 2)
+            A, Bs = ori_s(S0), ori_s(S1)
+            cand = np.nonzero(~((A != 2) & (Bs != 2) & (A * Bs > 0)))[0]
+            keep, srcs = [], []
+            for k in cand.tolist():
+                e = others[k]
+                a_, b_ = int(A[k]), int(Bs[k])
+                if a_ == 2:
+                    a_ = orient2d(up, P[e], S0)
+                if b_ == 2:
+                    b_ = orient2d(up, P[e], S1)
+                if a_ * b_ > 0 or (a_ == 0 and b_ == 0):
+                    continue
+                keep.append(e)
+                srcs.append("source0" if a_ == 0 else ("source1" if b_ == 0 else None))
+            # group collinear ones (same line through u): sort by the "up" direction angle
+            if keep:
+                K = np.array(keep)
+                dxs = self.XY[K, 0] - up[0]
+                dys = self.XY[K, 1] - up[1]
+                flip = np.where(self.H[K] > hu, -1.0, 1.0)
+                ddx, ddy = self.geom.d
+                along = (dxs * ddx + dys * ddy) * flip
+                downh = -(self.H[K] - hu) * flip
+                ang = np.arctan2(downh, along)
+                order = np.argsort(ang, kind="stable").tolist()
+                cur = None
+                for idx in order:
+                    e = keep[idx]
+                    if cur is not None and abs(ang[idx] - cur[2]) < 1e-9 and \
+                            orient2d(up, P[cur[0][0]], P[e]) == 0:
+                        cur[0].append(e)
+                        continue
+                    cur = [[e], srcs[idx], ang[idx]]
+                    groups.append(cur)
+        have = {g[1] for g in groups if g[1]}
+        for s in ("source0", "source1"):
+            if s not in have:
+                groups.append([[], s, None])
+        crossings, rows = [], []
+        for members, src, _ in groups:
+            above = sorted([e for e in members if self.H[e] < hu or
+                            (abs(self.H[e] - hu) < 1e-9 * (abs(hu) + 1) and
+                             self.height_exact(P[e]) < self.height_exact(up))],
+                           key=lambda e: self.height_exact(P[e]))
+            below = [e for e in members if e not in above]
+            if above:
+                d_up = (P[above[0]], 1)
+            elif below:
+                d_up = (P[below[0]], -1)
+            else:
+                d_up = (S0 if src == "source0" else S1, 1)
+            item = []
+            if above or src:
+                item.append(((d_up[0], -d_up[1]), tuple(above) + (u,), src))
+            if len(above) >= 2 or (above and src):
+                item.append((d_up, tuple(above), src))
+            if not item:
+                continue
+            if src:
+                ps = self.src_point(0 if src == "source0" else 1)
+            else:
+                from ..predicates import line_source_param_exact
+                ps = self.src_point(line_source_param_exact(up, P[above[0]], S0, S1))
+            crossings.append(item)
+            rows.append((ps, (Fraction(up[0]), Fraction(up[1])), tuple(above) + (u,)))
+        ok = self.clear(rows)
+        out = [c for item, good in zip(crossings, ok) if good for c in item]
+        self._around[u] = out
+        return out
+
+    # ------------------------------------------------------ the walk from u to w
+    def pairs(self):
+        """All lines through two emit-side endpoints meeting the closed source, as index
+        arrays into ``emit`` (one row per pair), plus the source-end lines."""
+        if self._pairs is not None:
+            return self._pairs
+        np = self.np
+        E = np.array(self.emit, dtype=np.int64)
+        n = len(E)
+        I, J = np.triu_indices(n, 1)
+        X = self.XY[E]
+        S0, S1 = self.S0, self.S1
+
+        def ori(S):
+            l_ = (X[J, 0] - X[I, 0]) * (S[1] - X[I, 1])
+            r_ = (X[J, 1] - X[I, 1]) * (S[0] - X[I, 0])
+            d_ = l_ - r_
+            sure = np.abs(d_) > 8 * _EPS * (np.abs(l_) + np.abs(r_))
+            return np.where(sure, np.sign(d_), 2)
+        A, Bs = ori(S0), ori(S1)
+        bad = (A != 2) & (Bs != 2) & (A * Bs > 0)
+        keep = np.nonzero(~bad)[0]
+        unsure = keep[(A[keep] == 2) | (Bs[keep] == 2)]
+        drop = []
+        for k in unsure.tolist():
+            a_ = orient2d(tuple(X[I[k]]), tuple(X[J[k]]), S0)
+            b_ = orient2d(tuple(X[I[k]]), tuple(X[J[k]]), S1)
+            if a_ * b_ > 0 or (a_ == 0 and b_ == 0):
+                drop.append(k)
+        if drop:
+            keep = np.setdiff1d(keep, np.array(drop))
+        self._pairs = (E[I[keep]], E[J[keep]])
+        return self._pairs
+
+    def walk(self, u, vpt, w):
+        """Discontinuity lines crossing the open stretch (u, w) beyond their endpoints and
+        unobstructed towards the source, in order along u->w: [(t, pts, src, z)]."""
+        np = self.np
+        P = self.P
+        up = P[u]
+        wf = (float(w[0]), float(w[1]))
+        I, J = self.pairs()
+        XY, H = self.XY, self.H
+        S0, S1 = self.S0, self.S1
+        # lines through two endpoints, and through a source end and one endpoint
+        E = np.array(self.emit, dtype=np.int64)
+        hits = []
+        for kind in ("pair", "source0", "source1"):
+            if kind == "pair":
+                Ai, Bj = XY[I], XY[J]
+                hmax = np.maximum(H[I], H[J])
+            else:
+                S = S0 if kind == "source0" else S1
+                Bj = XY[E]
+                Ai = np.broadcast_to(np.array(S, dtype=float), Bj.shape)
+                hmax = H[E]
+            if not len(Bj):
+                continue
+
+            def ori(p):
+                l_ = (Bj[:, 0] - Ai[:, 0]) * (p[1] - Ai[:, 1])
+                r_ = (Bj[:, 1] - Ai[:, 1]) * (p[0] - Ai[:, 0])
+                d_ = l_ - r_
+                return d_, 1e-9 * (np.abs(l_) + np.abs(r_)) + 1e-300
+            ou, eu = ori(up)
+            ow, ew = ori(wf)
+            sure_sep = (np.abs(ou) > eu) & (np.abs(ow) > ew) & (ou * ow < 0)
+            maybe = ~((np.abs(ou) > eu) & (np.abs(ow) > ew) & (ou * ow > 0))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = ou / (ou - ow)
+            hz = H[u] + t * (self._hf(wf) - H[u])
+            beyond = hz > hmax + 1e-9 * (np.abs(hz) + np.abs(hmax) + 1)
+            near = np.abs(hz - hmax) <= 1e-9 * (np.abs(hz) + np.abs(hmax) + 1)
+            sel = np.nonzero(maybe & (~sure_sep | beyond | near))[0]
+            for k in sel.tolist():
+                if kind == "pair":
+                    a, b = int(I[k]), int(J[k])
+                    pa, pb = P[a], P[b]
+                else:
+                    a, b = kind, int(E[k])
+                    pa, pb = (S0 if kind == "source0" else S1), P[b]
+                oU = orient2d_exact(pa, pb, up)
+                oW = orient2d_exact(pa, pb, w)
+                if not (oU * oW < 0):
+                    continue
+                tt = oU / (oU - oW)
+                z = (Fraction(up[0]) + tt * (w[0] - Fraction(up[0])),
+                     Fraction(up[1]) + tt * (w[1] - Fraction(up[1])))
+                hz_ = self.height_exact(z)
+                if kind == "pair":
+                    if not (self.height_exact(pa) < hz_ and self.height_exact(pb) < hz_):
+                        continue
+                elif not self.height_exact(pb) < hz_:
+                    continue
+                hits.append((tt, pa, pb, z, hz_))
+        # full member list per line, dedupe
+        seen = {}
+        for tt, pa, pb, z, hz_ in hits:
+            mem = []
+            src = None
+            for e in self.emit:
+                if orient2d(pa, pb, P[e]) == 0:
+                    he = self.height_exact(P[e])
+                    if he < hz_:
+                        mem.append((he, e))
+            for s, S in (("source0", S0), ("source1", S1)):
+                if orient2d(pa, pb, S) == 0:
+                    src = s
+            mem.sort()
+            pts = tuple(e for _, e in mem)
+            if not (len(pts) >= 2 or (pts and src)):
+                continue
+            key = (pts, src)
+            if key not in seen:
+                seen[key] = (tt, pts, src, z)
+        items = sorted(seen.values(), key=lambda x: x[0])
+        rows = []
+        for tt, pts, src, z in items:
+            if src:
+                ps = self.src_point(0 if src == "source0" else 1)
+            else:
+                from ..predicates import line_source_param_exact
+                ps = self.src_point(line_source_param_exact(P[pts[0]], P[pts[-1]], S0, S1))
+            rows.append((ps, z, pts))
+        ok = self.clear(rows)
+        return [it for it, g in zip(items, ok) if g]
+
+    def _hf(self, p):
+        dx, dy = self.geom.d
+        S0 = self.S0
+        return self.sc.sigma * (dx * (p[1] - S0[1]) - dy * (p[0] - S0[0]))
