@@ -5,8 +5,31 @@ A point p sweeps the source from source[0] (s=0) to source[1] (s=1). Rays from p
 scene endpoint on the emit side are kept in radial order (``order``), bracketed by two
 sentinel rays along the source line. Region k lies between ``order[k]`` and
 ``order[k+1]``; its *segment stack* ``stacks[k]`` lists the blocking segments crossing it,
-nearest to p first. A heap holds, for adjacent rays, the source parameter where they
+nearest to p first. A priority queue holds the source parameters where adjacent rays
 become collinear (the line through the two endpoints meets the source there).
+
+Event queue: two forms, same events in the same order
+-----------------------------------------------------
+* *Kinetic* (the paper's): a heap of the adjacent pairs' parameters; after each swap the
+  two new adjacencies are scheduled (``_events_kinetic``).
+* *Batch* (default, ``_events_batch``): two rays u, v swap inside the source iff their
+  radial orders around source0 and source1 differ strictly -- then orient(u, v, S0) and
+  orient(u, v, S1) have opposite signs, i.e. line uv meets the open source -- and they
+  swap exactly once. So every event is known in advance: the inversions between the
+  initial order and the exact radial groups around source1, enumerated with numpy
+  (candidates bounded by a prefix maximum), given certified float parameter intervals,
+  sorted by lower bound; runs of overlapping intervals are ordered, and split into
+  equal-parameter groups, with exact rationals. The queue is that sorted list, consumed
+  in order; each pair must be adjacent when reached (checked), simultaneous pairs chain
+  into blocks as in the kinetic form, and the final order is checked against source1's.
+  The kinetic heap runs instead when the candidate set exceeds ``Sweep.batch_limit``
+  or a float radial sort fails its exact check (``Sweep.force_kinetic`` forces it).
+* Fast paths (results identical to the general ``_process_block`` / ``_deposit_block``
+  code): a two-ray block without grazing segments (``_make_swap2``, inlined filtered
+  predicates, insertion by the sign of X's direction across L instead of the
+  constructed point p*, local structures memoised per flag pattern) and one-point blocks
+  on lines through a source endpoint (``_src1``). Blocks of three or more collinear
+  endpoints, and every block when grazing segments exist, take the general path.
 
 Events and their treatment
 --------------------------
@@ -46,7 +69,7 @@ Decisions on degeneracies (tested in tests/flatland)
   source endpoint of P, farthest endpoint of P) and ``line`` lists all of P.
 * Simultaneous events (different lines through the same p*): independent blocks.
 * Event order is exact: float parameters with a certified error bound, Fraction
-  comparison whenever two bounds overlap.
+  comparison whenever two bounds overlap (both queue forms).
 * Events at exactly s = 0 or 1 are not swaps: the initial order is the order just after
   source0, the final one just before source1; those lines are handled by Steps 2/4.
 * Endpoints on the source line (outside the source) and the clipped ends of segments
@@ -176,7 +199,9 @@ class Sweep:
         for sg in scene.segments:
             self._seg_flat[sg.id] = (sg.a[0], sg.a[1], sg.b[0], sg.b[1]) + self.seg_orients[sg.id]
         self._inc_set = [frozenset(seg for seg, _ in lst) for lst in self.inc]
+        self._seg_q = [(t[0], t[1], t[2] - t[0], t[3] - t[1]) for t in self._seg_flat]
         self.mode = None                    # 'batch' or 'kinetic' once run (see _events)
+        self._g1l = None                    # radial group ids around source1 (batch mode)
 
     # ----------------------------------------------------------------- helpers
     def _line_param_of_segment(self, sg) -> Fraction:
@@ -572,9 +597,12 @@ class Sweep:
         ex_, ey_ = L1
         Sx, Sy = S
         dx, dy = ex_ - Sx, ey_ - Sy
-        p2sign = orient2d(S, L1, self.S1)
-        if p2sign == 0:
+        if domain == "lt":            # S = S1: orient(S1, e, S1) = 0
             p2sign = -orient2d(S, L1, self.S0)
+        else:
+            p2sign = orient2d(S, L1, self.S1)
+            if p2sign == 0:
+                p2sign = -orient2d(S, L1, self.S0)
         BND = _ORIENT_BOUND
         pl, mi = [], []
         for seg, other, oxy in self.inc_xy[e]:
@@ -592,17 +620,30 @@ class Sweep:
         C = [x for x in stack if x not in iset]
         ins = 0
         if C:
-            segf = self._seg_flat
-            cache = {}
+            segq, seg_xy = self._seg_q, self.seg_xy
             lo, hi = 0, len(C)
             while lo < hi:
                 mid = (lo + hi) >> 1
                 sg = C[mid]
-                sax, say, sbx, sby = segf[sg][:4]
-                sp = cache.get(sg)
-                if sp is None:
-                    sp = cache[sg] = orient2d((sax, say), (sbx, sby), S)
-                if orient2d((sax, say), (sbx, sby), L1) != sp:
+                sax, say, ex, ey = segq[sg]
+                # nearer: orient(X, e) != orient(X, S) (float filters inlined)
+                l_ = ex * (Sy - say)
+                r_ = ey * (Sx - sax)
+                d_ = l_ - r_
+                if abs(d_) > BND * (abs(l_) + abs(r_)):
+                    sp = 1 if d_ > 0 else -1
+                else:
+                    sa, sb = seg_xy[sg]
+                    sp = orient2d_exact_sign(sa, sb, S)
+                l_ = ex * (ey_ - say)
+                r_ = ey * (ex_ - sax)
+                d_ = l_ - r_
+                if abs(d_) > BND * (abs(l_) + abs(r_)):
+                    oe = 1 if d_ > 0 else -1
+                else:
+                    sa, sb = seg_xy[sg]
+                    oe = orient2d_exact_sign(sa, sb, L1)
+                if oe != sp:
                     lo = mid + 1
                 else:
                     hi = mid
@@ -945,6 +986,7 @@ class Sweep:
             seq = order[1:-1]
             if any(g1[x] > g1[y] for x, y in zip(seq, seq[1:])):
                 raise AssertionError("final radial order disagrees with source1's")
+            self._g1l = g1
 
     def _batch_group(self, pairs, s_exact):
         """Pairs collinear at one exact parameter: chain adjacent ones into blocks."""
@@ -999,6 +1041,8 @@ class Sweep:
         sort2 = self._sort2
         BND = _ORIENT_BOUND
         tok2 = _TOK2
+        msig = -self.sc.sigma
+        segq = self._seg_q
 
         def swap2(i, s_exact):
             u = order[i]
@@ -1009,17 +1053,9 @@ class Sweep:
             vx, vy = L1
             dx = vx - ux
             dy = vy - uy
-            l_ = dx * (S1y - uy)
-            r_ = dy * (S1x - ux)
-            d_ = l_ - r_
-            if d_ > BND * (abs(l_) + abs(r_)):
-                p2sign = 1
-            elif -d_ > BND * (abs(l_) + abs(r_)):
-                p2sign = -1
-            else:
-                p2sign = orient2d(L0, L1, S1)
-                if p2sign == 0:
-                    p2sign = -orient2d(L0, L1, S0)
+            # u precedes v in the radial order until they swap, once: sigma *
+            # orient(S1, u, v) < 0, so the S1 side of L is -sigma
+            p2sign = msig
             # edges at u and v: S1 side (plus) / S0 side (minus) of L, or on L (coll)
             collseg = None
             pu = []
@@ -1088,18 +1124,17 @@ class Sweep:
                 while lo < hi:
                     mid = (lo + hi) >> 1
                     sg = C[mid]
-                    sax, say, sbx, sby = segf[sg][:4]
-                    ex = sbx - sax
-                    ey = sby - say
-                    l_ = ex * (uy - vy)
-                    r_ = ey * (ux - vx)
+                    sax, say, ex, ey = segq[sg]
+                    l_ = ey * dx
+                    r_ = ex * dy
                     d_ = l_ - r_
                     if abs(d_) > BND * (abs(l_) + abs(r_)):
                         sw = 1 if d_ > 0 else -1
                     else:
-                        sw = cross_diff_sign((sax, say), (sbx, sby), L1, L0)
+                        sa, sb = seg_xy[sg]
+                        sw = cross_diff_sign(sa, sb, L1, L0)
                         if sw == 0:
-                            sw = orient_at_line_point((sax, say), (sbx, sby), L0, L1, S0, S1)
+                            sw = orient_at_line_point(sa, sb, L0, L1, S0, S1)
                     wcache[sg] = sw
                     l_ = ex * (uy - say)
                     r_ = ey * (ux - sax)
@@ -1107,38 +1142,39 @@ class Sweep:
                     if abs(d_) > BND * (abs(l_) + abs(r_)):
                         oe = 1 if d_ > 0 else -1
                     else:
-                        oe = orient2d_exact_sign((sax, say), (sbx, sby), L0)
+                        sa, sb = seg_xy[sg]
+                        oe = orient2d_exact_sign(sa, sb, L0)
                     if oe != sw:
                         lo = mid + 1
                     else:
                         hi = mid
                 i_u = lo
-                lo, hi = 0, nC
+                # v: nearer than u implies nearer than v (C is ordered along L)
+                hi = nC
                 while lo < hi:
                     mid = (lo + hi) >> 1
                     sg = C[mid]
-                    sax, say, sbx, sby = segf[sg][:4]
-                    ex = sbx - sax
-                    ey = sby - say
+                    sax, say, ex, ey = segq[sg]
                     sw = wcache.get(sg)
                     if sw is None:
-                        l_ = ex * (uy - vy)
-                        r_ = ey * (ux - vx)
+                        l_ = ey * dx
+                        r_ = ex * dy
                         d_ = l_ - r_
                         if abs(d_) > BND * (abs(l_) + abs(r_)):
                             sw = 1 if d_ > 0 else -1
                         else:
-                            sw = cross_diff_sign((sax, say), (sbx, sby), L1, L0)
+                            sa, sb = seg_xy[sg]
+                            sw = cross_diff_sign(sa, sb, L1, L0)
                             if sw == 0:
-                                sw = orient_at_line_point((sax, say), (sbx, sby), L0, L1,
-                                                          S0, S1)
+                                sw = orient_at_line_point(sa, sb, L0, L1, S0, S1)
                     l_ = ex * (vy - say)
                     r_ = ey * (vx - sax)
                     d_ = l_ - r_
                     if abs(d_) > BND * (abs(l_) + abs(r_)):
                         oe = 1 if d_ > 0 else -1
                     else:
-                        oe = orient2d_exact_sign((sax, say), (sbx, sby), L1)
+                        sa, sb = seg_xy[sg]
+                        oe = orient2d_exact_sign(sa, sb, L1)
                     if oe != sw:
                         lo = mid + 1
                     else:
@@ -1169,10 +1205,11 @@ class Sweep:
                             s_star = line_source_param_exact(L0, L1, S0, S1)
                         deposits.append(Deposit(X, t, lab, lab, t1, t2, a_side, s_star,
                                                 L0=L0, L1=L1))
-                if i_u <= i_v:
-                    new = C[:i_u] + pu + C[i_u:i_v] + mv + C[i_v:]
-                else:
-                    new = C[:i_v] + mv + C[i_v:i_u] + pu + C[i_u:]
+                if mv:
+                    C[i_v:i_v] = mv
+                if pu:
+                    C[i_u:i_u] = pu
+                new = C
             stacks[i] = new
             if len(new) > 1:
                 for x in new[1:]:
@@ -1234,10 +1271,16 @@ class Sweep:
         sig = self.sc.sigma
         i = 1
         n = len(order)
+        g1 = self._g1l        # exact radial groups around source1 (batch mode) or None
         while i < n - 1:
             j = i + 1
-            while j < n - 1 and orient2d(S1, P[order[i]], P[order[j]]) == 0:
-                j += 1
+            if g1 is not None:
+                gi = g1[order[i]]
+                while j < n - 1 and g1[order[j]] == gi:
+                    j += 1
+            else:
+                while j < n - 1 and orient2d(S1, P[order[i]], P[order[j]]) == 0:
+                    j += 1
             pts = order[i:j]
             m = len(pts)
             if m == 1 and not self.graz:
