@@ -11,8 +11,9 @@
   defines a line through the source, so k ~ n^2 / 6 (n = 10000 would be ~1.7e7 events:
   skipped).
 Reports rays, events (distinct lines swept over), swaps, discontinuity points, cells and
-wall time of the full mesh (sweep + backprojections) and of the sweep alone, and of the
-exact oracle (subsampled: all segments for n <= 10, 5 segments for n = 100, skipped above).
+wall time of the full mesh (sweep + backprojections) and of the sweep alone (with its
+cost per event and its event-queue mode), and of the exact oracle (subsampled: all
+segments for n <= 10, 5 segments for n = 100, skipped above).
 Writes benchmarks/results/flatland.md and flatland.png.
 """
 from __future__ import annotations
@@ -59,14 +60,23 @@ def terrain_scene(n: int, seed: int = 1) -> flatland.FlatlandScene:
                                   emit="right", polylines=[pts])
 
 
-def run(ns=(10, 100, 1000, 10000), repeat=3):
+# Before the batch event queue and the inlined swaps (same machine, commit e507315):
+# sweep seconds, events.
+PREVIOUS = {("terrain", 100): (0.0026, 14), ("terrain", 1000): (0.0323, 306),
+            ("terrain", 10000): (0.5666, 4462), ("scatter", 100): (0.0543, 1735),
+            ("scatter", 1000): (6.4226, 173967)}
+GOAL_S = 0.020      # issue 3: full compute of 100 segments
+
+
+def run(ns=(10, 100, 1000, 10000), repeat=5):
     rows = []
     for family, n in [("terrain", n) for n in ns] + [("scatter", n) for n in ns if n <= 1000]:
         sc = terrain_scene(n) if family == "terrain" else bench_scene(n)
         best = best_sweep = float("inf")
         for _ in range(repeat if n * (10 if family == "scatter" else 1) <= 1000 else 1):
             t0 = time.perf_counter()
-            Sweep(sc).run()
+            sw = Sweep(sc)
+            sw.run()
             best_sweep = min(best_sweep, time.perf_counter() - t0)
             t0 = time.perf_counter()
             mesh = flatland.compute(sc)
@@ -83,27 +93,53 @@ def run(ns=(10, 100, 1000, 10000), repeat=3):
             oracle_note = "all segments" if n <= 10 else f"{len(segs)} of {n} segments"
         rows.append(dict(family=family, n=n, rays=mesh.rays, events=mesh.events, swaps=mesh.swaps,
                          points=mesh.discontinuity_points, cells=mesh.cells, t_sweep=best_sweep,
-                         t_mesh=best, t_oracle=oracle_t, oracle_note=oracle_note))
+                         t_mesh=best, t_oracle=oracle_t, oracle_note=oracle_note, mode=sw.mode))
         print(rows[-1], flush=True)
     return rows
 
 
 def write(rows):
     lines = ["# Flatland discontinuity mesh benchmark", "",
-             "Random scenes (see benchmarks/flatland.py). Times: best of 3 (1 for terrain n = 10000 "
-             "and scatter n >= 1000), "
-             "CPython, one core.", "",
+             "Random scenes (see benchmarks/flatland.py). Times: best of 5 (1 for terrain n = 10000 "
+             "and scatter n >= 1000), CPython, one core of a shared 2-core machine (other jobs "
+             "running: expect +-20 %). *sweep* = §2.1 alone (core/flatland/sweep.py), *mesh* = the "
+             "full `flatland.compute` (sweep + §2.2 backprojections), each timed separately. "
+             "µs/event = sweep time / events k (it includes the O(n) steps 1, 2, 4, so it is "
+             "inflated where k is small). *queue*: the sweep's event-queue form "
+             "(batch = precomputed inversion list, kinetic = heap; see the sweep's docstring).", "",
              "| scenes | n segments | rays | events k | swaps | disc. points | cells | sweep (s) | "
-             "mesh (s) | oracle (s) | oracle coverage |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "µs/event | queue | mesh (s) | oracle (s) | oracle coverage |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---|"]
     for r in rows:
         o = f"{r['t_oracle']:.3f}" if r["t_oracle"] is not None else "-"
+        upe = f"{r['t_sweep'] * 1e6 / r['events']:.1f}" if r["events"] else "-"
         lines.append(f"| {r['family']} | {r['n']} | {r['rays']} | {r['events']} | {r['swaps']} | {r['points']} | "
-                     f"{r['cells']} | {r['t_sweep']:.4f} | {r['t_mesh']:.4f} | {o} | "
+                     f"{r['cells']} | {r['t_sweep']:.4f} | {upe} | {r['mode']} | {r['t_mesh']:.4f} | {o} | "
                      f"{r['oracle_note']} |")
-    lines += ["", "scatter, n = 10000: skipped (k would be about 1.7e7 events).",
-              "", "Paper (§2.1): 2 s for 100 segments (C, 166 MHz Pentium). Goal: <= 20 ms for "
-              "100 segments, growth close to (n + k) log n."]
+    lines += ["", "scatter, n = 10000: skipped: k would be about 1.7e7 events (about 1.5 min of "
+              "sweep at the per-event cost above, more for the backprojections), and its ~1e8 "
+              "candidate pairs exceed the batch queue's limit, so the slower kinetic heap would run."]
+    prev = []
+    for r in rows:
+        p = PREVIOUS.get((r["family"], r["n"]))
+        if p and p[1] == r["events"]:
+            prev.append(f"{r['family']} n = {r['n']}: {p[0]:.4f} s -> {r['t_sweep']:.4f} s "
+                        f"({p[0] * 1e6 / p[1]:.1f} -> {r['t_sweep'] * 1e6 / r['events']:.1f} µs/event, "
+                        f"x{p[0] / r['t_sweep']:.1f})")
+    if prev:
+        lines += ["", "Sweep before the batch event queue and the inlined swaps (commit e507315, "
+                  "same scenes, identical results): " + "; ".join(prev) + "."]
+    goal = []
+    for fam in ("terrain", "scatter"):
+        r = next((r for r in rows if r["family"] == fam and r["n"] == 100), None)
+        if r:
+            met = "met" if r["t_mesh"] <= GOAL_S else "NOT met"
+            goal.append(f"{fam}: {met} (full compute {r['t_mesh'] * 1000:.1f} ms, of which sweep "
+                        f"{r['t_sweep'] * 1000:.1f} ms)")
+    lines += ["", "Paper (§2.1): 2 s for 100 segments (C, 166 MHz Pentium). Goal (issue 3): <= 20 ms "
+              "for the full compute of 100 segments, growth close to (n + k) log n."]
+    if goal:
+        lines += ["", "Goal for n = 100: " + "; ".join(goal) + "."]
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", "flatland.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
