@@ -40,17 +40,23 @@ Semantics
 Counters: ``events`` = lines swept over (blocks of collinear endpoints, §2.1 Step 3),
 ``swaps`` = adjacent ray exchanges, ``rays`` = emit-side endpoints.
 
-Backprojections (§2.2): seeds are the fully visible segments (whole source) and, for the
-other segments, a direct visibility computation at one cell; all seeds of a scene are
-computed in one batched numpy pass (backprojection.DirectSeeder: certified float signs,
-error-bounded source parameters, exact rationals only for ambiguous signs and near-equal
-parameters; segments outside the viewpoint's triangle to the source are culled). Each
-seed is propagated cell to cell along its segment with the update rules.
-The segment-to-segment propagation around an endpoint u (Figure 7) is available as
-:func:`backprojection.line_update` (tested on a Figure-7 scene) but ``compute`` does not
-rely on it: rotating around u reproduces the backprojection *next to u*; reaching C_w
-further needs every discontinuity line that crosses the stretch of <uv> between u and w,
-which the paper's description leaves out.
+Backprojections (§2.2): seeds are the fully visible segments (whole source; with point
+markers, the whole source split by the visible markers). From them the backprojection is
+propagated from segment to segment (Figure 7, :class:`backprojection.Propagator`): for a
+discontinuity point w of an unknown segment S on a line <v u> (u nearest to w) and a
+known segment T at u, the backprojection of T's cell next to u is updated across the
+discontinuity lines through u in radial order (turning into T's lit side, never across
+u's other blocking edges) until the ray u->w, then -- what the paper's description
+leaves out -- across every discontinuity line meeting the free stretch (u, w) (in order
+along it), and across the other lines through w on the arrival side; that is the cell
+of S beside w. Along a segment it goes cell to cell. Only segments whose line misses the
+closed source take part (elsewhere the two sides see different halves of the source).
+Segments no link reaches (no discontinuity point, a line through the source, an
+unreachable component) are seeded directly (backprojection.DirectSeeder: one batched
+numpy pass, certified float signs, exact rationals only when ambiguous) and counted in
+``FlatlandMesh.direct_seeds`` (``propagated_seeds``, ``fully_visible_seeds``; ``trace``
+records each seed's path). ``compute(scene, seeding="direct")`` seeds every segment
+that is not fully visible directly (the reference).
 
 For the D1 caster (§3): pass the light's chord in the plane as ``source``, the slices of
 the scene faces as ``polygons``/``polylines``, the generator edges as ``grazing`` (they
@@ -133,8 +139,8 @@ def _exact_t(dep, a, b):
     return A / (A - B)
 
 
-def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = False
-            ) -> FlatlandMesh:
+def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = False,
+            link_filter=None) -> FlatlandMesh:
     """Sweep (§2.1) then backprojections (§2.2); see the module docstring.
 
     ``seeding="propagate"`` (default): fully visible segments are the seeds and the
@@ -142,7 +148,11 @@ def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = Fal
     walk from u to w, :class:`backprojection.Propagator`); segments no link reaches are
     seeded directly (counted in ``FlatlandMesh.direct_seeds``). ``seeding="direct"``:
     every segment that is not fully visible is seeded by the direct computation (the
-    reference). ``verify=True`` checks every propagated seed against the direct one."""
+    reference). ``verify=True`` checks every propagated seed against the direct one.
+    ``link_filter(target_segment, u, T, line_tag) -> bool`` restricts the links tried
+    (tests use it to force a given link); ``FlatlandMesh.trace`` records, per segment,
+    how its seed was obtained (link: u, T, the lines crossed turning around u, walking to w
+    and turning at w, each with whether it changed the backprojection)."""
     if seeding not in ("propagate", "direct"):
         raise ValueError(f"seeding must be 'propagate' or 'direct', got {seeding!r}")
     sw = Sweep(scene)
@@ -255,7 +265,7 @@ def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = Fal
                 trace[sid] = {"seed": "whole", "cell": c}
                 n_fv += 1
         n_direct_, n_prop = _propagate(scene, sw, geom, plan, toks_of, trace, need, fill,
-                                       seed_directly, seeder, midpoint, verify)
+                                       seed_directly, seeder, midpoint, verify, link_filter)
         n_direct += n_direct_
     out = []
     n_pts = n_cells = 0
@@ -310,7 +320,7 @@ def _cross_group(geom, scene, sg, group, toks, forward):
 
 
 def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly, seeder,
-               midpoint, verify):
+               midpoint, verify, link_filter=None):
     """Segment-to-segment propagation (§2.2, Figure 7) as a breadth-first search from the
     segments already seeded; returns (direct seeds, propagated seeds)."""
     from collections import deque
@@ -351,6 +361,8 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
                 d_w = (vpt, -1)
                 for T in inc.get(u, []):
                     if T.id == sid or not misses_source(T):
+                        continue
+                    if link_filter is not None and not link_filter(sid, u, T.id, d.tag):
                         continue
                     o = T.b if T.a_id == u else T.a
                     rots = ([1 if orient2d(up, o, S0) > 0 else -1] if T.blocking else [1, -1])

@@ -13,12 +13,15 @@ that run is empty). "One of u and v replaces the other" and "segment uv appears 
 disappears" are the two shapes this takes for two endpoints; lines through source0 and
 source1 are the cases "u or v on the source".
 
-Seeds: fully visible segments (§2.2: the whole source, found by the sweep). For every
-other segment the first cell is seeded by a direct visibility computation at its
-midpoint (:class:`DirectSeeder`: numpy, filtered signs, error-bounded source
-parameters, exact Fraction only for the ambiguous signs and near-equal parameters), then
-propagated cell to cell along the segment. (The paper's segment-to-segment propagation around u, Figure 7, is not
-used; see the package docstring.)
+Seeds (§2.2): fully visible segments (the whole source, found by the sweep; split by
+visible point markers when there are any). From them :class:`Propagator` carries the
+backprojection from segment to segment around endpoints u as in Figure 7 (rotation
+around u), plus the walk along the stretch u->w that the paper leaves out and the turn
+at w onto the receiving segment; along a segment it goes cell to cell. Segments no link
+reaches are seeded by a direct visibility computation at one cell midpoint
+(:class:`DirectSeeder`: numpy, filtered signs, error-bounded source parameters, exact
+Fraction only for the ambiguous signs and near-equal parameters); ``compute(...,
+seeding="direct")`` seeds every segment that way (the reference).
 """
 from __future__ import annotations
 
@@ -628,7 +631,8 @@ def line_update(sweep, pts, pstar, tokens, x_before):
     ("event", u, v) with two of them, or ("src", source0/1 point)).
 
     This is the §2.2 update used when propagating around an endpoint (Figure 7): with
-    the viewpoint next to u, ``pts`` ends with u."""
+    the viewpoint next to u, ``pts`` ends with u. (compute uses the batched
+    :meth:`Propagator.apply`, which also covers viewpoints beyond the last endpoint.)"""
     from .sweep import Deposit, local_tokens
     from ..predicates import orient2d
     P = sweep.sc.endpoints
@@ -1060,6 +1064,26 @@ class Propagator:
             beyond = hz > hmax + 1e-9 * (np.abs(hz) + np.abs(hmax) + 1)
             near = np.abs(hz - hmax) <= 1e-9 * (np.abs(hz) + np.abs(hmax) + 1)
             sel = np.nonzero(maybe & (~sure_sep | beyond | near))[0]
+            if len(sel) and len(self.BA):
+                # float pre-filter: drop lines certainly crossed properly by a blocking
+                # segment between their source point and the crossing (case vi)
+                if kind == "pair":
+                    a0, b0 = Ai[sel], Bj[sel]
+                    dd = np.array(self.geom.d)
+                    oa = (b0[:, 0] - a0[:, 0]) * (S0[1] - a0[:, 1]) - \
+                        (b0[:, 1] - a0[:, 1]) * (S0[0] - a0[:, 0])
+                    ob = (b0[:, 0] - a0[:, 0]) * (S1[1] - a0[:, 1]) - \
+                        (b0[:, 1] - a0[:, 1]) * (S1[0] - a0[:, 0])
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        sst = oa / (oa - ob)
+                    PSf = np.array(S0)[None, :] + sst[:, None] * dd[None, :]
+                else:
+                    PSf = Ai[sel]
+                tz = t[sel]
+                Zf = np.array(up)[None, :] + tz[:, None] * (np.array(wf) - np.array(up))[None, :]
+                good = np.isfinite(PSf).all(axis=1) & np.isfinite(Zf).all(axis=1)
+                blocked = self._surely_blocked(PSf, Zf) & good
+                sel = sel[~blocked]
             for k in sel.tolist():
                 if kind == "pair":
                     a, b = int(I[k]), int(J[k])
@@ -1112,6 +1136,32 @@ class Propagator:
             rows.append((ps, z, pts))
         ok = self.clear(rows)
         return [it for it, g in zip(items, ok) if g]
+
+    def _surely_blocked(self, PS, Z):
+        """Rows (float p*, z) certainly crossed properly by some blocking segment."""
+        np = self.np
+        m = len(PS)
+        out = np.zeros(m, dtype=bool)
+        A, B = self.BA, self.BB
+        n = len(A)
+        step = max(1, 200000 // max(n, 1))
+        for i0 in range(0, m, step):
+            ps, z = PS[i0:i0 + step, None, :], Z[i0:i0 + step, None, :]
+            a, b = A[None, :, :], B[None, :, :]
+
+            def ori(p, q, r):
+                l_ = (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+                r_ = (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+                d_ = l_ - r_
+                return d_, np.abs(d_) > 1e-7 * (np.abs(l_) + np.abs(r_)) + 1e-300
+            with np.errstate(invalid="ignore", over="ignore"):
+                o1, s1 = ori(ps, z, a)
+                o2, s2 = ori(ps, z, b)
+                o3, s3 = ori(a, b, ps)
+                o4, s4 = ori(a, b, z)
+                hit = s1 & s2 & s3 & s4 & (o1 * o2 < 0) & (o3 * o4 < 0)
+            out[i0:i0 + step] = hit.any(axis=1)
+        return out
 
     def _hf(self, p):
         dx, dy = self.geom.d

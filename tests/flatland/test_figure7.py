@@ -63,3 +63,30 @@ def test_figure7_propagation_order():
     k = [p.t_exact for p in floor.points].index(F(1, 2))
     assert floor.points[k].pairs == [(v, u)]
     assert tuple(floor.cells[k].tokens) == t
+
+
+def test_figure7_compute_propagates_via_ua_ub():
+    """compute(), forced to reach the floor through the <vu> link of Figure 7, starts from
+    C_u (u's segment, a direct seed here) and turns counter-clockwise (into the segment's
+    lit side) over the top of u. <u source1> is crossed first (blocked between u and the
+    source: the segment's cell already lacks that part), then the lines that change the
+    backprojection are <ua>, <ub> and <ub'>, in this order; the result is C_w (oracle)."""
+    sc = flatland.FlatlandScene(
+        source=((-10.0, 20.0), (10.0, 20.0)), emit="right",
+        polylines=[[(0, 0), (3, -1)], [(0, 4), (-2, 4.5)], [(2, 5), (5, 9)],
+                   [(1, 6), (0.5, 7)], [(-20, -6), (20, -6)]])
+    P = sc.endpoints
+    u, v, a, b = (P.index(p) for p in ((0.0, 0.0), (0.0, 4.0), (2.0, 5.0), (1.0, 6.0)))
+    b2 = P.index((0.5, 7.0))
+    m = flatland.compute(sc, verify=True,
+                         link_filter=lambda s, uu, T, tag: s != 4 or tag == (v, u))
+    tr = m.trace[4]
+    assert tr["seed"] == "link" and tr["u"] == u and tr["T"] == 0 and tr["rot"] == 1
+    changed = [pts for pts, src, ch in tr["rotation"] if ch]
+    assert changed == [(a, u), (b, u), (b2, u)]
+    floor = m.segments[4]
+    k = [p.t_exact for p in floor.points].index(F(1, 2))
+    assert tr["cell"] == k
+    o = Oracle(sc)
+    bnd = [F(0)] + [p.t_exact for p in floor.points] + [F(1)]
+    assert tuple(floor.cells[k].tokens) == o.backprojection(4, (bnd[k] + bnd[k + 1]) / 2)
