@@ -199,7 +199,12 @@ class Sweep:
         for sg in scene.segments:
             self._seg_flat[sg.id] = (sg.a[0], sg.a[1], sg.b[0], sg.b[1]) + self.seg_orients[sg.id]
         self._inc_set = [frozenset(seg for seg, _ in lst) for lst in self.inc]
-        self._seg_q = [(t[0], t[1], t[2] - t[0], t[3] - t[1]) for t in self._seg_flat]
+        # (ax, ay, bx - ax, by - ay, side): side = the sign of orient(a, b, q) shared by
+        # every point q of the closed source when certain (O0, O1 certified, equal), else 0
+        self._seg_q = [(t[0], t[1], t[2] - t[0], t[3] - t[1],
+                        (1 if t[4] > 0 else -1)
+                        if abs(t[4]) > t[5] and abs(t[6]) > t[7] and (t[4] > 0) == (t[6] > 0)
+                        else 0) for t in self._seg_flat]
         self.mode = None                    # 'batch' or 'kinetic' once run (see _events)
         self._g1l = None                    # radial group ids around source1 (batch mode)
 
@@ -625,7 +630,7 @@ class Sweep:
             while lo < hi:
                 mid = (lo + hi) >> 1
                 sg = C[mid]
-                sax, say, ex, ey = segq[sg]
+                sax, say, ex, ey, _ = segq[sg]
                 # nearer: orient(X, e) != orient(X, S) (float filters inlined)
                 l_ = ex * (Sy - say)
                 r_ = ey * (Sx - sax)
@@ -1031,6 +1036,8 @@ class Sweep:
         sign(orient(X, e)) != sign((X.b - X.a) x (u - v)) -- the general code's test
         orient(X, e) != orient(X, p*) with the constructed point p* replaced by the
         direction of L, equivalent because every X of C crosses L beyond p* (tau > tau*).
+        When X's line misses the closed source, orient(X, p*) is the certified common
+        sign of orient(X, S0) and orient(X, S1), precomputed.
         """
         order, stacks, pos = self.order, self.stacks, self.pos
         P = self.sc.endpoints
@@ -1124,18 +1131,19 @@ class Sweep:
                 while lo < hi:
                     mid = (lo + hi) >> 1
                     sg = C[mid]
-                    sax, say, ex, ey = segq[sg]
-                    l_ = ey * dx
-                    r_ = ex * dy
-                    d_ = l_ - r_
-                    if abs(d_) > BND * (abs(l_) + abs(r_)):
-                        sw = 1 if d_ > 0 else -1
-                    else:
-                        sa, sb = seg_xy[sg]
-                        sw = cross_diff_sign(sa, sb, L1, L0)
-                        if sw == 0:
-                            sw = orient_at_line_point(sa, sb, L0, L1, S0, S1)
-                    wcache[sg] = sw
+                    sax, say, ex, ey, sw = segq[sg]
+                    if not sw:
+                        l_ = ey * dx
+                        r_ = ex * dy
+                        d_ = l_ - r_
+                        if abs(d_) > BND * (abs(l_) + abs(r_)):
+                            sw = 1 if d_ > 0 else -1
+                        else:
+                            sa, sb = seg_xy[sg]
+                            sw = cross_diff_sign(sa, sb, L1, L0)
+                            if sw == 0:
+                                sw = orient_at_line_point(sa, sb, L0, L1, S0, S1)
+                        wcache[sg] = sw
                     l_ = ex * (uy - say)
                     r_ = ey * (ux - sax)
                     d_ = l_ - r_
@@ -1154,9 +1162,10 @@ class Sweep:
                 while lo < hi:
                     mid = (lo + hi) >> 1
                     sg = C[mid]
-                    sax, say, ex, ey = segq[sg]
-                    sw = wcache.get(sg)
-                    if sw is None:
+                    sax, say, ex, ey, sw = segq[sg]
+                    if not sw:
+                        sw = wcache.get(sg, 0)
+                    if not sw:
                         l_ = ey * dx
                         r_ = ex * dy
                         d_ = l_ - r_
