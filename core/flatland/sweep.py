@@ -25,11 +25,11 @@ Event queue: two forms, same events in the same order
   The kinetic heap runs instead when the candidate set exceeds ``Sweep.batch_limit``
   or a float radial sort fails its exact check (``Sweep.force_kinetic`` forces it).
 * Fast paths (results identical to the general ``_process_block`` / ``_deposit_block``
-  code): a two-ray block without grazing segments (``_make_swap2``, inlined filtered
-  predicates, insertion by the sign of X's direction across L instead of the
-  constructed point p*, local structures memoised per flag pattern) and one-point blocks
-  on lines through a source endpoint (``_src1``). Blocks of three or more collinear
-  endpoints, and every block when grazing segments exist, take the general path.
+  code): a two-ray block (``_make_swap2``, inlined filtered predicates, insertion by the
+  sign of X's direction across L instead of the constructed point p*, local structures
+  memoised per flag pattern) and one-point blocks on lines through a source endpoint
+  (``_src1``); grazing receivers go through the shared ``_graz_receivers``. Blocks of
+  three or more collinear endpoints take the general path.
 
 Events and their treatment
 --------------------------
@@ -382,6 +382,36 @@ class Sweep:
         if C:
             X = C[0]
             receivers.append((X, B["ins"].count(0)))
+        receivers += self._graz_receivers(B, C, pts)
+        for seg, npts in receivers:
+            n = npts
+            # P = the first n points; for a blocking receiver n = #points with ins == 0
+            info, coll = self._point_info(B, n)
+            if not info and src is None:
+                continue
+            t1 = local_tokens(info, coll, "p1", domain, src)
+            t2 = local_tokens(info, coll, "p2", domain, src)
+            if t1 == t2:
+                continue
+            a, b = self.seg_xy[seg]
+            oa = orient2d(L0, L1, a)
+            a_side = "p2" if oa == B["p2sign"] else "p1"
+            t = _line_seg_param(L0, L1, a, b)
+            if src is None:
+                tag = (info[0][0], info[-1][0])
+            else:
+                tag = (src, info[-1][0])
+            if callable(s_star):
+                s_star = s_star()
+            self.deposits.append(Deposit(seg, t, tag, tuple(x[0] for x in info), t1, t2,
+                                         a_side, s_star, L0=L0, L1=L1))
+
+    def _graz_receivers(self, B, C, pts):
+        """Grazing segments receiving at a block: (segment, number of block points before
+        its crossing) for those crossing L on the ray from p* nearer than C[0]. Uses
+        B["L0"], B["L1"], B["pstar"] only."""
+        L0, L1 = B["L0"], B["L1"]
+        receivers = []
         # grazing receivers nearer than the first blocking crossing segment
         lx, ly = L0
         dx, dy = L1[0] - lx, L1[1] - ly
@@ -415,28 +445,7 @@ class Sweep:
                 continue
             n_before = sum(1 for e in pts if self._graz_after_point(B, g, e))
             receivers.append((g, n_before))
-        for seg, npts in receivers:
-            n = npts
-            # P = the first n points; for a blocking receiver n = #points with ins == 0
-            info, coll = self._point_info(B, n)
-            if not info and src is None:
-                continue
-            t1 = local_tokens(info, coll, "p1", domain, src)
-            t2 = local_tokens(info, coll, "p2", domain, src)
-            if t1 == t2:
-                continue
-            a, b = self.seg_xy[seg]
-            oa = orient2d(L0, L1, a)
-            a_side = "p2" if oa == B["p2sign"] else "p1"
-            t = _line_seg_param(L0, L1, a, b)
-            if src is None:
-                tag = (info[0][0], info[-1][0])
-            else:
-                tag = (src, info[-1][0])
-            if callable(s_star):
-                s_star = s_star()
-            self.deposits.append(Deposit(seg, t, tag, tuple(x[0] for x in info), t1, t2,
-                                         a_side, s_star, L0=L0, L1=L1))
+        return receivers
 
     def _crosses_ray(self, B, g):
         """The crossing of grazing segment g (known to straddle L) with L lies on the emit
@@ -550,7 +559,7 @@ class Sweep:
         stacks = [None]
         stacks[0] = active
         self._check_tops(active)
-        fast = not self.graz
+        fast = True
         for gr in groups:
             m = len(gr)
             if m == 1 and fast:
@@ -594,8 +603,8 @@ class Sweep:
         self.pos = {e: i for i, e in enumerate(order)}
 
     def _src1(self, e, stack, S, domain):
-        """A one-point block on the line S -> e through a source endpoint (Steps 2 / 4;
-        no grazing segments): _block + _deposit_block specialised. Returns the stack
+        """A one-point block on the line S -> e through a source endpoint (Steps 2 / 4):
+        _block + _deposit_block specialised. Returns the stack
         after the ray (C with e's S0-side edges inserted) for domain 'gt'."""
         P = self.sc.endpoints
         L1 = P[e]
@@ -654,30 +663,41 @@ class Sweep:
                     hi = mid
             ins = lo
             if ins == 0:
-                src = "source0" if domain == "gt" else "source1"
-                key = (bool(pl), bool(mi), self.marker[e], domain)
-                tt = _TOK1.get(key)
-                if tt is None:
-                    info = [(0, key[0], key[1], key[2])]
-                    t1 = local_tokens(info, set(), "p1", domain, "S")
-                    t2 = local_tokens(info, set(), "p2", domain, "S")
-                    tt = _TOK1[key] = (t1, t2) if t1 != t2 else False
-                if tt:
-                    X = C[0]
-                    lab = {0: e, None: None, "S": src}
-                    t1 = tuple((k_, lab[x]) for k_, x in tt[0])
-                    t2 = tuple((k_, lab[x]) for k_, x in tt[1])
-                    a, b = self.seg_xy[X]
-                    a_side = "p2" if orient2d(S, L1, a) == p2sign else "p1"
-                    t = _line_seg_param(S, L1, a, b)
-                    self.deposits.append(Deposit(X, t, (src, e), (e,), t1, t2, a_side,
-                                                 0 if domain == "gt" else 1, L0=S, L1=L1))
+                self._src1_deposit(C[0], e, S, domain, pl, mi, p2sign)
+        if self.graz:
+            B = {"L0": S, "L1": L1, "pstar": ("src", S)}
+            for g, nb in self._graz_receivers(B, C, (e,)):
+                if nb == 1:
+                    self._src1_deposit(g, e, S, domain, pl, mi, p2sign)
         if domain != "gt":
             return None
         if not mi:
             return C
         segs = [mi[0][0]] if len(mi) == 1 else self._sort2(e, mi)
         return C[:ins] + segs + C[ins:]
+
+    def _src1_deposit(self, X, e, S, domain, pl, mi, p2sign):
+        """Deposit of a one-point source block on receiver X when the local structures
+        differ (memoised per flag pattern)."""
+        src = "source0" if domain == "gt" else "source1"
+        key = (bool(pl), bool(mi), self.marker[e], domain)
+        tt = _TOK1.get(key)
+        if tt is None:
+            info = [(0, key[0], key[1], key[2])]
+            t1 = local_tokens(info, set(), "p1", domain, "S")
+            t2 = local_tokens(info, set(), "p2", domain, "S")
+            tt = _TOK1[key] = (t1, t2) if t1 != t2 else False
+        if not tt:
+            return
+        L1 = self.sc.endpoints[e]
+        lab = {0: e, None: None, "S": src}
+        t1 = tuple((k_, lab[x]) for k_, x in tt[0])
+        t2 = tuple((k_, lab[x]) for k_, x in tt[1])
+        a, b = self.seg_xy[X]
+        a_side = "p2" if orient2d(S, L1, a) == p2sign else "p1"
+        t = _line_seg_param(S, L1, a, b)
+        self.deposits.append(Deposit(X, t, (src, e), (e,), t1, t2, a_side,
+                                     0 if domain == "gt" else 1, L0=S, L1=L1))
 
     def _cmp_fixed(self, x, y):
         gx, sx, hx = x
@@ -778,7 +798,7 @@ class Sweep:
                     j += 1
                 # block occupies positions i0..j
                 x = starts[i0]
-                if j == i0 + 1 and not self.graz:
+                if j == i0 + 1:
                     self.events += 1
                     self.swaps += 1
                     self._swap2(i0, s_exact)
@@ -958,7 +978,7 @@ class Sweep:
         K = len(EA)
         bounds = sorted(multi) + [K]
         k = 0
-        fast = not self.graz
+        fast = True
         self._swap2 = swap2 = self._make_swap2()
         for nxt in bounds:
             if fast:
@@ -1018,7 +1038,7 @@ class Sweep:
         if total != len(pairs):
             raise AssertionError("simultaneous swap events do not form collinear blocks")
         for i0, m in blocks:
-            if m == 2 and not self.graz:
+            if m == 2:
                 self.events += 1
                 self.swaps += 1
                 self._swap2(i0, s_exact)
@@ -1026,7 +1046,7 @@ class Sweep:
                 self._process_block(i0, m, starts[i0], s_exact)
 
     def _make_swap2(self):
-        """The two-ray swap (block m = 2, no grazing segments) as a closure over the sweep
+        """The two-ray swap (block m = 2) as a closure over the sweep
         state: :meth:`_process_block` with _block / _deposit_block / _inner_stacks_after
         inlined and specialised; same predicates, same results. ``swap2(i, s_exact)``
         exchanges u = order[i] and v = order[i+1] (the caller counts the event).
@@ -1050,6 +1070,38 @@ class Sweep:
         tok2 = _TOK2
         msig = -self.sc.sigma
         segq = self._seg_q
+        graz = bool(self.graz)
+        graz_receivers = self._graz_receivers
+
+        def tokens2(key):
+            tt = tok2.get(key)
+            if tt is None:
+                info = [(0, key[0], key[1], key[2]), (1, key[3], key[4], key[5])]
+                cl = {0} if key[6] else set()
+                t1 = local_tokens(info, cl, "p1", "all", None)
+                t2 = local_tokens(info, cl, "p2", "all", None)
+                tt = tok2[key] = (t1, t2) if t1 != t2 else False
+            return tt
+
+        def deposit2(X, tt, u, v, L0, L1, p2sign, s_exact):
+            lab = (u, v)
+            t1 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[0])
+            t2 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[1])
+            a, b = seg_xy[X]
+            a_side = "p2" if orient2d(L0, L1, a) == p2sign else "p1"
+            t = _line_seg_param(L0, L1, a, b)
+            if s_exact is None:
+                s_exact = line_source_param_exact(L0, L1, S0, S1)
+            deposits.append(Deposit(X, t, lab, lab, t1, t2, a_side, s_exact, L0=L0, L1=L1))
+            return s_exact
+
+        def graz2(C, u, v, L0, L1, p2sign, key, s_exact):
+            B = {"L0": L0, "L1": L1, "pstar": ("event", u, v)}
+            for g, nb in graz_receivers(B, C, (u, v)):
+                if nb == 2:
+                    tt = tokens2(key)
+                    if tt:
+                        s_exact = deposit2(g, tt, u, v, L0, L1, p2sign, s_exact)
 
         def swap2(i, s_exact):
             u = order[i]
@@ -1123,6 +1175,9 @@ class Sweep:
                 C = st
             if not C:
                 new = pu + mv
+                if graz:
+                    graz2(C, u, v, L0, L1, p2sign, (hpu, mu_n > 0, marker[u], pv_n > 0, hmv,
+                                                   marker[v], collseg is not None), s_exact)
             else:
                 nC = len(C)
                 wcache = {}
@@ -1191,29 +1246,18 @@ class Sweep:
                 i_v = lo
                 # deposit on X = C[0] only when both points are nearer than X (n = 2;
                 # n = 1 gives equal local structures on both sides, n = 0 none)
+                key = None
                 if i_u == 0 and i_v == 0:
                     key = (hpu, mu_n > 0, marker[u], pv_n > 0, hmv, marker[v],
                            collseg is not None)
-                    tt = tok2.get(key)
-                    if tt is None:
-                        info = [(0, key[0], key[1], key[2]), (1, key[3], key[4], key[5])]
-                        cl = {0} if key[6] else set()
-                        t1 = local_tokens(info, cl, "p1", "all", None)
-                        t2 = local_tokens(info, cl, "p2", "all", None)
-                        tt = tok2[key] = (t1, t2) if t1 != t2 else False
+                    tt = tokens2(key)
                     if tt:
-                        X = C[0]
-                        lab = (u, v)
-                        t1 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[0])
-                        t2 = tuple((k_, None if x is None else lab[x]) for k_, x in tt[1])
-                        a, b = seg_xy[X]
-                        a_side = "p2" if orient2d(L0, L1, a) == p2sign else "p1"
-                        t = _line_seg_param(L0, L1, a, b)
-                        s_star = s_exact
-                        if s_star is None:
-                            s_star = line_source_param_exact(L0, L1, S0, S1)
-                        deposits.append(Deposit(X, t, lab, lab, t1, t2, a_side, s_star,
-                                                L0=L0, L1=L1))
+                        s_exact = deposit2(C[0], tt, u, v, L0, L1, p2sign, s_exact)
+                if graz:
+                    if key is None:
+                        key = (hpu, mu_n > 0, marker[u], pv_n > 0, hmv, marker[v],
+                               collseg is not None)
+                    graz2(C, u, v, L0, L1, p2sign, key, s_exact)
                 if mv:
                     C[i_v:i_v] = mv
                 if pu:
@@ -1292,7 +1336,7 @@ class Sweep:
                     j += 1
             pts = order[i:j]
             m = len(pts)
-            if m == 1 and not self.graz:
+            if m == 1:
                 self._src1(pts[0], stacks[i - 1], S1, "lt")
                 i = j
                 continue
