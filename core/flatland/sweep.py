@@ -134,6 +134,7 @@ class SweepResult:
 class Sweep:
     force_kinetic = False     # tests / benchmarks: skip the batch event precomputation
     batch_limit = 20_000_000  # max candidate pairs for the batch event queue
+    edge_codes_min = 0.5      # classify edges in advance when events > this * endpoints
 
     def __init__(self, scene):
         self.sc = scene
@@ -835,7 +836,7 @@ class Sweep:
         seq = self.order[1:-1]
         R = len(seq)
         if R < 2:
-            return [], [], {}
+            return [], [], {}, None
         P = self.sc.endpoints
         XY = np.array(P, dtype=float).reshape(-1, 2)
         g0 = np.full(len(P), -1, dtype=np.int64)
@@ -861,7 +862,7 @@ class Sweep:
         b = seq_a[qs[keep]]
         K = len(a)
         if K == 0:
-            return [], [], {}
+            return [], [], {}, None
         (S0x, S0y), (S1x, S1y) = self.S0, self.S1
         ax, ay, bx, by = XY[a, 0], XY[a, 1], XY[b, 0], XY[b, 1]
         dx, dy = bx - ax, by - ay
@@ -893,6 +894,9 @@ class Sweep:
         lens = np.diff(np.append(starts, K))
         EA = a[o].tolist()
         EB = b[o].tolist()
+        codes = None
+        if K > self.edge_codes_min * len(P):
+            codes = self._edge_codes(a, b, ax, ay, dx, dy, o)
         multi = {}
         if len(starts) < K:
             orig = o.tolist()
@@ -911,7 +915,67 @@ class Sweep:
                     else:
                         groups.append((ex, [(u, v)]))
                 multi[st] = (ln, groups)
-        return EA, EB, multi
+        return EA, EB, multi, codes
+
+    def _edge_codes(self, a, b, ax, ay, dx, dy, o):
+        """Per swap event (u, v) = (a, b), in event order ``o``: the classification of the
+        edges at u and v against L = uv that :meth:`_make_swap2` would compute (S1 side,
+        S0 side, on L), when every sign is certain and no side needing a sort has two
+        edges. Returns lists (flags, u's S1-side edge, v's S0-side edge, edge on L) with
+        flags = -1 where swap2 must classify itself; None when degrees are too high."""
+        inc = self.inc_xy
+        nP = len(inc)
+        deg = np.fromiter((len(x) for x in inc), dtype=np.int64, count=nP)
+        D = int(deg.max()) if nP else 0
+        if D > 6:
+            return None
+        K = len(a)
+        OX = np.zeros((nP, max(D, 1)))
+        OY = np.zeros((nP, max(D, 1)))
+        OID = np.full((nP, max(D, 1)), -9, dtype=np.int64)
+        SEG = np.full((nP, max(D, 1)), -1, dtype=np.int64)
+        for e, lst in enumerate(inc):
+            for d, (seg, other, oxy) in enumerate(lst):
+                OX[e, d], OY[e, d] = oxy
+                OID[e, d] = -3 if other is None else other
+                SEG[e, d] = seg
+        plus_pos = -self.sc.sigma > 0         # S1 side of L is sign -sigma (see swap2)
+        cpu = np.zeros(K, dtype=np.int64)
+        cmu, cpv, cmv = cpu.copy(), cpu.copy(), cpu.copy()
+        pus = np.full(K, -1, dtype=np.int64)
+        mvs, cs = pus.copy(), pus.copy()
+        hascoll = np.zeros(K, dtype=bool)
+        bad = np.zeros(K, dtype=bool)
+        da, db = deg[a], deg[b]
+        for d in range(D):
+            for side, e, f, dg in ((0, a, b, da), (1, b, a, db)):
+                valid = dg > d
+                oid, seg = OID[e, d], SEG[e, d]
+                on_l = valid & (oid == f)
+                l_ = dx * (OY[e, d] - ay)
+                r_ = dy * (OX[e, d] - ax)
+                dd = l_ - r_
+                bnd = _ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
+                pos_, neg_ = dd > bnd, dd < -bnd
+                rest = valid & ~on_l
+                bad |= rest & ~(pos_ | neg_)
+                plus = rest & (pos_ if plus_pos else neg_)
+                minus = rest & (neg_ if plus_pos else pos_)
+                if side == 0:
+                    cpu += plus
+                    cmu += minus
+                    pus = np.where(plus, seg, pus)
+                    cs = np.where(on_l & ~hascoll, seg, cs)
+                    hascoll |= on_l
+                else:
+                    cpv += plus
+                    cmv += minus
+                    mvs = np.where(minus, seg, mvs)
+        bad |= (cpu >= 2) | (cmv >= 2)
+        fl = ((cpu > 0).astype(np.int64) | ((cmu > 0) << 1) | ((cpv > 0) << 2)
+              | ((cmv > 0) << 3) | (hascoll.astype(np.int64) << 4))
+        fl[bad] = -1
+        return fl[o].tolist(), pus[o].tolist(), mvs[o].tolist(), cs[o].tolist()
 
     def _sorted_check(self, S, seq, grp, XY):
         """Exact check that ``seq`` (endpoint ids) is in radial order around S with the
@@ -973,32 +1037,27 @@ class Sweep:
 
     def _events_batch(self, ev):
         """Step 3, batch form: every swap in exact order (see _swap_events)."""
-        EA, EB, multi = ev
+        EA, EB, multi, codes = ev
+        if codes is not None:
+            FL, PUS, MVS, CS = codes
         order, pos = self.order, self.pos
         K = len(EA)
         bounds = sorted(multi) + [K]
         k = 0
-        fast = True
         self._swap2 = swap2 = self._make_swap2()
         for nxt in bounds:
-            if fast:
-                self.events += nxt - k
-                self.swaps += nxt - k
+            self.events += nxt - k
+            self.swaps += nxt - k
             for j in range(k, nxt):
                 a = EA[j]
-                b = EB[j]
-                pa = pos[a]
-                pb = pos[b]
-                if pb - pa == 1:
-                    i = pa
-                elif pa - pb == 1:
-                    i = pb
-                else:
-                    raise AssertionError(f"swap event ({a}, {b}) of non-adjacent rays")
-                if fast:
+                i = pos[a]
+                # a precedes b (initial order) until their single swap
+                if pos[EA[j]] + 1 != pos[EB[j]]:
+                    raise AssertionError(f"swap event ({a}, {EB[j]}) of non-adjacent rays")
+                if codes is None:
                     swap2(i, None)
                 else:
-                    self._process_block(i, 2, (order[i], order[i + 1]), None)
+                    swap2(i, None, FL[j], PUS[j], MVS[j], CS[j])
             if nxt == K:
                 break
             ln, groups = multi[nxt]
@@ -1103,7 +1162,7 @@ class Sweep:
                     if tt:
                         s_exact = deposit2(g, tt, u, v, L0, L1, p2sign, s_exact)
 
-        def swap2(i, s_exact):
+        def swap2(i, s_exact, fl=-1, pus=-1, mvs=-1, cs=-1):
             u = order[i]
             v = order[i + 1]
             L0 = P[u]
@@ -1116,56 +1175,67 @@ class Sweep:
             # orient(S1, u, v) < 0, so the S1 side of L is -sigma
             p2sign = msig
             # edges at u and v: S1 side (plus) / S0 side (minus) of L, or on L (coll)
-            collseg = None
-            pu = []
-            mv = []
-            mu_n = pv_n = 0
-            for seg, other, oxy in inc_xy[u]:
-                if other == v:
-                    if collseg is None:
-                        collseg = seg
-                    continue
-                l_ = dx * (oxy[1] - uy)
-                r_ = dy * (oxy[0] - ux)
-                d_ = l_ - r_
-                if abs(d_) > BND * (abs(l_) + abs(r_)):
-                    lr = 1 if d_ > 0 else -1
-                else:
-                    lr = orient2d(L0, L1, oxy)
-                    if lr == 0:
+            if fl >= 0:          # classified in advance (_edge_codes)
+                hpu = (fl & 1) != 0
+                mu_n = fl & 2
+                pv_n = fl & 4
+                hmv = (fl & 8) != 0
+                pu = [pus] if hpu else []
+                mv = [mvs] if hmv else []
+                collseg = cs if fl & 16 else None
+                if collseg is not None:
+                    pu.append(collseg)
+            else:
+                collseg = None
+                pu = []
+                mv = []
+                mu_n = pv_n = 0
+                for seg, other, oxy in inc_xy[u]:
+                    if other == v:
+                        if collseg is None:
+                            collseg = seg
                         continue
-                if lr == p2sign:
-                    pu.append((seg, oxy, lr))
-                else:
-                    mu_n += 1
-            for seg, other, oxy in inc_xy[v]:
-                if other == u:
-                    continue
-                l_ = dx * (oxy[1] - uy)
-                r_ = dy * (oxy[0] - ux)
-                d_ = l_ - r_
-                if abs(d_) > BND * (abs(l_) + abs(r_)):
-                    lr = 1 if d_ > 0 else -1
-                else:
-                    lr = orient2d(L0, L1, oxy)
-                    if lr == 0:
+                    l_ = dx * (oxy[1] - uy)
+                    r_ = dy * (oxy[0] - ux)
+                    d_ = l_ - r_
+                    if abs(d_) > BND * (abs(l_) + abs(r_)):
+                        lr = 1 if d_ > 0 else -1
+                    else:
+                        lr = orient2d(L0, L1, oxy)
+                        if lr == 0:
+                            continue
+                    if lr == p2sign:
+                        pu.append((seg, oxy, lr))
+                    else:
+                        mu_n += 1
+                for seg, other, oxy in inc_xy[v]:
+                    if other == u:
                         continue
-                if lr == p2sign:
-                    pv_n += 1
-                else:
-                    mv.append((seg, oxy, lr))
-            hpu = bool(pu)
-            hmv = bool(mv)
-            if len(pu) == 1:
-                pu = [pu[0][0]]
-            elif pu:
-                pu = sort2(u, pu)
-            if len(mv) == 1:
-                mv = [mv[0][0]]
-            elif mv:
-                mv = sort2(v, mv)
-            if collseg is not None:
-                pu.append(collseg)
+                    l_ = dx * (oxy[1] - uy)
+                    r_ = dy * (oxy[0] - ux)
+                    d_ = l_ - r_
+                    if abs(d_) > BND * (abs(l_) + abs(r_)):
+                        lr = 1 if d_ > 0 else -1
+                    else:
+                        lr = orient2d(L0, L1, oxy)
+                        if lr == 0:
+                            continue
+                    if lr == p2sign:
+                        pv_n += 1
+                    else:
+                        mv.append((seg, oxy, lr))
+                hpu = bool(pu)
+                hmv = bool(mv)
+                if len(pu) == 1:
+                    pu = [pu[0][0]]
+                elif pu:
+                    pu = sort2(u, pu)
+                if len(mv) == 1:
+                    mv = [mv[0][0]]
+                elif mv:
+                    mv = sort2(v, mv)
+                if collseg is not None:
+                    pu.append(collseg)
             st = stacks[i]
             if st:
                 iu = inc_set[u]
@@ -1258,13 +1328,24 @@ class Sweep:
                         key = (hpu, mu_n > 0, marker[u], pv_n > 0, hmv, marker[v],
                                collseg is not None)
                     graz2(C, u, v, L0, L1, p2sign, key, s_exact)
+                c0 = C[0]
                 if mv:
                     C[i_v:i_v] = mv
                 if pu:
                     C[i_u:i_u] = pu
                 new = C
+                # fully visible (below a top): C[1:] already were below C[0] in stacks[i]
+                top = new[0]
+                if top != c0:
+                    not_fv[c0] = True
+                for x in pu:
+                    if x != top:
+                        not_fv[x] = True
+                for x in mv:
+                    if x != top:
+                        not_fv[x] = True
             stacks[i] = new
-            if len(new) > 1:
+            if not C and len(new) > 1:
                 for x in new[1:]:
                     not_fv[x] = True
             order[i] = v
