@@ -91,6 +91,17 @@ def _sign(x) -> int:
 
 def line_source_param_exact(u, v, s0, s1) -> Fraction | None:
     """Exact parameter s of line(u,v) ∩ line(s0,s1) along s0->s1; None if parallel."""
+    xs = (u[0], u[1], v[0], v[1], s0[0], s0[1], s1[0], s1[1])
+    if all(type(x) is float for x in xs):
+        # one common power-of-two denominator: s = A / (A - B) with integer A, B
+        r = [x.as_integer_ratio() for x in xs]
+        D = max(d for _, d in r)
+        ux, uy, vx, vy, ax, ay, bx, by = [n * (D // d) for n, d in r]
+        A = (vx - ux) * (ay - uy) - (vy - uy) * (ax - ux)
+        B = (vx - ux) * (by - uy) - (vy - uy) * (bx - ux)
+        if A == B:
+            return None
+        return Fraction(A, A - B)
     A = orient2d_exact(u, v, s0)
     B = orient2d_exact(u, v, s1)
     if A == B:
