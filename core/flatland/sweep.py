@@ -88,8 +88,10 @@ Decisions on degeneracies (tested in tests/flatland)
 """
 from __future__ import annotations
 
+import gc
 import heapq
 import math
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from fractions import Fraction
 from functools import cmp_to_key
@@ -104,6 +106,20 @@ from ..predicates import (_EPS, _ORIENT_BOUND, line_source_param, line_source_pa
 F0, FPI = -1, -2      # sentinel rays: along +source direction / along -source direction
 _TOK2 = {}            # local-structure templates of two-point blocks (labels 0, 1), see _swap2
 _TOK1 = {}            # ... of one-point blocks through a source endpoint, see _src1
+
+
+@contextmanager
+def _gc_paused():
+    """Pause the cyclic garbage collector: the sweep allocates many small acyclic
+    objects, and with a large scene alive every generation-2 pass rescans it (up to
+    half the time of a 10000-segment sweep)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 @dataclass
@@ -137,13 +153,28 @@ class Sweep:
     edge_codes_min = 0.5      # classify edges in advance when events > this * endpoints
 
     def __init__(self, scene):
+        with _gc_paused():
+            self._setup(scene)
+
+    def _setup(self, scene):
         self.sc = scene
         S0, S1 = scene.s0, scene.s1
         self.S0, self.S1 = S0, S1
         sig = scene.sigma
         P = scene.endpoints
         # classify endpoints: +1 emit side (a ray), 0 on the source line, -1 behind
-        self.cls = [sig * orient2d(S0, S1, p) for p in P]
+        # (orient2d(S0, S1, p) vectorised: same float filter, exact sign when uncertain)
+        XY = self._XY = np.array(P, dtype=float).reshape(-1, 2)
+        l_ = (S1[0] - S0[0]) * (XY[:, 1] - S0[1])
+        r_ = (S1[1] - S0[1]) * (XY[:, 0] - S0[0])
+        d_ = l_ - r_
+        b_ = _ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
+        o_ = np.where(d_ > b_, 1, np.where(d_ < -b_, -1, 0))
+        cls = o_.tolist()
+        for e in np.flatnonzero(np.abs(d_) <= b_).tolist():
+            cls[e] = orient2d_exact_sign(S0, S1, P[e])
+        self.cls = [sig * c for c in cls]
+        self.src_orient = list(zip(d_.tolist(), b_.tolist()))   # orient2d_val(S0, S1, p)
         self.inc = [[] for _ in P]          # blocking edges at endpoint: (seg, other id | None)
         self.fixed_start = []               # segments with an F0-fixed end (region 0 initially)
         self.graz = []                      # grazing segments wholly or partly on the emit side
@@ -183,10 +214,19 @@ class Sweep:
         self.seg_xy = {sg.id: (sg.a, sg.b) for sg in scene.segments}
         self.inc_xy = [[(seg, other, self._other_xy(seg, e)) for seg, other in lst]
                        for e, lst in enumerate(self.inc)]
-        self.seg_orients = {sg.id: orient2d_val(sg.a, sg.b, S0) + orient2d_val(sg.a, sg.b, S1)
-                            for sg in scene.segments}
+        # seg_orients[id] = orient2d_val(a, b, S0) + orient2d_val(a, b, S1) (vectorised)
+        segs = scene.segments
+        A_ = np.array([sg.a for sg in segs], dtype=float).reshape(-1, 2)
+        B_ = np.array([sg.b for sg in segs], dtype=float).reshape(-1, 2)
+        ex_, ey_ = B_[:, 0] - A_[:, 0], B_[:, 1] - A_[:, 1]
+        cols = []
+        for S in (S0, S1):
+            l_ = ex_ * (S[1] - A_[:, 1])
+            r_ = ey_ * (S[0] - A_[:, 0])
+            cols += [(l_ - r_).tolist(), (_ORIENT_BOUND * (np.abs(l_) + np.abs(r_))).tolist()]
+        so = list(zip(*cols))
+        self.seg_orients = {sg.id: so[k] for k, sg in enumerate(segs)}
         self.rays = [e for e, c in enumerate(self.cls) if c > 0]
-        self.src_orient = [orient2d_val(S0, S1, p) for p in P]   # (value, error bound)
         self.deposits: list[Deposit] = []
         self.not_fv = [not ok for ok in self.seg_ok]
         for sid in self.clipped:
@@ -491,10 +531,11 @@ class Sweep:
 
     # -------------------------------------------------------------- the sweep
     def run(self) -> SweepResult:
-        self._initial()
-        self._events()
-        self._final()
-        self._horizon()
+        with _gc_paused():
+            self._initial()
+            self._events()
+            self._final()
+            self._horizon()
         return SweepResult(self.deposits, [not x for x in self.not_fv], self.events,
                            self.swaps, len(self.rays))
 
@@ -505,15 +546,17 @@ class Sweep:
         sig = self.sc.sigma
         dx, dy = self.S1[0] - self.S0[0], self.S1[1] - self.S0[1]
 
-        def ang(e):
-            x, y = P[e][0] - S[0], P[e][1] - S[1]
-            return math.atan2(sig * (dx * y - dy * x), dx * x + dy * y)
-        rays = sorted(self.rays, key=ang)
-        # repair near-ties exactly
+        # float angles (numpy), stable sort, then near-ties repaired exactly
+        ra = np.array(self.rays, dtype=np.int64)
+        XY = self._XY
+        x, y = XY[ra, 0] - S[0], XY[ra, 1] - S[1]
+        an = np.arctan2(sig * (dx * y - dy * x), dx * x + dy * y)
+        idx = np.argsort(an, kind="stable")
+        rays = ra[idx].tolist()
+        angs = an[idx].tolist()
         out = []
         i = 0
         n = len(rays)
-        angs = [ang(e) for e in rays]
 
         def cmp(a, b):
             o = sig * orient2d(S, P[a], P[b])
@@ -838,7 +881,7 @@ class Sweep:
         if R < 2:
             return [], [], {}, None
         P = self.sc.endpoints
-        XY = np.array(P, dtype=float).reshape(-1, 2)
+        XY = self._XY
         g0 = np.full(len(P), -1, dtype=np.int64)
         for gi, gr in enumerate(self._groups0):
             for e in gr:
