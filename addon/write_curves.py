@@ -2,7 +2,8 @@
 """Write discontinuity curves as a mesh of edges, so a person can look at them.
 
 One object per receiver, "<name> DM curves", in world space (identity transform), with an
-integer EDGE attribute ``kind`` (core.curves.CurveKind: 0 = D0, 1 = D1, 2 = EV, 3 = VE).
+integer EDGE attribute ``kind`` (core.curves.CurveKind: 0 = D0, 1 = D1, 2 = EV, 3 = VE,
+5 = EEV).
 """
 
 from __future__ import annotations

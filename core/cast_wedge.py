@@ -244,19 +244,26 @@ class _Caster:
         # The generator's own faces: drop their pieces touching the generator.
         A, B = (w.ref - O) @ F  # 2D reference points
         own = (mids == w.mesh) & np.isin(fids, w.faces)
-        if np.any(own):
-            if w.kind == CurveKind.EV:
+        eev = w.kind == CurveKind.EEV
+        if eev:
+            E2 = (w.edge_points - O) @ F  # the occluder edge (its part) in plane coordinates
+            own_e = (mids == w.edge_mesh) & np.isin(fids, w.edge_faces)
+        else:
+            own_e = np.zeros(len(p), dtype=bool)
+
+        def dist_seg(x, S0, S1):
+            dS = S1 - S0
+            t = np.clip((x - S0) @ dS / (dS @ dS), 0.0, 1.0)
+            return np.linalg.norm(x - (S0 + t[:, None] * dS), axis=1)
+
+        if np.any(own) or np.any(own_e):
+            if w.kind in (CurveKind.EV, CurveKind.EEV):
                 near = (np.linalg.norm(p, axis=1) <= tol) | (np.linalg.norm(q, axis=1) <= tol)
             else:
-                dAB = B - A
-                L2 = dAB @ dAB
-
-                def dist_seg(x):
-                    t = np.clip((x - A) @ dAB / L2, 0.0, 1.0)
-                    return np.linalg.norm(x - (A + t[:, None] * dAB), axis=1)
-
-                near = (dist_seg(p) <= tol) | (dist_seg(q) <= tol)
+                near = (dist_seg(p, A, B) <= tol) | (dist_seg(q, A, B) <= tol)
             drop = own & near
+            if eev:
+                drop |= own_e & (dist_seg(p, *E2) <= tol) & (dist_seg(q, *E2) <= tol)
             keep = ~drop
             P3, Q3, mids, fids, p, q, occ, rec = (x[keep] for x in (P3, Q3, mids, fids, p, q, occ, rec))
             if not len(p):
@@ -272,7 +279,7 @@ class _Caster:
         foot = A - (A @ dAB) / (dAB @ dAB) * dAB  # foot of O on line AB
         fl = float(np.linalg.norm(foot))
         wdir = foot / fl
-        if w.kind == CurveKind.EV:
+        if w.kind in (CurveKind.EV, CurveKind.EEV):
             tri = [(gA, 0.0), (gB, 0.0), (wdir, tol), (gh, tol - h0)]
             fwd = [(-gA, 0.0), (-gB, 0.0), (-wdir, tol)]
 
@@ -345,6 +352,13 @@ class _Caster:
         curves = []
         kind = w.kind
         gens = w.generators
+        if eev and w.beyond_edge:
+            # The discontinuity lies beyond the edge: receivers nearer than it (u larger)
+            # are excluded; u_E(s) = alpha_E + beta_E s on the edge's line.
+            dE = E2[1] - E2[0]
+            mE = np.array([-dE[1], dE[0]])
+            cE = float(mE @ E2[0])
+            alpha_E, beta_E = (mE @ D0) / cE, (mE @ (D1 - D0)) / cE
         for r in np.flatnonzero(rec[fi]).tolist():
             seg = fi[r]
             pieces = []
@@ -366,6 +380,15 @@ class _Caster:
                     sc = -da / db
                     pieces.append((lo_, sc) if v0 >= 0 else (sc, hi_))
             pieces = _intersect(_merge(pieces), allowed)
+            if pieces and eev and w.beyond_edge:
+                # keep u_E(s) - u_r(s) > 0
+                da, db = alpha_E - alpha[r], beta_E - beta[r]
+                if abs(db) <= 1e-300:
+                    beyond = [(0.0, 1.0)] if da > 0 else []
+                else:
+                    sc = -da / db
+                    beyond = [(max(0.0, sc), 1.0)] if db > 0 else [(0.0, min(1.0, sc))]
+                pieces = _intersect(pieces, beyond)
             if not pieces:
                 continue
             # One-sided receiver: the light feature y(s) must be in front of the face.
@@ -374,7 +397,7 @@ class _Caster:
             if not np.any(nf):
                 continue
             c0 = float(nf @ self.first_point[m][f])
-            if kind == CurveKind.EV:
+            if kind in (CurveKind.EV, CurveKind.EEV):
                 ya, yb = nf @ w.ref[0] - c0, nf @ w.ref[1] - c0
             else:
                 ya = yb = nf @ w.pivot - c0

@@ -7,7 +7,8 @@ emits :class:`Curve` objects; the face splitter (``core/arrangement.py``) consum
 without knowing their kind.
 
 * ``kind``: :class:`CurveKind` (the integer values are the "kind" edge attribute that the
-  add-on writes on the curves object: 0 = D0, 1 = D1, 2 = EV, 3 = VE, 4 = EEE).
+  add-on writes on the curves object: 0 = D0, 1 = D1, 2 = EV, 3 = VE, 4 = EEE,
+  5 = EEV: an occluder vertex and an occluder edge, ``core/surfaces/eev.py``).
 * ``points``: an (m, 3) world-space polyline, m >= 2 (line segments have m = 2; conics
   from EEE surfaces will be polylines).
 * ``receiver``: ``(mesh, face)``, the receiving face the whole polyline lies on.
@@ -33,6 +34,7 @@ class CurveKind(IntEnum):
     EV = 2  # light edge x occluder vertex wedge (D2)
     VE = 3  # light vertex x occluder edge wedge (D2)
     EEE = 4  # three edges (quadric); not produced yet
+    EEV = 5  # occluder vertex x occluder edge, rays meeting the light (non-emitter EV, D2)
 
 
 def light_edge(i: int) -> tuple:

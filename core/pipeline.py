@@ -36,7 +36,7 @@ from .surfaces.wedges import find_wedges
 
 __all__ = ["ALL_KINDS", "Cancelled", "CurveResult", "MeshResult", "find_curves", "build_mesh"]
 
-ALL_KINDS = ("D0", "D1", "EV", "VE")
+ALL_KINDS = ("D0", "D1", "EV", "VE", "EEV")
 
 
 class Cancelled(Exception):
@@ -115,14 +115,14 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
 
     t0 = time.perf_counter()
     # D1 planes are needed to absorb wedges even when D1 curves are not requested.
-    need_d1 = bool(kinds & {"D1", "EV", "VE"})
+    need_d1 = bool(kinds & {"D1", "EV", "VE", "EEV"})
     surfaces = find_d1_surfaces(scene, tol=tol) if need_d1 else []
     res.d1_surfaces_found = len(surfaces)
     wedges = []
-    if kinds & {"EV", "VE"}:
+    if kinds & {"EV", "VE", "EEV"}:
         wst: dict = {}
-        wedges = [w for w in find_wedges(scene, d1_surfaces=surfaces, tol=tol, stats=wst)
-                  if CurveKind(w.kind).name in kinds]
+        wedges = find_wedges(scene, d1_surfaces=surfaces, tol=tol, stats=wst,
+                             kinds=kinds & {"EV", "VE", "EEV"})
         res.wedges_found = len(wedges)
         res.wedges_absorbed = int(wst.get("absorbed", 0))
     res.seconds["finding"] = time.perf_counter() - t0

@@ -16,16 +16,14 @@ Which features count (silhouette / extremality conditions)
 A point ``x`` on the wedge plane sees the generator *edge-on*; the backprojection changes
 topology across the plane only when the occluder near the generator lies on one side of it:
 
-* EV: the silhouette condition depends on the ray. In the wedge plane each face corner at
-  ``V`` that crosses the plane leaves a *ray* from ``V`` (its cross-section); the line from
-  the light point ``y(s)`` through ``V`` is a silhouette line exactly when all these rays lie
-  on one side of it (the flatland rule of §2, case v: segments of ``u`` on opposite sides
-  mean the line passes through the solid). Each ray's side is an affine function of ``s``,
-  so the silhouette part of the light edge is at most two intervals, stored in
-  :attr:`Wedge.s_ranges`. When every corner lies on one side of the plane (the classical
-  "all incident edges on one side" rule) there are no rays and the whole edge counts. A
-  *reflex* corner lying on one side of the plane still crosses it twice (two opposite
-  rays): never a silhouette.
+* EV: the silhouette condition depends on the ray (``silhouette.py``): ``V`` counts where
+  one of its incident edges is a silhouette edge along the ray from the light point
+  ``y(s)`` through ``V`` (its two faces on one side of the plane of the edge and the ray),
+  or it lies on a boundary edge. These parts of the light edge are
+  :attr:`Wedge.s_ranges`. For a convex corner this is the classical "all incident edges on
+  one side of the plane"; it also keeps saddle and reflex corners, whose outline has a
+  corner even when the line through ``V`` passes between solid parts on both sides (a
+  window corner seen from below; an L-shaped sheet's reflex vertex).
 * VE: the faces incident to ``PQ`` must lie on one side of the plane, tested with their
   interior directions ``w`` (``edges.py``: independent of face winding), scaled by how far
   each face reaches from the edge, exactly as for D1 grazing edges.
@@ -82,109 +80,62 @@ class Wedge:
     offset: float
     faces: tuple
     s_ranges: tuple = ((0.0, 1.0),)  # EV: parts of the light edge where V is a silhouette
+    # EEV only (surfaces/eev.py): ``ref`` is the light's chord in the plane, ``pivot`` the
+    # occluder vertex; the occluder edge (its part used by this wedge, its faces) and
+    # whether it lies beyond V (then the discontinuity starts at the edge).
+    edge_mesh: int = -1
+    edge: tuple = ()
+    edge_points: np.ndarray | None = None
+    edge_faces: tuple = ()
+    beyond_edge: bool = False
 
     @property
     def generators(self) -> tuple:
+        if self.kind == CurveKind.EEV:
+            return (vertex_tag(self.mesh, self.feature[0]), edge_tag(self.edge_mesh, *self.edge))
         if self.kind == CurveKind.EV:
             return (light_edge(self.light_index), vertex_tag(self.mesh, self.feature[0]))
         return (light_vertex(self.light_index), edge_tag(self.mesh, *self.feature))
 
     @property
     def generator_points(self) -> np.ndarray:
-        """(3, 3): the points spanning the plane (a, b, V) or (L, P, Q)."""
+        """(3, 3): the points spanning the plane (a, b, V), (L, P, Q) or (P, Q, V) for EEV."""
+        if self.kind == CurveKind.EEV:
+            return np.array([self.edge_points[0], self.edge_points[1], self.pivot])
         if self.kind == CurveKind.EV:
             return np.array([self.ref[0], self.ref[1], self.pivot])
         return np.array([self.pivot, self.ref[0], self.ref[1]])
 
 
-def _corner_arrays(mesh):
-    """Per face corner: vertex, previous and next vertex in the loop, face index."""
-    off = mesh.face_offsets
-    idx = mesh.face_indices
-    n = len(idx)
-    face_of = np.repeat(np.arange(mesh.face_count), np.diff(off))
-    nxt = np.arange(n) + 1
-    nxt[off[1:] - 1] = off[:-1]
-    prv = np.arange(n) - 1
-    prv[off[:-1]] = off[1:] - 1
-    return idx, idx[prv], idx[nxt], face_of
-
-
 def _find_ev(scene, mid, mesh, tol, front_h, out, counts):
-    light = scene.light
-    lv = light.vertices
+    """EV wedges of one occluder mesh: every vertex in front of the light, every light edge,
+    restricted to the s-ranges where the vertex is a silhouette (``silhouette.py``)."""
+    from .silhouette import VertexStars, silhouette_ranges
+
+    lv = scene.light.vertices
     k = len(lv)
     X = mesh.vertices
-    vc, vp, vn, fc = _corner_arrays(mesh)
-    keep = (vc != vp) & (vc != vn)
-    vc, vp, vn, fc = vc[keep], vp[keep], vn[keep], fc[keep]
-    normals = mesh.face_normals()
-    # Convexity of each corner in its own face (orientation-independent: sign relative to
-    # the face's own Newell normal, which follows the face's winding).
-    turn = np.einsum("ij,ij->i", np.cross(X[vc] - X[vp], X[vn] - X[vc]), normals[fc])
-    reflex = turn < 0.0
-    front = front_h(X) > tol
     used = np.zeros(len(X), dtype=bool)
-    used[vc] = True
-    cand_v = np.flatnonzero(front & used)
+    used[mesh.face_indices] = True
+    cand_v = np.flatnonzero(used & (front_h(X) > tol))
     if not len(cand_v):
         return
     faces_of = {}
-    for c, f in zip(vc.tolist(), fc.tolist()):
+    face_of = np.repeat(np.arange(mesh.face_count), np.diff(mesh.face_offsets))
+    for c, f in zip(mesh.face_indices.tolist(), face_of.tolist()):
         faces_of.setdefault(c, set()).add(f)
-    sel = np.isin(vc, cand_v)
-    vc, vp, vn, reflex = vc[sel], vp[sel], vn[sel], reflex[sel]
-    nvert = len(X)
-    dp = X[vp] - X[vc]
-    dn = X[vn] - X[vc]
+    stars = VertexStars(mesh, mid)
     for i in range(k):
         a, b = lv[i], lv[(i + 1) % k]
         counts["ev_candidates"] += len(cand_v)
-        nrm = np.cross(b - a, X - a)  # per vertex (only candidates matter)
+        nrm = np.cross(b - a, X[cand_v] - a)
         ln = np.linalg.norm(nrm, axis=1)
-        ln[ln == 0] = 1.0
-        nrm /= ln[:, None]
-        nc = nrm[vc]
-        s_p = np.einsum("ij,ij->i", nc, dp)
-        s_n = np.einsum("ij,ij->i", nc, dn)
-        sp_ = np.where(np.abs(s_p) <= tol, 0.0, np.sign(s_p))
-        sn_ = np.where(np.abs(s_n) <= tol, 0.0, np.sign(s_n))
-        opposite = sp_ * sn_ < 0
-        same = sp_ * sn_ > 0
-        # Cross-section of each face corner with the plane: rays from V (flatland view).
-        r0 = np.abs(s_n)[:, None] * dp + np.abs(s_p)[:, None] * dn  # in the convex cone
-        ray = np.where(reflex[:, None], -r0, r0)
-        has_ray = opposite
-        bad = np.zeros(nvert, dtype=bool)
-        np.logical_or.at(bad, vc, reflex & same)  # two opposite rays: never one-sided
-        # Side of ray r relative to the line through V with direction V - y(s), y(s) on ab:
-        # f(s) = n . ((V - a - s (b - a)) x r) = c0 - s c1.
-        c0 = np.einsum("ij,ij->i", nc, np.cross(X[vc] - a, ray))
-        c1 = np.einsum("ij,ij->i", nc, np.cross(np.broadcast_to(b - a, ray.shape), ray))
-        lo_p = np.zeros(nvert)
-        hi_p = np.ones(nvert)
-        lo_m = np.zeros(nvert)
-        hi_m = np.ones(nvert)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            root = np.where(c1 != 0, c0 / c1, 0.0)
-        hr = np.flatnonzero(has_ray)
-        for sign, lo_, hi_ in ((1.0, lo_p, hi_p), (-1.0, lo_m, hi_m)):
-            # sign * (c0 - s c1) >= 0
-            C0, C1 = sign * c0[hr], sign * c1[hr]
-            up = C1 > 0  # s <= root
-            dn_ = C1 < 0  # s >= root
-            never = (C1 == 0) & (C0 < 0)
-            np.minimum.at(hi_, vc[hr][up], root[hr][up])
-            np.maximum.at(lo_, vc[hr][dn_], root[hr][dn_])
-            np.minimum.at(hi_, vc[hr][never], -1.0)
-        for v in cand_v[~bad[cand_v]].tolist():
-            ranges = [(max(0.0, lo_[v]), min(1.0, hi_[v])) for lo_, hi_ in ((lo_p, hi_p), (lo_m, hi_m))]
-            ranges = sorted(r for r in ranges if r[1] - r[0] > 1e-12)
-            if len(ranges) == 2 and ranges[1][0] <= ranges[0][1]:
-                ranges = [(ranges[0][0], max(ranges[0][1], ranges[1][1]))]
+        for j in np.flatnonzero(ln > 0).tolist():
+            v = int(cand_v[j])
+            ranges = silhouette_ranges(stars, v, X[v], a, b)
             if not ranges:
                 continue
-            n = nrm[v]
+            n = nrm[j] / ln[j]
             out.append(Wedge(CurveKind.EV, i, mid, (v,), X[v].copy(), np.array([a, b]),
                              n.copy(), float(n @ X[v]), tuple(sorted(faces_of[v])), tuple(ranges)))
 
@@ -267,9 +218,10 @@ def _absorbed(wedges, d1_surfaces, tol) -> np.ndarray:
 
 
 def find_wedges(scene: Scene, *, d1_surfaces=None, tol: float | None = None,
-                stats: dict | None = None) -> list[Wedge]:
-    """Every EV and VE wedge of ``scene`` passing the silhouette conditions, minus those
-    absorbed by a D1 surface (module docstring).
+                stats: dict | None = None, kinds=("EV", "VE", "EEV")) -> list[Wedge]:
+    """Every EV, VE (and EEV, ``surfaces/eev.py``) wedge of ``scene`` of the requested
+    ``kinds`` passing the silhouette conditions, minus those absorbed by a D1 surface
+    (module docstring).
 
     ``d1_surfaces``: the D1 surfaces to absorb into; ``None`` computes them with
     :func:`core.surfaces.d1.find_d1_surfaces` (same ``tol``); pass ``[]`` to keep every
@@ -287,13 +239,19 @@ def find_wedges(scene: Scene, *, d1_surfaces=None, tol: float | None = None,
     def front_h(pts):
         return pts @ nL - dL
 
-    counts = {"ev_candidates": 0, "ve_candidates": 0}
+    counts = {"ev_candidates": 0, "ve_candidates": 0, "eev_candidates": 0}
     out: list[Wedge] = []
+    kinds = set(kinds)
     for mid, mesh in scene.occluders():
         if not mesh.face_count:
             continue
-        _find_ev(scene, mid, mesh, tol, front_h, out, counts)
-        _find_ve(scene, mid, mesh, tol, front_h, out, counts)
+        if "EV" in kinds:
+            _find_ev(scene, mid, mesh, tol, front_h, out, counts)
+        if "VE" in kinds:
+            _find_ve(scene, mid, mesh, tol, front_h, out, counts)
+    if "EEV" in kinds:
+        from .eev import find_eev_wedges
+        out.extend(find_eev_wedges(scene, tol, front_h, counts))
     if d1_surfaces is None:
         d1_surfaces = find_d1_surfaces(scene, tol=tol)
     absorbed = _absorbed(out, list(d1_surfaces), tol)

@@ -13,6 +13,11 @@ samples disagree is a *mixed cell*. Each mixed cell is then explained or not:
   one of the features that change: the clipped light has extra vertices where the face
   plane crosses the light's boundary, and their VE wedges are not cast yet (a documented
   gap; such events carry irradiance of order cos(theta) ~ 0 and are invisible);
+* it is an *evaluator band* when the change lies within the evaluator's plane tolerance
+  (``Evaluator.tol``) of the plane of an occluder face holding every changed edge, and the
+  mesh has a D1 curve of that plane right there: the evaluator ignores a face whose plane
+  passes within ``tol`` of ``x`` (the own-face rule), so at a face-plane D1 surface the
+  topology changes ``tol`` away from the exact plane, where the mesh has its curve;
 * it is an *evaluator defect* when one of the two backprojections is not a valid boundary
   (an empty topology while F > 0, or a loop that does not close): the oracle cannot judge
   there, and the count is reported (tests/core covers the evaluator's own invariants);
@@ -118,6 +123,40 @@ def horizon_ve_explains(scene, x, normal, feats, tol):
     return False
 
 
+def band_explains(scene, ev, curves, x, changed):
+    """Is ``x`` in the evaluator's tolerance band of a face plane holding every changed
+    edge, with a D1 curve of the mesh within a few band widths (module docstring)?"""
+    segs = [_edge_of(scene, f) for f in changed if f.kind == "occluder"]
+    if not segs or any(s is None for s in segs) or len(segs) != len(changed):
+        return False
+    pts = np.concatenate(segs)
+    band = 2.0 * ev.tol
+    found = False
+    for mid in {f.mesh for f in changed}:
+        mesh = scene.meshes[mid]
+        N = mesh.face_normals()
+        P0 = mesh.vertices[mesh.face_indices[mesh.face_offsets[:-1]]]
+        off = np.einsum("ij,ij->i", N, P0)
+        near = np.abs(N @ x - off) <= band
+        for f in np.flatnonzero(near).tolist():
+            if np.all(np.abs(pts @ N[f] - off[f]) <= band):
+                found = True
+                break
+        if found:
+            break
+    if not found:
+        return False
+    for c in curves:
+        if c.kind != 1:  # D1
+            continue
+        for a, b in zip(c.points[:-1], c.points[1:]):
+            u = b - a
+            t = float(np.clip((x - a) @ u / max(u @ u, 1e-300), 0.0, 1.0))
+            if np.linalg.norm(a + t * u - x) <= 100.0 * ev.tol:
+                return True
+    return False
+
+
 def _topo(ev, pts, normal):
     """Topologies at the points; loops of fewer than three features are dropped: they bound
     no area (a region of the light plane bounded by straight edges needs three), and appear
@@ -158,7 +197,9 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
     rng = np.random.default_rng(seed)
     ev = Evaluator(scene)
     R = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes)))
-    stats = {"faces": 0, "points": 0, "mixed": 0, "eee": 0, "horizon": 0, "evaluator": 0, "unexplained": []}
+    stats = {"faces": 0, "points": 0, "mixed": 0, "eee": 0, "horizon": 0, "evaluator": 0, "band": 0,
+             "unexplained": []}
+    curves = result.curves.curves
     for mid, sub in result.subdivisions.items():
         V = np.asarray(sub.vertex_position)
         mesh = scene.meshes[mid]
@@ -209,6 +250,8 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
                 stats["horizon"] += 1
             elif eee_explains(scene, x, feats, 1e-6 * R):
                 stats["eee"] += 1
+            elif band_explains(scene, ev, curves, x, changed):
+                stats["band"] += 1
             else:
                 stats["unexplained"].append((mid, int(f), x, t1, t2, a, b, nrm))
     return stats

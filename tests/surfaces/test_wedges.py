@@ -121,7 +121,25 @@ def brute_force_check(scene, curve, samples=(0.2, 0.5, 0.8)):
     m = scene.meshes[og[1]]
     for t in samples:
         x = curve.points[0] + t * (curve.points[1] - curve.points[0])
-        if curve.kind == CurveKind.EV:
+        if curve.kind == CurveKind.EEV:
+            # lg = the occluder vertex, og = the occluder edge: the line from x through V
+            # meets the edge and the light polygon, both generators between x and the light
+            V = scene.meshes[lg[1]].vertices[lg[2]]
+            P, Q = m.vertices[og[2]], m.vertices[og[3]]
+            tau = (dL - nL @ x) / (nL @ (V - x))
+            assert tau > 1.0, "the vertex is not between the point and the light"
+            y = x + tau * (V - x)
+            lv = light.vertices
+            k = len(lv)
+            side = [np.cross(lv[(i + 1) % k] - lv[i], y - lv[i]) @ nL for i in range(k)]
+            assert min(side) > -1e-7 * scale, "the line misses the light"
+            d1, d2 = y - x, Q - P
+            A = np.array([[d1 @ d1, -d1 @ d2], [d1 @ d2, -d2 @ d2]])
+            s_, u_ = np.linalg.solve(A, [(P - x) @ d1, (P - x) @ d2])
+            assert 0 < s_ < 1 and -1e-9 <= u_ <= 1 + 1e-9, "the edge is not between point and light"
+            assert np.linalg.norm(x + s_ * d1 - (P + u_ * d2)) < 1e-7 * scale, "the line misses the edge"
+            gen_dist = lambda z: min(np.linalg.norm(z - V), point_segment_distance(z, P, Q))  # noqa: E731
+        elif curve.kind == CurveKind.EV:
             V = m.vertices[og[2]]
             i = lg[1]
             a, b = light.vertices[i], light.vertices[(i + 1) % len(light.vertices)]
@@ -337,11 +355,13 @@ def test_absorption_threshold(angle_factor, absorbed):
 
 # --------------------------------------------------------------------------- silhouettes
 def test_silhouette_rules_reflex_corner_and_behind_light():
-    """An L-shaped (non-convex) horizontal face. At its reflex vertex the face covers more
-    than a half-plane: a plane through the vertex with both edges on one side cuts the face
-    in two opposite rays (the line through V passes through the face): no EV. With the edges
-    on opposite sides it leaves one ray, on one side of every line through V: EV over the
-    whole light edge. A face behind the light plane generates nothing."""
+    """An L-shaped (non-convex) horizontal sheet. Its reflex vertex V is a corner of the
+    sheet's outline from every direction (its two edges are boundary edges), so every
+    light edge gives an EV wedge over the whole edge -- also where the plane through V has
+    both edges on one side and the line through V passes through the sheet (the old
+    flatland cross-section rule dropped those). Oracle: the exact evaluator's topology on
+    the floor changes across each wedge plane at two rays of each wedge. A face behind the
+    light plane generates nothing."""
     h = 1.0
     L = np.array([[0, 0, h], [1, 0, h], [1, 0.4, h], [0.4, 0.4, h], [0.4, 1, h], [0, 1, h]]) - [0.5, 0.5, 0]
     L = L @ rot_z(0.2).T
@@ -352,18 +372,94 @@ def test_silhouette_rules_reflex_corner_and_behind_light():
     ws = find_wedges(scene, d1_surfaces=[])
     reflex = {w.light_index: w for w in ws if w.kind == CurveKind.EV and w.mesh == 0 and w.feature == (3,)}
     lv = light.vertices
+    oracle_scene = Scene(light, [floor()] + list(scene.meshes))
+    ev = Evaluator(oracle_scene)
     kinds = set()
+    V = L[3]
     for i in range(4):
         a, b = lv[i], lv[(i + 1) % 4]
-        n = np.cross(b - a, L[3] - a)
-        same = np.sign(n @ (L[2] - L[3])) == np.sign(n @ (L[4] - L[3]))
-        kinds.add(bool(same))
-        if same:
-            assert i not in reflex
-        else:
-            assert i in reflex and reflex[i].s_ranges == ((0.0, 1.0),)
+        n = np.cross(b - a, V - a)
+        n /= np.linalg.norm(n)
+        kinds.add(bool(np.sign(n @ (L[2] - V)) == np.sign(n @ (L[4] - V))))
+        assert i in reflex and reflex[i].s_ranges == ((0.0, 1.0),)
+        for s_ in (0.3, 0.7):
+            d = V - (a + s_ * (b - a))
+            x = V - V[2] / d[2] * d  # on the floor z = 0
+            topo = []
+            for e in (-1e-4, 1e-4):
+                p = x + e * n
+                p[2] = 0.0
+                topo.append(ev.evaluate(p[None], np.array([[0, 0, 1.0]]), backprojection=True)
+                            .backprojections[0].topology())
+            assert topo[0] != topo[1], (i, s_)
     assert kinds == {True, False}  # both situations occur in this scene
     assert not [w for w in ws if w.mesh == 1]
+
+
+@pytest.mark.parametrize("centre,triangulate", [((3.0, 0.0, 3.5), False), ((3.0, 0.9, 1.9), True),
+                                                ((4.0, -0.7, 3.0), True)])
+def test_saddle_vertex_window_corner(centre, triangulate):
+    """A thick wall with a square window (quads, or triangulated). At a window corner the
+    line through the corner passes between wall material on both sides, yet the corner is
+    a vertex of the hole's outline seen from below: EV events exist there (the cell oracle
+    found them missing on the peer scene 'wall'; the former cross-section rule missed
+    about half of the events below). Oracle: at floor points on the ray through each
+    corner from three points of each light edge, wherever the exact evaluator's topology
+    differs on the two sides of the EV plane, a wedge of that corner and light edge must
+    cover that ray. The light is rotated so that no light edge is parallel to a wall edge
+    (then the plane would be a D1 surface through two corners)."""
+    import itertools
+
+    # wall: the slab 0.9 <= x <= 1.1, |y| <= 2, 0 <= z <= 2, with a hole |y| <= 0.4, 0.8 <= z <= 1.6
+    xs, ys, zs = (0.9, 1.1), (-2.0, -0.4, 0.4, 2.0), (0.0, 0.8, 1.6, 2.0)
+    verts = [(x, y, z) for x in xs for y in ys for z in zs]
+    vid = {v: i for i, v in enumerate(verts)}
+    faces = []
+
+    def add(f):
+        faces.extend([f[:3], [f[0], f[2], f[3]]] if triangulate else [f])
+
+    for x in xs:  # front and back faces, minus the hole
+        for j, k in itertools.product(range(3), range(3)):
+            if (j, k) == (1, 1):
+                continue
+            q = [(x, ys[j], zs[k]), (x, ys[j + 1], zs[k]), (x, ys[j + 1], zs[k + 1]), (x, ys[j], zs[k + 1])]
+            add([vid[p] for p in (q if x > 1 else q[::-1])])
+    for (y0, z0), (y1, z1) in [((ys[1], zs[1]), (ys[2], zs[1])), ((ys[2], zs[1]), (ys[2], zs[2])),
+                               ((ys[2], zs[2]), (ys[1], zs[2])), ((ys[1], zs[2]), (ys[1], zs[1]))]:
+        add([vid[(0.9, y0, z0)], vid[(0.9, y1, z1)], vid[(1.1, y1, z1)], vid[(1.1, y0, z0)]])
+    wall = Mesh.from_faces("wall", np.array(verts, dtype=float), faces)
+    c, sn = np.cos(0.37), np.sin(0.37)
+    light = Light.rectangle(centre, [0.3 * sn, 0.3 * c, 0.05], [0.3 * c, -0.3 * sn, 0])  # emits down
+    scene = Scene(light, [floor(), wall])
+    ws = {(w.light_index, w.feature[0]): w for w in find_wedges(scene, d1_surfaces=[])
+          if w.kind == CurveKind.EV and w.mesh == 1}
+    ev = Evaluator(scene)
+    lv = light.vertices
+    changes = 0
+    for V in [(x, y, z) for x in xs for y in (-0.4, 0.4) for z in (0.8, 1.6)]:
+        v = vid[V]
+        P = np.array(V)
+        for i in range(4):
+            a, b = lv[i], lv[(i + 1) % 4]
+            n = np.cross(b - a, P - a)
+            n /= np.linalg.norm(n)
+            for s_ in (0.25, 0.5, 0.75):
+                d = P - (a + s_ * (b - a))
+                x = P - P[2] / d[2] * d  # where the ray through V meets the floor
+                topo = []
+                for e in (-1e-5, 1e-5):
+                    p = x + e * n
+                    p[2] = 0.0
+                    topo.append(ev.evaluate(p[None], np.array([[0, 0, 1.0]]), backprojection=True)
+                                .backprojections[0].topology())
+                if topo[0] != topo[1]:
+                    changes += 1
+                    w = ws.get((i, v))
+                    assert w is not None and any(lo <= s_ <= hi for lo, hi in w.s_ranges), (V, i, s_)
+    assert changes >= 20, "the window corners do cast EV events on the floor"
+    for cv in cast_wedges(scene, list(ws.values())):
+        brute_force_check(scene, cv)
 
 
 def test_bad_input():
