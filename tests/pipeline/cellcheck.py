@@ -14,10 +14,18 @@ samples disagree is a *mixed cell*. Each mixed cell is then explained or not:
   plane crosses the light's boundary, and their VE wedges are not cast yet (a documented
   gap; such events carry irradiance of order cos(theta) ~ 0 and are invisible);
 * it is an *evaluator band* when the change lies within the evaluator's plane tolerance
-  (``Evaluator.tol``) of the plane of an occluder face holding every changed edge, and the
+  (``Evaluator.tol``) of the plane of an occluder face touching every changed edge, and the
   mesh has a D1 curve of that plane right there: the evaluator ignores a face whose plane
   passes within ``tol`` of ``x`` (the own-face rule), so at a face-plane D1 surface the
   topology changes ``tol`` away from the exact plane, where the mesh has its curve;
+* it is a *contact zone* when the change lies within ten coplanarity tolerances
+  (``core.surfaces.d1.coplanarity_tolerance``) of one of the occluder edges involved:
+  there the generator touches the receiver or lies on it (self-shadowing), every wedge of that edge
+  passes through the point, and casting deliberately stays a tolerance clear of
+  generators (``core/cast_wedge.py``), so cells of that size are not resolved;
+* it is *precision* when the change lies within ``1e-8 R`` of a curve of the mesh on that
+  receiver: the discontinuity is in the mesh, and the sample fell between the exact curve
+  and the cell's float boundary (slivers next to fans of curves from a vertex);
 * it is an *evaluator defect* when one of the two backprojections is not a valid boundary
   (an empty topology while F > 0, or a loop that does not close): the oracle cannot judge
   there, and the count is reported (tests/core covers the evaluator's own invariants);
@@ -32,6 +40,7 @@ import itertools
 
 import numpy as np
 
+from core.surfaces.d1 import coplanarity_tolerance
 from core.visibility import Evaluator
 
 
@@ -124,7 +133,7 @@ def horizon_ve_explains(scene, x, normal, feats, tol):
 
 
 def band_explains(scene, ev, curves, x, changed):
-    """Is ``x`` in the evaluator's tolerance band of a face plane holding every changed
+    """Is ``x`` in the evaluator's tolerance band of a face plane touching every changed
     edge, with a D1 curve of the mesh within a few band widths (module docstring)?"""
     segs = [_edge_of(scene, f) for f in changed if f.kind == "occluder"]
     if not segs or any(s is None for s in segs) or len(segs) != len(changed):
@@ -139,7 +148,11 @@ def band_explains(scene, ev, curves, x, changed):
         off = np.einsum("ij,ij->i", N, P0)
         near = np.abs(N @ x - off) <= band
         for f in np.flatnonzero(near).tolist():
-            if np.all(np.abs(pts @ N[f] - off[f]) <= band):
+            # every changed edge touches the face: it lies in the plane, or starts at one of
+            # the face's vertices (the silhouette at that vertex switches edges as the face
+            # turns edge-on)
+            fp = mesh.face_points(f)
+            if all(np.min(np.linalg.norm(fp[:, None, :] - S[None, :, :], axis=2)) <= band for S in segs):
                 found = True
                 break
         if found:
@@ -153,6 +166,33 @@ def band_explains(scene, ev, curves, x, changed):
             u = b - a
             t = float(np.clip((x - a) @ u / max(u @ u, 1e-300), 0.0, 1.0))
             if np.linalg.norm(a + t * u - x) <= 100.0 * ev.tol:
+                return True
+    return False
+
+
+def _seg_dist(x, a, b):
+    u = b - a
+    t = float(np.clip((x - a) @ u / max(float(u @ u), 1e-300), 0.0, 1.0))
+    return float(np.linalg.norm(a + t * u - x))
+
+
+def contact_explains(scene, x, feats, tol):
+    """Is ``x`` within ``10 tol`` of one of the occluder edges ``feats`` (a generator
+    touching the receiver, or lying on it: a self-shadowing surface)?"""
+    for f in feats:
+        S = _edge_of(scene, f)
+        if S is not None and f.kind == "occluder" and _seg_dist(x, S[0], S[1]) <= 10.0 * tol:
+            return True
+    return False
+
+
+def on_curve(curves, mid, x, eps):
+    """Is ``x`` within ``eps`` of a curve of receiver ``mid`` (the cell's own boundary)?"""
+    for c in curves:
+        if c.receiver[0] != mid:
+            continue
+        for a, b in zip(c.points[:-1], c.points[1:]):
+            if _seg_dist(x, a, b) <= eps:
                 return True
     return False
 
@@ -198,7 +238,8 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
     ev = Evaluator(scene)
     R = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes)))
     stats = {"faces": 0, "points": 0, "mixed": 0, "eee": 0, "horizon": 0, "evaluator": 0, "band": 0,
-             "unexplained": []}
+             "contact": 0, "precision": 0, "unexplained": []}
+    ctol = coplanarity_tolerance(scene)
     curves = result.curves.curves
     for mid, sub in result.subdivisions.items():
         V = np.asarray(sub.vertex_position)
@@ -252,6 +293,10 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
                 stats["eee"] += 1
             elif band_explains(scene, ev, curves, x, changed):
                 stats["band"] += 1
+            elif contact_explains(scene, x, feats, ctol):
+                stats["contact"] += 1
+            elif on_curve(curves, mid, x, 1e-8 * R):
+                stats["precision"] += 1
             else:
                 stats["unexplained"].append((mid, int(f), x, t1, t2, a, b, nrm))
     return stats

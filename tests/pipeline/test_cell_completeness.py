@@ -2,8 +2,10 @@
 has one backprojection topology at random interior points (tests/pipeline/cellcheck.py).
 
 Mixed cells are allowed only where the exact evaluator's topology change is explained by an
-EEE event (three edges on one line through the point: quadric surfaces, out of scope) or by
-the receiver's own horizon vertices; anything else is a missing discontinuity and fails.
+EEE event (three pairwise disjoint edges on one line through the point: quadric surfaces,
+out of scope), by the receiver's own horizon vertices, by the evaluator's plane-tolerance
+band next to a face-plane D1 curve, or by the tolerance zone where a generator touches the
+receiver (cellcheck.py); anything else is a missing discontinuity and fails.
 """
 
 import glob
@@ -33,19 +35,6 @@ PEER_FAST = ["backface-light", "circle-light", "contact-shadow", "contact-shadow
              "triangle-square", "triangles", "two-cubes", "two-triangles", "wall"]
 
 
-# Scenes where the oracle finds mixed cells explained neither by EEE nor by the horizon: the
-# topology change passes through an occluder *vertex* shared by two of the changing edges,
-# i.e. an EV/VE-type event our wedges do not cast there (found when the EEE explanation was
-# made to exclude edges meeting at a vertex). Known gap, tracked here and in the closing note.
-MISSED_EV = {"disk_torus", "table", "eight-cubes", "pile-of-boxes", "three-spheres", "wall"}
-
-
-def _known(names):
-    return [pytest.param(n, marks=pytest.mark.xfail(strict=False, reason="EV/VE events through shared vertices "
-                                                                         "not cast (MISSED_EV)"))
-            if n in MISSED_EV else n for n in names]
-
-
 def _sample_scene(name):
     import bpy
 
@@ -65,13 +54,13 @@ def _assert_complete(scene, max_faces):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", _known(SAMPLES))
+@pytest.mark.parametrize("name", SAMPLES)
 def test_sample_scene_cells_are_complete(name):
     st = _assert_complete(_sample_scene(name), max_faces=300 if name == "disk_torus" else 600)
     assert st["points"] >= 5 * st["faces"]
 
 
-@pytest.mark.parametrize("name", _known(PEER_FAST))
+@pytest.mark.parametrize("name", PEER_FAST)
 def test_peer_scene_cells_are_complete(name):
     from peer_scenes import load_obj
 

@@ -568,8 +568,8 @@ def test_single_object_complete(seed):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [31, 32])
 def test_two_objects_complete_up_to_eee(seed):
-    """Two objects: changes are on EV/VE curves, D1 planes, or EEE surfaces (a line
-    through the point meeting two occluder edges and a light edge, brute force here)."""
+    """Two objects: changes are on EV/VE/EEV curves, D1 planes, or true EEE surfaces (a line
+    through the point meeting three pairwise disjoint edges, brute force here)."""
     scene = random_scene(seed, 2)
     curves = [c for c in cast_wedges(scene, find_wedges(scene)) if c.receiver == (0, 0)]
     d1 = find_d1_surfaces(scene)
@@ -597,10 +597,17 @@ def test_two_objects_complete_up_to_eee(seed):
             return np.inf
         return np.linalg.norm(x + t * d - (a + u * e))
 
+    def share(e, f):
+        return min(np.linalg.norm(p - q) for p in e for q in f) < 1e-12
+
     def eee(x):
+        """A true EEE line: three edges no two of which meet (two edges meeting at a
+        vertex make an EV, VE or EEV event, which must be on a curve)."""
         for i, (p1, q1) in enumerate(edges):
             n1 = np.cross(p1 - x, q1 - x)
             for p2, q2 in edges[i + 1:]:
+                if share((p1, q1), (p2, q2)):
+                    continue
                 d = np.cross(n1, np.cross(p2 - x, q2 - x))
                 if np.linalg.norm(d) < 1e-12:
                     continue
@@ -610,6 +617,8 @@ def test_two_objects_complete_up_to_eee(seed):
                 if meets(x, d, p1, q1) > 1e-9 or meets(x, d, p2, q2) > 1e-9:
                     continue
                 for a, b in light_edges + edges:
+                    if share((a, b), (p1, q1)) or share((a, b), (p2, q2)):
+                        continue
                     if meets(x, d, a, b) < 1e-6 * scene.scale:
                         return True
         return False
