@@ -186,6 +186,20 @@ def contact_explains(scene, x, feats, tol):
     return False
 
 
+def self_contact_explains(scene, mid, x, tol):
+    """Is ``x`` within ``10 tol`` of an edge of its own (occluding) receiver mesh: the
+    generators of self-shadowing lie on the receiver, and casting stays ``tol`` clear?"""
+    from core.surfaces.edges import edge_table
+
+    mesh = scene.meshes[mid]
+    if not mesh.occluder:
+        return False
+    t = edge_table(mesh, mid)
+    u = t.q - t.p
+    w = np.clip(np.einsum("ij,ij->i", x - t.p, u) / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300), 0, 1)
+    return bool(np.min(np.linalg.norm(t.p + w[:, None] * u - x, axis=1)) <= 10.0 * tol)
+
+
 def on_curve(curves, mid, x, eps):
     """Is ``x`` within ``eps`` of a curve of receiver ``mid`` (the cell's own boundary)?"""
     for c in curves:
@@ -293,7 +307,7 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
                 stats["eee"] += 1
             elif band_explains(scene, ev, curves, x, changed):
                 stats["band"] += 1
-            elif contact_explains(scene, x, feats, ctol):
+            elif contact_explains(scene, x, feats, ctol) or self_contact_explains(scene, mid, x, ctol):
                 stats["contact"] += 1
             elif on_curve(curves, mid, x, 1e-8 * R):
                 stats["precision"] += 1
