@@ -165,7 +165,9 @@ def cast_d1_surface(scene: Scene, surface: D1Surface, *, tol: float | None = Non
         polylines=[[points[i], points[j]] for i, j, _ in blocking],
         grazing=[[points[i], points[j]] for i, j, _ in grazing],
     )
-    mesh = flatland.compute(fscene)
+    # Direct seeding: the batched seed computation is ~10x faster than the Figure-7
+    # propagation in CPython, and tests/flatland/test_propagation.py proves the two equal.
+    mesh = flatland.compute(fscene, seeding="direct")
     stats.flatland_segments += len(mesh.segments)
     stats.flatland_events += mesh.events
 
