@@ -36,7 +36,7 @@ from .surfaces.wedges import find_wedges
 
 __all__ = ["ALL_KINDS", "Cancelled", "CurveResult", "MeshResult", "find_curves", "build_mesh"]
 
-ALL_KINDS = ("D0", "D1", "EV", "VE")
+ALL_KINDS = ("D0", "D1", "EV", "VE", "EEV")
 
 
 class Cancelled(Exception):
@@ -115,14 +115,14 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
 
     t0 = time.perf_counter()
     # D1 planes are needed to absorb wedges even when D1 curves are not requested.
-    need_d1 = bool(kinds & {"D1", "EV", "VE"})
+    need_d1 = bool(kinds & {"D1", "EV", "VE", "EEV"})
     surfaces = find_d1_surfaces(scene, tol=tol) if need_d1 else []
     res.d1_surfaces_found = len(surfaces)
     wedges = []
-    if kinds & {"EV", "VE"}:
+    if kinds & {"EV", "VE", "EEV"}:
         wst: dict = {}
-        wedges = [w for w in find_wedges(scene, d1_surfaces=surfaces, tol=tol, stats=wst)
-                  if CurveKind(w.kind).name in kinds]
+        wedges = find_wedges(scene, d1_surfaces=surfaces, tol=tol, stats=wst,
+                             kinds=kinds & {"EV", "VE", "EEV"})
         res.wedges_found = len(wedges)
         res.wedges_absorbed = int(wst.get("absorbed", 0))
     res.seconds["finding"] = time.perf_counter() - t0
@@ -154,6 +154,9 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
 def snap_endpoints(curves: list, tol: float) -> list:
     """Merge curve endpoints closer than ``tol`` (a few coplanarity tolerances), per receiving
     mesh, onto one representative: a D0 endpoint if the cluster has one, else the first.
+    An endpoint only *slides* along its curve (sideways offset <= 1e-3 tol): moving it
+    sideways would turn the segment and shift the discontinuity along its whole length
+    (found by the cell oracle on 'pile-of-boxes').
 
     Casting keeps clear of generators by ``tol`` (a VE curve from a box's vertical edge
     starts ``tol`` from the box's corner on the floor, where the D0 footprint has its
@@ -163,6 +166,7 @@ def snap_endpoints(curves: list, tol: float) -> list:
     order = sorted(range(len(curves)), key=lambda i: int(curves[i].kind))  # D0 first
     reps: dict = {}
     h = 2.0 * tol
+    slide = 1e-3 * tol
     out = list(curves)
     for i in order:
         c = curves[i]
@@ -170,14 +174,19 @@ def snap_endpoints(curves: list, tol: float) -> list:
         changed = False
         for k in (0, len(pts) - 1):
             p = pts[k]
+            u = pts[1] - pts[0] if k == 0 else pts[-1] - pts[-2]
+            u = u / max(float(np.linalg.norm(u)), 1e-300)
             key = tuple(np.floor(p / h).astype(np.int64))
             best, bestd = None, tol
             for dx in (-1, 0, 1):
                 for dy in (-1, 0, 1):
                     for dz in (-1, 0, 1):
                         for q in reps.get((c.receiver[0], key[0] + dx, key[1] + dy, key[2] + dz), ()):
-                            dd = float(np.linalg.norm(q - p))
-                            if dd <= bestd:
+                            dq = q - p
+                            dd = float(np.linalg.norm(dq))
+                            # only slide along the curve: moving an endpoint sideways would
+                            # turn the whole segment and misplace the discontinuity
+                            if dd <= bestd and np.linalg.norm(dq - (dq @ u) * u) <= slide:
                                 best, bestd = q, dd
             if best is None:
                 reps.setdefault((c.receiver[0], *key), []).append(p.copy())
