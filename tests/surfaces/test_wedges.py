@@ -628,3 +628,17 @@ def test_two_objects_complete_up_to_eee(seed):
         if dmin < tol or any(abs(x @ s.normal - s.offset) < 5 * tol for s in d1):
             continue
         assert eee(x), f"topology change at {x} not explained (nearest EV/VE {dmin:.3g})"
+
+
+@pytest.mark.parametrize("seed", [11, 13])
+def test_eev_curves_are_real(seed):
+    """EEV curves (occluder vertex x occluder edge, surfaces/eev.py) of random three-object
+    scenes: each passes the brute-force line check (through the vertex, meeting the edge
+    and the light, unblocked) and the exact evaluator's topology differs across it."""
+    scene = random_scene(seed, 3)
+    eev = [c for c in cast_wedges(scene, find_wedges(scene)) if c.kind == CurveKind.EEV]
+    assert eev, "these scenes have EEV events"
+    ev = Evaluator(scene)
+    for c in eev:
+        brute_force_check(scene, c)
+        assert topology_changes_across(ev, scene, c), (c.generators, c.receiver)
