@@ -149,7 +149,8 @@ class SweepResult:
 
 class Sweep:
     force_kinetic = False     # tests / benchmarks: skip the batch event precomputation
-    batch_limit = 20_000_000  # max candidate pairs for the batch event queue
+    batch_limit = 5_000_000   # max candidate pairs for the batch event queue (memory)
+    _chunk = 1_000_000        # candidate pairs enumerated at once
     edge_codes_min = 0.5      # classify edges in advance when events > this * endpoints
 
     def __init__(self, scene):
@@ -897,12 +898,24 @@ class Sweep:
         T = int(c.sum())
         if T > self.batch_limit:
             return None
-        qs = np.repeat(np.arange(R), c)
-        ps = np.repeat(lo, c) + (np.arange(T) - np.repeat(np.cumsum(c) - c, c))
         g0s = g0[seq_a]
-        keep = (h[ps] > h[qs]) & (g0s[ps] != g0s[qs])
-        a = seq_a[ps[keep]]
-        b = seq_a[qs[keep]]
+        cc = np.cumsum(c)
+        parts_a, parts_b = [], []
+        q0 = 0
+        while q0 < R:            # chunks of about a million candidate pairs
+            q1 = int(np.searchsorted(cc, (cc[q0 - 1] if q0 else 0) + self._chunk, side="right"))
+            q1 = min(max(q1, q0 + 1), R)
+            cq = c[q0:q1]
+            Tq = int(cq.sum())
+            if Tq:
+                qs = np.repeat(np.arange(q0, q1), cq)
+                ps = np.repeat(lo[q0:q1], cq) + (np.arange(Tq) - np.repeat(np.cumsum(cq) - cq, cq))
+                keep = (h[ps] > h[qs]) & (g0s[ps] != g0s[qs])
+                parts_a.append(seq_a[ps[keep]])
+                parts_b.append(seq_a[qs[keep]])
+            q0 = q1
+        a = np.concatenate(parts_a) if parts_a else np.zeros(0, dtype=np.int64)
+        b = np.concatenate(parts_b) if parts_b else np.zeros(0, dtype=np.int64)
         K = len(a)
         if K == 0:
             return [], [], {}, None
