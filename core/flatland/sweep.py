@@ -656,12 +656,9 @@ class Sweep:
         ex_, ey_ = L1
         Sx, Sy = S
         dx, dy = ex_ - Sx, ey_ - Sy
-        if domain == "lt":            # S = S1: orient(S1, e, S1) = 0
-            p2sign = -orient2d(S, L1, self.S0)
-        else:
-            p2sign = orient2d(S, L1, self.S1)
-            if p2sign == 0:
-                p2sign = -orient2d(S, L1, self.S0)
+        # the general code's orient(S0, e, S1) (gt) / -orient(S1, e, S0) (lt) both equal
+        # -orient(S0, S1, e) = -sigma for a ray e (cls[e] = sigma * orient(S0, S1, e) = 1)
+        p2sign = -self.sc.sigma
         BND = _ORIENT_BOUND
         pl, mi = [], []
         for seg, other, oxy in self.inc_xy[e]:
@@ -680,7 +677,8 @@ class Sweep:
         ins = 0
         if C:
             segq, seg_xy = self._seg_q, self.seg_xy
-            lo, hi = 0, len(C)
+            # Step 4 only asks whether e is nearer than C[0] (C is ordered along the ray)
+            lo, hi = 0, (len(C) if domain == "gt" else 1)
             while lo < hi:
                 mid = (lo + hi) >> 1
                 sg = C[mid]
