@@ -1,8 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Flatland sweep benchmark (paper §2.1 reports 2 s for 100 segments on a 166 MHz PC).
 
-``python -m benchmarks.flatland`` runs two random scene families of n = 10, 100, 1000,
-10000 segments:
+``python -m benchmarks.flatland [n ...] [--old OLD_SWEEP.py]`` runs two random scene families
+of n = 10, 100, 1000, 10000 segments:
 
 * ``terrain``: one polyline of n segments (a random walk in height, like a mesh sliced by
   a plane) under a source a fifth of its width long; k (events) grows about linearly.
@@ -13,7 +13,8 @@
 Reports rays, events (distinct lines swept over), swaps, discontinuity points, cells and
 wall time of the full mesh (sweep + backprojections) and of the sweep alone (with its
 cost per event and its event-queue mode), and of the exact oracle (subsampled: all
-segments for n <= 10, 5 segments for n = 100, skipped above).
+segments for n <= 10, 5 segments for n = 100, skipped above). With ``--old``, an earlier
+sweep module is timed interleaved with the current one and its results compared.
 Writes benchmarks/results/flatland.md and flatland.png.
 """
 from __future__ import annotations
@@ -60,24 +61,43 @@ def terrain_scene(n: int, seed: int = 1) -> flatland.FlatlandScene:
                                   emit="right", polylines=[pts])
 
 
-# Before the batch event queue and the inlined swaps (same machine, commit e507315):
-# sweep seconds, events.
-PREVIOUS = {("terrain", 100): (0.0026, 14), ("terrain", 1000): (0.0323, 306),
-            ("terrain", 10000): (0.5666, 4462), ("scatter", 100): (0.0543, 1735),
-            ("scatter", 1000): (6.4226, 173967)}
 GOAL_S = 0.020      # issue 3: full compute of 100 segments
 
 
-def run(ns=(10, 100, 1000, 10000), repeat=5):
+def load_old_sweep(path):
+    """An earlier core/flatland/sweep.py (e.g. ``git show e507315:core/flatland/sweep.py``)
+    as a module next to the current one, for an interleaved before/after timing."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("core.flatland._sweep_before", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _same(r_old, r_new):
+    key = lambda d: (d.seg, d.t, d.tag, d.line, d.tokens_p1, d.tokens_p2, d.a_side, d.s_star)
+    return (r_old.events == r_new.events and r_old.swaps == r_new.swaps
+            and r_old.fully_visible == r_new.fully_visible
+            and [key(d) for d in r_old.deposits] == [key(d) for d in r_new.deposits])
+
+
+def run(ns=(10, 100, 1000, 10000), repeat=5, old=None):
     rows = []
     for family, n in [("terrain", n) for n in ns] + [("scatter", n) for n in ns if n <= 1000]:
         sc = terrain_scene(n) if family == "terrain" else bench_scene(n)
-        best = best_sweep = float("inf")
+        best = best_sweep = best_old = float("inf")
+        same = None
         for _ in range(repeat if n * (10 if family == "scatter" else 1) <= 1000 else 1):
             t0 = time.perf_counter()
             sw = Sweep(sc)
-            sw.run()
+            res = sw.run()
             best_sweep = min(best_sweep, time.perf_counter() - t0)
+            if old is not None:
+                t0 = time.perf_counter()
+                res_old = old.Sweep(sc).run()
+                best_old = min(best_old, time.perf_counter() - t0)
+                same = _same(res_old, res) if same is None else same and _same(res_old, res)
             t0 = time.perf_counter()
             mesh = flatland.compute(sc)
             best = min(best, time.perf_counter() - t0)
@@ -93,7 +113,8 @@ def run(ns=(10, 100, 1000, 10000), repeat=5):
             oracle_note = "all segments" if n <= 10 else f"{len(segs)} of {n} segments"
         rows.append(dict(family=family, n=n, rays=mesh.rays, events=mesh.events, swaps=mesh.swaps,
                          points=mesh.discontinuity_points, cells=mesh.cells, t_sweep=best_sweep,
-                         t_mesh=best, t_oracle=oracle_t, oracle_note=oracle_note, mode=sw.mode))
+                         t_mesh=best, t_oracle=oracle_t, oracle_note=oracle_note, mode=sw.mode,
+                         t_old=best_old if old is not None else None, same=same))
         print(rows[-1], flush=True)
     return rows
 
@@ -119,16 +140,19 @@ def write(rows):
     lines += ["", "scatter, n = 10000: skipped: k would be about 1.7e7 events (about 1.5 min of "
               "sweep at the per-event cost above, more for the backprojections), and its ~1e8 "
               "candidate pairs exceed the batch queue's limit, so the slower kinetic heap would run."]
-    prev = []
-    for r in rows:
-        p = PREVIOUS.get((r["family"], r["n"]))
-        if p and p[1] == r["events"]:
-            prev.append(f"{r['family']} n = {r['n']}: {p[0]:.4f} s -> {r['t_sweep']:.4f} s "
-                        f"({p[0] * 1e6 / p[1]:.1f} -> {r['t_sweep'] * 1e6 / r['events']:.1f} µs/event, "
-                        f"x{p[0] / r['t_sweep']:.1f})")
-    if prev:
-        lines += ["", "Sweep before the batch event queue and the inlined swaps (commit e507315, "
-                  "same scenes, identical results): " + "; ".join(prev) + "."]
+    if any(r["t_old"] is not None for r in rows):
+        lines += ["", "Before / after the batch event queue and the inlined swaps (the sweep of commit "
+                  "e507315, timed interleaved with the current one in this run; `same` = identical "
+                  "deposits, fully-visible flags, events and swaps):", "",
+                  "| scenes | n | sweep before (s) | µs/event before | sweep now (s) | µs/event now | "
+                  "speed-up | same |", "|---|---:|---:|---:|---:|---:|---:|---|"]
+        for r in rows:
+            if r["t_old"] is None or not r["events"]:
+                continue
+            lines.append(f"| {r['family']} | {r['n']} | {r['t_old']:.4f} | "
+                         f"{r['t_old'] * 1e6 / r['events']:.1f} | {r['t_sweep']:.4f} | "
+                         f"{r['t_sweep'] * 1e6 / r['events']:.1f} | x{r['t_old'] / r['t_sweep']:.1f} | "
+                         f"{'yes' if r['same'] else 'NO'} |")
     goal = []
     for fam in ("terrain", "scatter"):
         r = next((r for r in rows if r["family"] == fam and r["n"] == 100), None)
@@ -154,6 +178,9 @@ def write(rows):
             continue
         ns = [r["n"] for r in rs]
         ax.loglog(ns, [r["t_sweep"] for r in rs], "o-", color=col, label=f"{fam}: sweep (§2.1)")
+        ob = [(r["n"], r["t_old"]) for r in rs if r.get("t_old") is not None]
+        if ob:
+            ax.loglog(*zip(*ob), "x-", color=col, alpha=0.4, label=f"{fam}: sweep before (e507315)")
         ax.loglog(ns, [r["t_mesh"] for r in rs], "s--", color=col,
                   label=f"{fam}: mesh (sweep + backprojections)")
         on = [(r["n"], r["t_oracle"]) for r in rs if r["t_oracle"] is not None]
@@ -173,5 +200,11 @@ def write(rows):
 
 
 if __name__ == "__main__":
-    ns = tuple(int(x) for x in sys.argv[1:]) or (10, 100, 1000, 10000)
-    write(run(ns))
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("n", nargs="*", type=int, help="scene sizes (default 10 100 1000 10000)")
+    ap.add_argument("--old", help="an earlier sweep.py to time interleaved (before/after table), "
+                    "e.g. from `git show e507315:core/flatland/sweep.py > /tmp/sweep_e507315.py`")
+    args = ap.parse_args()
+    write(run(tuple(args.n) or (10, 100, 1000, 10000),
+              old=load_old_sweep(args.old) if args.old else None))

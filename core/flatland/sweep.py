@@ -22,8 +22,9 @@ Event queue: two forms, same events in the same order
   equal-parameter groups, with exact rationals. The queue is that sorted list, consumed
   in order; each pair must be adjacent when reached (checked), simultaneous pairs chain
   into blocks as in the kinetic form, and the final order is checked against source1's.
-  The kinetic heap runs instead when the candidate set exceeds ``Sweep.batch_limit``
-  or a float radial sort fails its exact check (``Sweep.force_kinetic`` forces it).
+  The kinetic heap runs instead for small scenes (``Sweep.batch_min_rays``), when the
+  candidate set exceeds ``Sweep.batch_limit`` or a float radial sort fails its exact
+  check (``Sweep.force_kinetic`` forces it).
 * Fast paths (results identical to the general ``_process_block`` / ``_deposit_block``
   code): a two-ray block (``_make_swap2``, inlined filtered predicates, insertion by the
   sign of X's direction across L instead of the constructed point p*, local structures
@@ -150,6 +151,7 @@ class SweepResult:
 class Sweep:
     force_kinetic = False     # tests / benchmarks: skip the batch event precomputation
     batch_limit = 5_000_000   # max candidate pairs for the batch event queue (memory)
+    batch_min_rays = 48       # below this the kinetic heap is faster (no numpy overhead)
     _chunk = 1_000_000        # candidate pairs enumerated at once
     edge_codes_min = 0.5      # classify edges in advance when events > this * endpoints
 
@@ -165,17 +167,23 @@ class Sweep:
         P = scene.endpoints
         # classify endpoints: +1 emit side (a ray), 0 on the source line, -1 behind
         # (orient2d(S0, S1, p) vectorised: same float filter, exact sign when uncertain)
-        XY = self._XY = np.array(P, dtype=float).reshape(-1, 2)
-        l_ = (S1[0] - S0[0]) * (XY[:, 1] - S0[1])
-        r_ = (S1[1] - S0[1]) * (XY[:, 0] - S0[0])
-        d_ = l_ - r_
-        b_ = _ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
-        o_ = np.where(d_ > b_, 1, np.where(d_ < -b_, -1, 0))
-        cls = o_.tolist()
-        for e in np.flatnonzero(np.abs(d_) <= b_).tolist():
-            cls[e] = orient2d_exact_sign(S0, S1, P[e])
-        self.cls = [sig * c for c in cls]
-        self.src_orient = list(zip(d_.tolist(), b_.tolist()))   # orient2d_val(S0, S1, p)
+        # (numpy only for larger scenes: its per-call overhead dominates small ones)
+        vec = len(P) >= 64
+        if vec:
+            XY = self._XY
+            l_ = (S1[0] - S0[0]) * (XY[:, 1] - S0[1])
+            r_ = (S1[1] - S0[1]) * (XY[:, 0] - S0[0])
+            d_ = l_ - r_
+            b_ = _ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
+            o_ = np.where(d_ > b_, 1, np.where(d_ < -b_, -1, 0))
+            cls = o_.tolist()
+            for e in np.flatnonzero(np.abs(d_) <= b_).tolist():
+                cls[e] = orient2d_exact_sign(S0, S1, P[e])
+            self.cls = [sig * c for c in cls]
+            self.src_orient = list(zip(d_.tolist(), b_.tolist()))   # orient2d_val(S0, S1, p)
+        else:
+            self.cls = [sig * orient2d(S0, S1, p) for p in P]
+            self.src_orient = [orient2d_val(S0, S1, p) for p in P]
         self.inc = [[] for _ in P]          # blocking edges at endpoint: (seg, other id | None)
         self.fixed_start = []               # segments with an F0-fixed end (region 0 initially)
         self.graz = []                      # grazing segments wholly or partly on the emit side
@@ -217,16 +225,20 @@ class Sweep:
                        for e, lst in enumerate(self.inc)]
         # seg_orients[id] = orient2d_val(a, b, S0) + orient2d_val(a, b, S1) (vectorised)
         segs = scene.segments
-        A_ = np.array([sg.a for sg in segs], dtype=float).reshape(-1, 2)
-        B_ = np.array([sg.b for sg in segs], dtype=float).reshape(-1, 2)
-        ex_, ey_ = B_[:, 0] - A_[:, 0], B_[:, 1] - A_[:, 1]
-        cols = []
-        for S in (S0, S1):
-            l_ = ex_ * (S[1] - A_[:, 1])
-            r_ = ey_ * (S[0] - A_[:, 0])
-            cols += [(l_ - r_).tolist(), (_ORIENT_BOUND * (np.abs(l_) + np.abs(r_))).tolist()]
-        so = list(zip(*cols))
-        self.seg_orients = {sg.id: so[k] for k, sg in enumerate(segs)}
+        if vec:
+            A_ = np.array([sg.a for sg in segs], dtype=float).reshape(-1, 2)
+            B_ = np.array([sg.b for sg in segs], dtype=float).reshape(-1, 2)
+            ex_, ey_ = B_[:, 0] - A_[:, 0], B_[:, 1] - A_[:, 1]
+            cols = []
+            for S in (S0, S1):
+                l_ = ex_ * (S[1] - A_[:, 1])
+                r_ = ey_ * (S[0] - A_[:, 0])
+                cols += [(l_ - r_).tolist(), (_ORIENT_BOUND * (np.abs(l_) + np.abs(r_))).tolist()]
+            so = list(zip(*cols))
+            self.seg_orients = {sg.id: so[k] for k, sg in enumerate(segs)}
+        else:
+            self.seg_orients = {sg.id: orient2d_val(sg.a, sg.b, S0) + orient2d_val(sg.a, sg.b, S1)
+                                for sg in segs}
         self.rays = [e for e, c in enumerate(self.cls) if c > 0]
         self.deposits: list[Deposit] = []
         self.not_fv = [not ok for ok in self.seg_ok]
@@ -249,6 +261,14 @@ class Sweep:
                         else 0) for t in self._seg_flat]
         self.mode = None                    # 'batch' or 'kinetic' once run (see _events)
         self._g1l = None                    # radial group ids around source1 (batch mode)
+
+    @property
+    def _XY(self):
+        """Endpoints as an (n, 2) float array (built on first use)."""
+        xy = self.__dict__.get("_xy_arr")
+        if xy is None:
+            xy = self._xy_arr = np.array(self.sc.endpoints, dtype=float).reshape(-1, 2)
+        return xy
 
     # ----------------------------------------------------------------- helpers
     def _line_param_of_segment(self, sg) -> Fraction:
@@ -547,14 +567,21 @@ class Sweep:
         sig = self.sc.sigma
         dx, dy = self.S1[0] - self.S0[0], self.S1[1] - self.S0[1]
 
-        # float angles (numpy), stable sort, then near-ties repaired exactly
-        ra = np.array(self.rays, dtype=np.int64)
-        XY = self._XY
-        x, y = XY[ra, 0] - S[0], XY[ra, 1] - S[1]
-        an = np.arctan2(sig * (dx * y - dy * x), dx * x + dy * y)
-        idx = np.argsort(an, kind="stable")
-        rays = ra[idx].tolist()
-        angs = an[idx].tolist()
+        # float angles, stable sort, then near-ties repaired exactly
+        if len(self.rays) >= 64:
+            ra = np.array(self.rays, dtype=np.int64)
+            XY = self._XY
+            x, y = XY[ra, 0] - S[0], XY[ra, 1] - S[1]
+            an = np.arctan2(sig * (dx * y - dy * x), dx * x + dy * y)
+            idx = np.argsort(an, kind="stable")
+            rays = ra[idx].tolist()
+            angs = an[idx].tolist()
+        else:
+            def ang(e):
+                x, y = P[e][0] - S[0], P[e][1] - S[1]
+                return math.atan2(sig * (dx * y - dy * x), dx * x + dy * y)
+            rays = sorted(self.rays, key=ang)
+            angs = [ang(e) for e in rays]
         out = []
         i = 0
         n = len(rays)
@@ -783,7 +810,9 @@ class Sweep:
     def _events(self):
         """Step 3: process the collinearity events in exact order (batch mode when the
         candidate set is small enough, else the kinetic heap; see the module docstring)."""
-        ev = None if self.force_kinetic else self._swap_events()
+        ev = None
+        if not self.force_kinetic and len(self.rays) >= self.batch_min_rays:
+            ev = self._swap_events()
         if ev is None:
             self.mode = "kinetic"
             self._events_kinetic()
