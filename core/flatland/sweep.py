@@ -28,9 +28,14 @@ Event queue: two forms, same events in the same order
 * Fast paths (results identical to the general ``_process_block`` / ``_deposit_block``
   code): a two-ray block (``_make_swap2``, inlined filtered predicates, insertion by the
   sign of X's direction across L instead of the constructed point p*, local structures
-  memoised per flag pattern) and one-point blocks on lines through a source endpoint
-  (``_src1``); grazing receivers go through the shared ``_graz_receivers``. Blocks of
-  three or more collinear endpoints take the general path.
+  memoised per flag pattern; in batch mode the edges at u and v are classified against
+  L in advance by ``_edge_codes`` when every sign is certain) and one-point blocks on
+  lines through a source endpoint (``_src1``); grazing receivers go through the shared
+  ``_graz_receivers``. Blocks of three or more collinear endpoints take the general
+  path. Equivalences used by the fast paths (each follows from the sweep's invariants:
+  a pair swaps once, stacks are ordered along the rays): before its swap u precedes v,
+  so the S1 side of L is -sigma; a segment nearer than u is nearer than v; Step 4 only
+  asks whether the point is nearer than the top of the stack.
 
 Events and their treatment
 --------------------------
