@@ -26,7 +26,11 @@ What the flatland semantics mean for each kind of surface (the D1 test of a cell
   (they graze it: the face's upper and lower chains, §4.1, project onto the same line).
 
 The test is evaluated with the ray to the middle of each piece from the middle of the
-cell; within a cell and a piece the crossing set is constant (above). Consecutive D1 cells
+cell; within a cell and a piece the crossing set is constant (above). The flatland gets
+every segment a few tolerances clear of the source segment, but the test uses each
+generator's full extent: an occluder edge or face touching the light (an edge from a light
+vertex) is crossed by rays through that gap too, so D1 curves run right up to the
+light-plane curve. Consecutive D1 cells
 are merged and output as 3D :class:`~core.curves.Curve` segments of kind D1 on the
 receiving face, tagged with the generators their rays cross. Receiving pieces that are
 themselves generators (a floor under a face's bottom edge) are contact, not D1: skipped.
@@ -111,6 +115,7 @@ def cast_d1_surface(scene: Scene, surface: D1Surface, *, tol: float | None = Non
     stats.faces_tested += sl.faces_tested
 
     segs, labels = [], []
+    gaps: dict = {}  # generator label -> 2D pieces cut off next to the source (see add)
 
     def add(p, q, label):
         a, b = fr.to2d(p), fr.to2d(q)
@@ -130,10 +135,17 @@ def cast_d1_surface(scene: Scene, surface: D1Surface, *, tol: float | None = Non
         for k, (pt, y) in enumerate(((a, ya), (b, yb))):
             if y < lim and -lim <= pt[0] <= fr.length + lim:
                 other, yo = (b, yb) if k == 0 else (a, ya)
+                t = (lim - y) / (yo - y) if yo > lim else 1.0
+                c = (pt[0] + t * (other[0] - pt[0]), pt[1] + t * (other[1] - pt[1]))
+                if label[0] != "block":
+                    # A generator reaching the source (an occluder edge from a light vertex,
+                    # a face touching the light) keeps its full extent in the D1 test of
+                    # _d1_tags: rays through the cut-off gap cross it too. Otherwise the D1
+                    # curve stops short of the light plane where the receiver's rays to the
+                    # source all pass through the gap (peer scene 'adjacent').
+                    gaps.setdefault(label, []).append((pt, c))
                 if yo <= lim:
                     return
-                t = (lim - y) / (yo - y)
-                c = (pt[0] + t * (other[0] - pt[0]), pt[1] + t * (other[1] - pt[1]))
                 a, b = (c, b) if k == 0 else (a, c)
                 ya, yb = sigma * a[1], sigma * b[1]
         segs.append((a, b))
@@ -177,6 +189,9 @@ def cast_d1_surface(scene: Scene, surface: D1Surface, *, tol: float | None = Non
         for lb in lab:
             if lb in generators:
                 gen_geo.setdefault(lb, []).append((points[i], points[j]))
+    for lb, geo in gaps.items():
+        if lb in generators:
+            gen_geo.setdefault(lb, []).extend(geo)
     source_is_generator = [light_edge(i) for i in sorted(surface.light_edges)]
     # Which light edge is the source: the chord is a light edge when one lies in the plane.
     out = []

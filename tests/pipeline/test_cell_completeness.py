@@ -25,11 +25,9 @@ from core.pipeline import build_mesh  # noqa: E402
 PEER = os.path.join(ROOT, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh")
 SAMPLES = sorted(os.path.basename(p)[:-6] for p in glob.glob(os.path.join(ROOT, "sample_scenes", "*.blend")))
 # Peer scenes that fit the time budget (the rest: benchmarks/peer_agreement.py).
-# Left out: "adjacent", where the occluder shares an edge with the light. Casting keeps
-# 4 tol clear of the source segment, so the D1 curve of that edge can stop ~5e-4 short of the
-# light plane and the tiny cell around its end mixes two topologies (seen in one run of two:
-# the sampled points depend on set ordering). A known gap, listed in the closing note.
-PEER_FAST = ["backface-light", "circle-light", "contact-shadow", "contact-shadow-d0-coincident",
+# "adjacent": the occluder shares an edge with the light; its D1 curves run right up to the
+# light-plane curve (core/cast.py keeps generators that reach the source whole in the D1 test).
+PEER_FAST = ["adjacent", "backface-light", "circle-light", "contact-shadow", "contact-shadow-d0-coincident",
              "coplanar", "cube", "eee-test", "eight-cubes", "four-boxes", "penetrating-cube", "pile-of-boxes",
              "polygon-plane-intersects-light", "shadow-creep-bug", "three-spheres", "triangle-four-square",
              "triangle-square", "triangles", "two-cubes", "two-triangles", "wall"]
