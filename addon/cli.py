@@ -39,6 +39,8 @@ def _parser():
     p.add_argument("--curves", action="store_true",
                    help='also write the discontinuity curves as "<name> DM curves" edge objects')
     p.add_argument("--disk-segments", type=int, default=None, help="polygon sides for disk/ellipse lights")
+    p.add_argument("--refine", type=float, default=None, metavar="EPS",
+                   help="also refine inside cells until interpolation is within EPS of the brightest value")
     return p
 
 
@@ -113,8 +115,10 @@ def run(args) -> int:
         segments = args.disk_segments if args.disk_segments is not None else getattr(
             scene, "dm_disk_segments", properties.DEFAULT_DISK_SEGMENTS
         )
+        if args.refine is not None and not (0.0 < args.refine < 1.0):
+            raise DMError(f"--refine must be between 0 and 1 (exclusive), got {args.refine}")
         job = jobmod.start(scene, view_layer, bpy.context.evaluated_depsgraph_get(), light, receivers, segments,
-                           write_curves=args.curves)
+                           write_curves=args.curves, refine=args.refine)
         job.run()
         objects, stats, warnings = job.finish(scene)
     except DMError as e:

@@ -28,17 +28,18 @@ OUTPUT_SUFFIX = " DM"
 class BakeJob:
     """Evaluate direct light at every output corner of every receiver."""
 
-    def __init__(self, prepared: Prepared, *, chunk_size: int = 1024, write_curves: bool = False):
+    def __init__(self, prepared: Prepared, *, chunk_size: int = 1024, write_curves: bool = False,
+                 refine: float | None = None):
         from ..core import pipeline, visibility  # curves, and the exact evaluator
 
         self.prepared = prepared
         self.chunk_size = int(chunk_size)
         self.write_curves = bool(write_curves)
-        self.mesh = pipeline.build_mesh(prepared.scene)
-        self.curves = self.mesh.curves
         t0 = time.perf_counter()
         self.evaluator = visibility.Evaluator(prepared.scene)
         self.setup_seconds = time.perf_counter() - t0
+        self.mesh = pipeline.build_mesh(prepared.scene, refine=refine or None, evaluator=self.evaluator)
+        self.curves = self.mesh.curves
         scene = prepared.scene
         radius = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes if len(m.vertices))))
         self.items = []
@@ -172,6 +173,11 @@ class BakeJob:
             if isinstance(e, DMError):
                 raise
             raise DMError(f"Writing the result failed ({e}); nothing was changed") from e
+        ref = self.mesh.refinement
+        if ref is not None:
+            stats["refinement"] = {"max_error": ref.max_error, "rounds": ref.rounds, "lines": ref.lines,
+                                   "worst_error": ref.worst[-1] if ref.worst else None, "stopped": ref.stopped,
+                                   "seconds": ref.seconds}
         stats["seconds"] = time.perf_counter() - self.started + self.prepare_seconds
         return made_objects, stats, warnings
 
@@ -196,11 +202,11 @@ def place(obj, snap) -> None:
 
 
 def start(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments: int, *, chunk_size: int = 1024,
-          write_curves: bool = False) -> BakeJob:
+          write_curves: bool = False, refine: float | None = None) -> BakeJob:
     """Read everything and build the evaluator (may raise DMError)."""
     t0 = time.perf_counter()
     prepared = prepare(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments)
-    job = BakeJob(prepared, chunk_size=chunk_size, write_curves=write_curves)
+    job = BakeJob(prepared, chunk_size=chunk_size, write_curves=write_curves, refine=refine)
     job.prepare_seconds = job.started - t0
     return job
 

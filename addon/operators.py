@@ -16,7 +16,7 @@ step removes everything it made.
 from __future__ import annotations
 
 import bpy
-from bpy.props import IntProperty
+from bpy.props import FloatProperty, IntProperty
 
 from . import job as jobmod
 from .errors import DMError
@@ -28,7 +28,7 @@ TICK_BUDGET = 0.1
 _NAVIGATION = {"MIDDLEMOUSE", "WHEELUPMOUSE", "WHEELDOWNMOUSE", "TRACKPADPAN", "TRACKPADZOOM", "MOUSEMOVE"}
 
 
-def start_from_context(context, segments: int) -> jobmod.BakeJob:
+def start_from_context(context, segments: int, refine: float = 0.0) -> jobmod.BakeJob:
     if context.mode != "OBJECT":
         raise DMError("Switch to Object Mode first")
     selected = list(context.selected_objects)
@@ -38,7 +38,8 @@ def start_from_context(context, segments: int) -> jobmod.BakeJob:
     check_light_object(light)
     receivers = pick_receivers(selected)
     return jobmod.start(
-        context.scene, context.view_layer, context.evaluated_depsgraph_get(), light, receivers, segments
+        context.scene, context.view_layer, context.evaluated_depsgraph_get(), light, receivers, segments,
+        refine=refine if refine > 0 else None,
     )
 
 
@@ -58,13 +59,26 @@ class OBJECT_OT_discontinuity_mesh(bpy.types.Operator):
         max=4096,
     )
 
+    refine_error: FloatProperty(
+        name="Refine Error",
+        description=(
+            "Also refine inside the shadow cells until linear interpolation is within this fraction "
+            "of the brightest value (0 = off: vertices only on discontinuity curves)"
+        ),
+        default=0.0,
+        min=0.0,
+        max=1.0,
+        precision=4,
+        step=0.1,
+    )
+
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
     def _start(self, context):
         try:
-            return start_from_context(context, self.disk_segments)
+            return start_from_context(context, self.disk_segments, self.refine_error)
         except DMError as e:
             self.report({"ERROR"}, str(e))
             return None

@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Blender properties the add-on adds: a per-object occluder opt-out and the disk
-polygonisation setting."""
+"""Blender properties the add-on adds: a per-object occluder opt-out, the disk
+polygonisation setting and the optional in-cell refinement target."""
 
 import bpy
-from bpy.props import BoolProperty, IntProperty
+from bpy.props import BoolProperty, FloatProperty, IntProperty
 
 #: Default number of sides of the regular polygon standing in for DISK/ELLIPSE lights.
 DEFAULT_DISK_SEGMENTS = 32
@@ -30,9 +30,22 @@ def register():
         min=3,
         max=4096,
     )
+    bpy.types.Scene.dm_refine_error = FloatProperty(
+        name="Refine Error",
+        description=(
+            "Also refine inside the shadow cells until linear interpolation is within this fraction "
+            "of the brightest value (0 = off: vertices only on discontinuity curves)"
+        ),
+        default=0.0,
+        min=0.0,
+        max=1.0,
+        precision=4,
+        step=0.1,
+    )
 
 
 def unregister():
-    for owner, name in ((bpy.types.Scene, "dm_disk_segments"), (bpy.types.Object, "dm_exclude_occluder")):
+    for owner, name in ((bpy.types.Scene, "dm_disk_segments"), (bpy.types.Scene, "dm_refine_error"),
+                        (bpy.types.Object, "dm_exclude_occluder")):
         if hasattr(owner, name):
             delattr(owner, name)

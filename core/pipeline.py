@@ -79,6 +79,7 @@ class MeshResult:
     subdivisions: dict  # mesh id -> Subdivision (with face_cell)
     split_stats: dict  # mesh id -> arrangement.SplitStats
     seconds: dict = field(default_factory=dict)
+    refinement: object = None  # core.refine.RefinementStats when refined
 
 
 def _noop(phase, done, total):
@@ -198,8 +199,13 @@ def snap_endpoints(curves: list, tol: float) -> list:
     return [c for c in out if c.length > tol]
 
 
-def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> MeshResult:
-    """Curves, then every receiver split along them (phases 1-3 of the module docstring)."""
+def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | None = None,
+               evaluator=None) -> MeshResult:
+    """Curves, then every receiver split along them (phases 1-3 of the module docstring).
+    ``refine``: optional target for refinement inside the cells (``core/refine.py``), the
+    largest interpolation error relative to the brightest corner; ``None`` = no vertex
+    where no curve is. ``evaluator``: an existing :class:`core.visibility.Evaluator` for
+    the refinement to reuse."""
     from .arrangement import DEFAULT_RELATIVE_TOL, split_mesh
 
     curves = find_curves(scene, kinds=kinds, progress=progress)
@@ -219,4 +225,9 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> MeshResult:
         report("splitting", k + 1, len(receivers))
     seconds = dict(curves.seconds)
     seconds["splitting"] = time.perf_counter() - t0
-    return MeshResult(curves, subs, stats, seconds)
+    result = MeshResult(curves, subs, stats, seconds)
+    if refine is not None:
+        from .refine import refine_mesh
+
+        refine_mesh(scene, result, float(refine), evaluator=evaluator, progress=progress)
+    return result
