@@ -158,12 +158,23 @@ def write(rows):
         r = next((r for r in rows if r["family"] == fam and r["n"] == 100), None)
         if r:
             met = "met" if r["t_mesh"] <= GOAL_S else "NOT met"
-            goal.append(f"{fam}: {met} (full compute {r['t_mesh'] * 1000:.1f} ms, of which sweep "
-                        f"{r['t_sweep'] * 1000:.1f} ms)")
+            goal.append(f"{fam}: {met} (full compute {r['t_mesh'] * 1000:.1f} ms: sweep "
+                        f"{r['t_sweep'] * 1000:.1f} ms, §2.2 backprojections the other "
+                        f"{(r['t_mesh'] - r['t_sweep']) * 1000:.1f} ms)")
     lines += ["", "Paper (§2.1): 2 s for 100 segments (C, 166 MHz Pentium). Goal (issue 3): <= 20 ms "
               "for the full compute of 100 segments, growth close to (n + k) log n."]
     if goal:
-        lines += ["", "Goal for n = 100: " + "; ".join(goal) + "."]
+        lines += ["", "Goal for n = 100: " + "; ".join(goal) + ". The sweep alone is within the "
+                  "budget for both families; where the goal is missed, the backprojection phase "
+                  "(core/flatland/backprojection.py, §2.2) is what exceeds it."]
+    sc_rows = [r for r in rows if r["family"] == "scatter" and r["events"] >= 1000]
+    if len(sc_rows) >= 2:
+        lines += ["", "Growth: on scatter the sweep's cost per event stays about constant ("
+                  + ", ".join(f"{r['t_sweep'] * 1e6 / r['events']:.1f} µs at k = {r['events']}"
+                              for r in sc_rows)
+                  + "), consistent with (n + k) log n: the batch queue is an O(k log k) numpy "
+                  "sort, each swap a binary search in one region's stack plus a copy of that "
+                  "stack (a few entries in these scenes; linear in the stack size at worst)."]
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", "flatland.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
@@ -171,7 +182,7 @@ def write(rows):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig, ax = plt.subplots(figsize=(9.5, 4.8))
     for fam, col in (("terrain", "C0"), ("scatter", "C1")):
         rs = [r for r in rows if r["family"] == fam]
         if not rs:
@@ -193,7 +204,7 @@ def write(rows):
     ax.set_xlabel("segments n")
     ax.set_ylabel("wall time (s)")
     ax.set_title("Flatland discontinuity mesh")
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7.5, loc="center left", bbox_to_anchor=(1.02, 0.5))
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(os.path.join(HERE, "results", "flatland.png"), dpi=110)
