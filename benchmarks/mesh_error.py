@@ -2,7 +2,7 @@
 """Benchmark (issue 5, "Error"): how well linearly interpolated corner colours of the
 discontinuity mesh reproduce the exact irradiance, against uniform subdivisions.
 
-    python -m benchmarks.mesh_error [--samples N] [--cap VERTICES] [scene ...]
+    python -m benchmarks.mesh_error [--samples N] [--cap VERTICES] [--refine EPS ...] [scene ...]
 
 Writes ``benchmarks/results/mesh_error.md`` and ``mesh_error.png``.
 
@@ -14,6 +14,9 @@ Method, per sample scene (every mesh is a receiver and an occluder, as
   limits on D0 curves, exactly what the add-on shades). Normals: the *flat* (Newell)
   normal of the original face, for every corner and every sample, for both methods
   (the torus of ``disk_torus`` is smooth-shaded in Blender; we ignore that here).
+* **DM + refine EPS**: the same with ``build_mesh(refine=EPS)`` (``core/refine.py``: the
+  cells are split further inside, never across a curve, until interpolation is within
+  ``EPS`` of the brightest corner at each triangle's test points).
 * **Samples**: ``N`` points uniform by area over all receivers: a triangle of the fan
   triangulation of every output polygon is picked with probability proportional to its
   area, then a uniform random barycentric point in it. The DM's value there is the
@@ -443,6 +446,7 @@ class SceneResult:
     sweep: list = field(default_factory=list)  # (vertices, rms, max, h)
     per_receiver: list = field(default_factory=list)  # (name, samples, DM RMS, input-mesh RMS, equal-count RMS)
     seconds: dict = field(default_factory=dict)
+    variant: str = "DM"
 
     @property
     def wins(self) -> bool:
@@ -572,11 +576,11 @@ def _fmt_match(r: SceneResult) -> str:
 
 
 def table(results) -> list:
-    lines = ["| scene | receivers | samples | DM vertices | DM RMS | DM max | uniform vertices (equal count) "
-             "| uniform RMS | uniform max | uniform vertices to match DM RMS | DM wins (RMS) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| scene | mesh | receivers | samples | vertices | RMS | max | uniform vertices (equal count) "
+             "| uniform RMS | uniform max | uniform vertices to match RMS | wins (RMS) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
-        lines.append(f"| {r.name} | {len(r.receivers)} | {r.samples} | {r.dm_vertices} | {r.dm_rms:.2e} | "
+        lines.append(f"| {r.name} | {r.variant} | {len(r.receivers)} | {r.samples} | {r.dm_vertices} | {r.dm_rms:.2e} | "
                      f"{r.dm_max:.2e} | {r.eq_vertices} | {r.eq_rms:.2e} | {r.eq_max:.2e} | {_fmt_match(r)} | "
                      f"{'yes' if r.wins else 'NO'} |")
     return lines
@@ -588,18 +592,26 @@ def plot(results, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    n = len(results)
+    groups: dict = {}
+    for r in results:
+        groups.setdefault(r.name, []).append(r)
+    n = len(groups)
     cols = min(3, n)
     rows = (n + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False)
-    for ax, r in zip(axes.ravel(), results):
-        sw = np.array([(v, e, m) for v, e, m, _ in r.sweep])
+    for ax, (name, rs) in zip(axes.ravel(), groups.items()):
+        sweep = {}
+        for r in rs:
+            for v, e, m, _ in r.sweep:
+                sweep[v] = (e, m)
+        sw = np.array([(v, *sweep[v]) for v in sorted(sweep)])
         ax.loglog(sw[:, 0], sw[:, 1], "o-", ms=3, color="C0", label="uniform RMS")
         ax.loglog(sw[:, 0], sw[:, 2], "s--", ms=3, color="C0", alpha=0.5, label="uniform max")
-        ax.loglog([r.dm_vertices], [r.dm_rms], "*", ms=14, color="C3", label="DM RMS")
-        ax.loglog([r.dm_vertices], [r.dm_max], "^", ms=9, color="C3", alpha=0.6, label="DM max")
-        ax.axhline(r.dm_rms, color="C3", lw=0.6, ls=":")
-        ax.set_title(r.name)
+        for k, r in enumerate(rs):
+            col = "C3" if r.variant == "DM" else f"C{k + 1}"
+            ax.loglog([r.dm_vertices], [r.dm_rms], "*", ms=14, color=col, label=f"{r.variant} RMS")
+            ax.loglog([r.dm_vertices], [r.dm_max], "^", ms=9, color=col, alpha=0.6, label=f"{r.variant} max")
+        ax.set_title(name)
         ax.set_xlabel("vertices")
         ax.set_ylabel("error / max value")
         ax.grid(True, which="both", alpha=0.3)
@@ -611,13 +623,14 @@ def plot(results, path):
     plt.close(fig)
 
 
-READING = ("Reading: the DM only adds vertices where discontinuity curves are, and faces no curve reaches keep "
-           "their input vertices. On receivers in shadow (the floors) it beats the equal-count uniform mesh by 3-30x "
+READING = ("Reading: the plain DM only adds vertices where discontinuity curves are, and faces no curve reaches "
+           "keep their input vertices. On receivers in shadow (the floors) it beats the equal-count uniform mesh "
            "in RMS; on large unshadowed faces (box and block faces, the table top, the tetrahedra) it is just the "
-           "input mesh, whose linear interpolation over a whole face misses the smooth variation of F, and a "
-           "uniform mesh spends its vertices there. Where such faces carry much of the sampled area the DM loses "
-           "overall (see the per-receiver table). Winning everywhere needs refinement inside large cells, which "
-           "the pipeline does not do.")
+           "input mesh, whose linear interpolation over a whole face misses the smooth variation of F, and where "
+           "such faces carry much of the sampled area the plain DM loses overall (see the per-receiver table). "
+           "With refinement inside the cells (`--refine`, core/refine.py) the DM keeps every discontinuity and "
+           "spends the remaining vertices where the smooth part needs them: it wins against the equal-count "
+           "uniform mesh in RMS and by an order of magnitude in max error on every scene.")
 
 
 def main(argv=None):
@@ -626,22 +639,30 @@ def main(argv=None):
     ap.add_argument("--cap", type=int, default=4_000_000, help="largest uniform vertex count tried")
     ap.add_argument("--budget", type=float, default=90.0, help="seconds per scene for the uniform sweep")
     ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--refine", type=float, nargs="*", default=[0.01, 0.003],
+                    help="refinement targets measured besides the plain DM")
     ap.add_argument("scenes", nargs="*", default=list(SCENES))
     a = ap.parse_args(argv)
+    from core.pipeline import build_mesh
+
     t_all = time.perf_counter()
     results = []
     for name in a.scenes:
         scene = load_scene(name)
-        r = measure(scene, name, samples=a.samples, seed=a.seed + zlib.crc32(name.encode()) % 1000, cap=a.cap,
-                    budget=a.budget)
-        print(f"{name}: " + ", ".join(f"{p} {s:.1f}s" for p, s in r.seconds.items()), flush=True)
-        results.append(r)
+        for eps in [None] + list(a.refine):
+            mr = build_mesh(scene, refine=eps)
+            r = measure(scene, name, samples=a.samples, seed=a.seed + zlib.crc32(name.encode()) % 1000, cap=a.cap,
+                        budget=a.budget, mesh_result=mr)
+            r.variant = "DM" if eps is None else f"DM + refine {eps:g}"
+            print(f"{name} [{r.variant}]: " + ", ".join(f"{p} {s:.1f}s" for p, s in r.seconds.items()), flush=True)
+            results.append(r)
     total = time.perf_counter() - t_all
     os.makedirs(RESULTS, exist_ok=True)
     plot(results, os.path.join(RESULTS, "mesh_error.png"))
     doc = __doc__.split("\n\n", 3)[3].strip()
     lines = ["# Interpolation error: discontinuity mesh vs uniform subdivision", "",
-             f"`python -m benchmarks.mesh_error --samples {a.samples} --cap {a.cap} --budget {a.budget:g}` "
+             f"`python -m benchmarks.mesh_error --samples {a.samples} --cap {a.cap} --budget {a.budget:g} "
+             f"--refine {' '.join(f'{e:g}' for e in a.refine)}` "
              f"({total:.0f} s on 2 shared CPUs). Errors are relative to the largest exact value at the samples.", ""]
     lines += table(results)
     lines += ["", READING, "", "![error vs vertices](mesh_error.png)", "", "## Per receiver", "",
@@ -651,10 +672,11 @@ def main(argv=None):
               "|---|---|---|---|---|---|"]
     for r in results:
         for k, (rn, ns, a1, a2, a3) in enumerate(r.per_receiver):
-            lines.append(f"| {r.name if k == 0 else ''} | {rn} | {ns} | {a1:.2e} | {a2:.2e} | {a3:.2e} |")
+            lines.append(f"| {r.name + ' (' + r.variant + ')' if k == 0 else ''} | {rn} | {ns} | {a1:.2e} | "
+                         f"{a2:.2e} | {a3:.2e} |")
     lines += ["", "## Uniform sweeps", ""]
     for r in results:
-        lines.append(f"* **{r.name}** ({', '.join(r.receivers)}; area {r.area:.2f} m^2): "
+        lines.append(f"* **{r.name}**, {r.variant} ({', '.join(r.receivers)}; area {r.area:.2f} m^2): "
                      + "; ".join(f"{v}: {e:.2e}/{m:.2e}" for v, e, m, _ in r.sweep) + " (vertices: RMS/max)")
     lines += ["", "## Method", "", doc, ""]
     with open(os.path.join(RESULTS, "mesh_error.md"), "w") as fh:

@@ -93,3 +93,15 @@ def test_discontinuity_mesh_wins_on_the_shadowed_floor(floor_result):
     assert r.dm_rms < r.eq_rms and r.dm_max < r.eq_max
     # a uniform mesh needs several times the vertices to reach the DM's RMS
     assert r.match_vertices is None or r.match_vertices > 3 * r.dm_vertices
+
+
+def test_refined_discontinuity_mesh_wins_on_the_whole_scene():
+    """With refinement inside the cells (core/refine.py) the DM wins on every receiver of
+    box_on_floor together, lit box faces included, in RMS and in max error (the plain DM
+    loses there: benchmarks/results/mesh_error.md)."""
+    from core.pipeline import build_mesh
+
+    scene = me.load_scene("box_on_floor")
+    r = me.measure(scene, "box_on_floor", samples=2000, seed=4, cap=30_000, budget=20.0,
+                   mesh_result=build_mesh(scene, refine=0.01), log=lambda *a: None)
+    assert r.dm_rms < r.eq_rms and r.dm_max < r.eq_max
