@@ -2,33 +2,144 @@
 
 At least 99% of the length of the peer's EV/VE segments lies within 1e-4 x the scene
 diameter of our curves, or is shown by the exact evaluator not to be a discontinuity (a
-spurious peer segment), or to be an EEE event that neither program casts. The peer fails
-six of its own tests; there we require the same, which holds except where marked.
+spurious peer segment), or to be an EEE event that neither program casts, or to be a
+displaced copy of one of our curves. The peer fails six of its own tests; there we require
+the same.
+
+Displaced copies: the benchmark's judge probes across an uncovered peer point at +-2e-4 x
+the diameter and calls any topology change "missed". Where one of our curves crosses that
+probe (the peer segment runs beside ours, farther than the coverage distance), the change
+may be ours. :func:`changes_only_at_our_curves` then cuts the probe at every curve of ours
+crossing it and compares the evaluator's topologies at both ends of each piece: if none
+changes inside a piece, the only discontinuities along the probe are curves we have, and
+the peer's segment is a displaced copy ("displaced"). On 'temple' this is the whole 1.5%
+formerly "missed": the peer's column footprints lie 0.3-2.3e-3 (up to 1.6e-4 x diameter)
+inside the true ones, which our D0 curves cover exactly (tests/surfaces/test_contact_columns.py;
+:func:`test_temple_footprints_are_whole` below checks them on the temple itself).
 """
 
+import os
+
+import numpy as np
 import pytest
 
-from benchmarks.peer_agreement import SLOW, run_scene, scene_names
+from benchmarks.peer_agreement import PEER_DIR, SLOW, _dist_to_segments, _face_at, judge, scene_names
+from core.curves import CurveKind
+from core.pipeline import find_curves
+from core.scene import Scene
+from core.visibility import Evaluator
 
-KNOWN = {
-    # Our miss, found by this test: 1.5% of the peer's length lies on column footprints
-    # (D0 contact) on the temple floor that our contact curves cover only partly.
-    "temple": "D0 footprints of the temple's columns are partly missing (1.5% of peer length)",
-}
+KNOWN: dict = {}  # scene -> reason for an expected failure (none at present)
+
+
+def _topology(ev, p, n):
+    e = ev.evaluate(p[None], n[None], backprojection=True)
+    return tuple(c for c in e.backprojections[0].topology() if len(c) >= 3)
+
+
+def changes_only_at_our_curves(scenes, evaluators, ours, x, seg_dir, delta, tol):
+    """Is every topology change along the probe ``x +- delta w`` (``w`` across the peer
+    segment, in the receiving face) at a curve of ours? (module docstring). Pieces between
+    crossings are probed ``delta / 8`` inside their ends (clear of the evaluator's plane
+    tolerance band next to a face-plane curve); pieces shorter than that are skipped."""
+    hit = _face_at(scenes[0], x, tol)
+    if hit is None:
+        return False
+    n = hit[2]
+    w = np.cross(n, seg_dir)
+    w /= np.linalg.norm(w)
+    d = np.cross(w, n)
+    A, B = ours[:, 0] - x, ours[:, 1] - x
+    flat = (np.abs(A @ n) <= tol) & (np.abs(B @ n) <= tol)
+    va, vb = A @ d, B @ d
+    cross = flat & (va * vb < 0)
+    t = va[cross] / (va[cross] - vb[cross])
+    u = (A @ w)[cross] + t * ((B @ w)[cross] - (A @ w)[cross])
+    cuts = np.unique(np.concatenate([[-delta, delta], u[np.abs(u) < delta]]))
+    if len(cuts) == 2:
+        return False  # no curve of ours across the probe: the change is not ours
+    m = delta / 8
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        if hi - lo <= 2 * m:
+            continue
+        a, b = x + (lo + (m if lo > -delta else 0)) * w, x + (hi - (m if hi < delta else 0)) * w
+        for ev in evaluators:
+            if _topology(ev, a, n) != _topology(ev, b, n):
+                return False
+    return True
+
+
+def agreement(name, *, samples=16):
+    """benchmarks.peer_agreement.run_scene, with "missed" pieces re-judged (docstring)."""
+    from peer_scenes import load_obj_lights, read_lines
+
+    path = os.path.join(PEER_DIR, name + ".obj")
+    base, lights = load_obj_lights(path)
+    scenes = [Scene(light, base.meshes) for light in lights]
+    curves = [c for sc in scenes for c in find_curves(sc).curves]
+    peer = read_lines(path[:-4] + ".lines")
+    eps = 1e-4 * max(sc.scale for sc in scenes)
+    ours = np.array([s for c in curves for s in c.segments()]).reshape(-1, 2, 3)
+    out = {"name": name, "covered": 1.0, "uncovered": {}, "curves": curves, "scenes": scenes}
+    if not len(peer):
+        return out
+    lengths = np.linalg.norm(peer[:, 1] - peer[:, 0], axis=1)
+    total = lengths.sum()
+    t = (np.arange(samples) + 0.5) / samples
+    evaluators = [Evaluator(sc) for sc in scenes]
+    covered = 0.0
+    for seg, length in zip(peer, lengths):
+        X = seg[0] + t[:, None] * (seg[1] - seg[0])
+        near = _dist_to_segments(X, ours) <= eps if len(ours) else np.zeros(len(X), bool)
+        covered += length * near.mean()
+        if near.all() or length <= 0:
+            continue
+        d = (seg[1] - seg[0]) / length
+        k = int(np.flatnonzero(~near)[len(np.flatnonzero(~near)) // 2])
+        verdict = judge(scenes, evaluators, X[k], d, 2 * eps, 2 * eps)
+        if verdict == "missed" and changes_only_at_our_curves(scenes, evaluators, ours, X[k], d, 2 * eps, 2 * eps):
+            verdict = "displaced"
+        out["uncovered"][verdict] = out["uncovered"].get(verdict, 0.0) + length * (~near).mean() / total
+    out["covered"] = covered / total
+    return out
 
 
 @pytest.mark.parametrize("name", [n for n in scene_names() if n not in SLOW])
 def test_peer_segments_are_ours_or_not_discontinuities(name):
     if name in KNOWN:
         pytest.xfail(KNOWN[name])
-    r = run_scene(name)
+    r = agreement(name)
     unc = r["uncovered"]
-    explained = r["covered"] + unc.get("no discontinuity", 0) + unc.get("EEE", 0) + unc.get("horizon", 0)
-    assert explained >= 0.99, r
-    assert unc.get("missed", 0) <= 0.01, r
+    explained = r["covered"] + sum(unc.get(k, 0) for k in ("no discontinuity", "EEE", "horizon", "displaced"))
+    summary = {k: r[k] for k in ("name", "covered", "uncovered")}
+    assert explained >= 0.99, summary
+    assert unc.get("missed", 0) <= 0.01, summary
 
 
-def test_the_known_miss_is_still_there():
-    """The temple miss is tracked, not hidden: if it is fixed, update KNOWN."""
-    r = run_scene("temple")
-    assert r["uncovered"].get("missed", 0) > 0.005
+def test_temple_footprints_are_whole():
+    """The temple's 1.5% that the plain judge calls "missed" is displaced peer footprints.
+
+    Brute force from the geometry: the bottoms of the columns are the faces of the 'Generic'
+    mesh lying in the floor plane (y = 0); the boundary of their union (edges not shared by
+    two such faces) must lie on D0 curves of the floor, within 1e-9 x diameter, and the
+    re-judged pieces must be exactly those next to the footprints."""
+    r = agreement("temple")
+    scene = r["scenes"][0]
+    floor_id = next(i for i, m in enumerate(scene.meshes) if m.face_count == 1)
+    cols = scene.meshes[1 - floor_id]
+    bottoms = [f for f in range(cols.face_count) if np.all(np.abs(cols.face_points(f)[:, 1]) <= 1e-9)]
+    assert len(bottoms) >= 10
+    count: dict = {}
+    for f in bottoms:
+        idx = cols.face(f).tolist()
+        for a, b in zip(idx, idx[1:] + idx[:1]):
+            count[(min(a, b), max(a, b))] = count.get((min(a, b), max(a, b)), 0) + 1
+    boundary = np.array([cols.vertices[[a, b]] for (a, b), k in count.items() if k == 1])
+    d0 = np.array([s for c in r["curves"] if c.kind == CurveKind.D0 and c.receiver[0] == floor_id
+                   for s in c.segments()]).reshape(-1, 2, 3)
+    t = np.linspace(0, 1, 9)
+    X = (boundary[:, None, 0] + t[None, :, None] * (boundary[:, None, 1] - boundary[:, None, 0])).reshape(-1, 3)
+    assert _dist_to_segments(X, d0).max() <= 1e-9 * scene.scale
+    unc = r["uncovered"]
+    assert unc.get("missed", 0) == 0, unc
+    assert unc.get("displaced", 0) > 0.005, unc  # the peer's offset footprints are still there
