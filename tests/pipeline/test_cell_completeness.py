@@ -27,10 +27,11 @@ SAMPLES = sorted(os.path.basename(p)[:-6] for p in glob.glob(os.path.join(ROOT, 
 # Peer scenes that fit the time budget (the rest: benchmarks/peer_agreement.py).
 # "adjacent": the occluder shares an edge with the light; its D1 curves run right up to the
 # light-plane curve (core/cast.py keeps generators that reach the source whole in the D1 test).
+# "temple" (~20 s): column footprints (D0) on one floor triangle, EEE events under the roof.
 PEER_FAST = ["adjacent", "backface-light", "circle-light", "contact-shadow", "contact-shadow-d0-coincident",
              "coplanar", "cube", "eee-test", "eight-cubes", "four-boxes", "penetrating-cube", "pile-of-boxes",
              "polygon-plane-intersects-light", "shadow-creep-bug", "three-spheres", "triangle-four-square",
-             "triangle-square", "triangles", "two-cubes", "two-triangles", "wall"]
+             "temple", "triangle-square", "triangles", "two-cubes", "two-triangles", "wall"]
 
 
 def _sample_scene(name):
