@@ -252,18 +252,18 @@ class Sweep:
         self.events = 0
         self.swaps = 0
         self._last_blocks = []
-        # flat per-segment / per-endpoint data for the m = 2 fast path (_swap2)
-        nseg = len(scene.segments)
-        self._seg_flat = [None] * nseg      # (ax, ay, bx, by, O0, e0, O1, e1)
-        for sg in scene.segments:
-            self._seg_flat[sg.id] = (sg.a[0], sg.a[1], sg.b[0], sg.b[1]) + self.seg_orients[sg.id]
+        # flat per-segment / per-endpoint data for the fast paths (_swap2, _src1)
         self._inc_set = [frozenset(seg for seg, _ in lst) for lst in self.inc]
-        # (ax, ay, bx - ax, by - ay, side): side = the sign of orient(a, b, q) shared by
-        # every point q of the closed source when certain (O0, O1 certified, equal), else 0
-        self._seg_q = [(t[0], t[1], t[2] - t[0], t[3] - t[1],
-                        (1 if t[4] > 0 else -1)
-                        if abs(t[4]) > t[5] and abs(t[6]) > t[7] and (t[4] > 0) == (t[6] > 0)
-                        else 0) for t in self._seg_flat]
+        # per segment id: (ax, ay, bx - ax, by - ay, side), side = the sign of
+        # orient(a, b, q) shared by every point q of the closed source when certain
+        # (orient(a, b, S0) and orient(a, b, S1) certified and equal), else 0
+        so = self.seg_orients
+        self._seg_q = [None] * len(scene.segments)
+        for sg in scene.segments:
+            O0, e0, O1, e1 = so[sg.id]
+            side = ((1 if O0 > 0 else -1)
+                    if abs(O0) > e0 and abs(O1) > e1 and (O0 > 0) == (O1 > 0) else 0)
+            self._seg_q[sg.id] = (sg.a[0], sg.a[1], sg.b[0] - sg.a[0], sg.b[1] - sg.a[1], side)
         self.mode = None                    # 'batch' or 'kinetic' once run (see _events)
         self._g1l = None                    # radial group ids around source1 (batch mode)
 
@@ -1208,10 +1208,9 @@ class Sweep:
         """
         order, stacks, pos = self.order, self.stacks, self.pos
         P = self.sc.endpoints
-        inc_xy, inc_set, segf = self.inc_xy, self._inc_set, self._seg_flat
+        inc_xy, inc_set = self.inc_xy, self._inc_set
         marker, not_fv, deposits, seg_xy = self.marker, self.not_fv, self.deposits, self.seg_xy
         S0, S1 = self.S0, self.S1
-        (S0x, S0y), (S1x, S1y) = S0, S1
         sort2 = self._sort2
         BND = _ORIENT_BOUND
         tok2 = _TOK2
