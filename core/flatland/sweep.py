@@ -1009,8 +1009,9 @@ class Sweep:
         """Per swap event (u, v) = (a, b), in event order ``o``: the classification of the
         edges at u and v against L = uv that :meth:`_make_swap2` would compute (S1 side,
         S0 side, on L), when every sign is certain and no side needing a sort has two
-        edges. Returns lists (flags, u's S1-side edge, v's S0-side edge, edge on L) with
-        flags = -1 where swap2 must classify itself; None when degrees are too high."""
+        edges. Returns lists (flags, u's S1-side edge, v's S0-side edge, edge on L, u's
+        S0-side edge, v's S1-side edge; -1 none, -2 several) with flags = -1 where swap2
+        must classify itself; None when degrees are too high."""
         inc = self.inc_xy
         nP = len(inc)
         deg = np.fromiter((len(x) for x in inc), dtype=np.int64, count=nP)
@@ -1031,7 +1032,7 @@ class Sweep:
         cpu = np.zeros(K, dtype=np.int64)
         cmu, cpv, cmv = cpu.copy(), cpu.copy(), cpu.copy()
         pus = np.full(K, -1, dtype=np.int64)
-        mvs, cs = pus.copy(), pus.copy()
+        mvs, cs, mus, pvs = pus.copy(), pus.copy(), pus.copy(), pus.copy()
         hascoll = np.zeros(K, dtype=bool)
         bad = np.zeros(K, dtype=bool)
         da, db = deg[a], deg[b]
@@ -1053,17 +1054,22 @@ class Sweep:
                     cpu += plus
                     cmu += minus
                     pus = np.where(plus, seg, pus)
+                    mus = np.where(minus, seg, mus)
                     cs = np.where(on_l & ~hascoll, seg, cs)
                     hascoll |= on_l
                 else:
                     cpv += plus
                     cmv += minus
                     mvs = np.where(minus, seg, mvs)
+                    pvs = np.where(plus, seg, pvs)
         bad |= (cpu >= 2) | (cmv >= 2)
+        mus[cmu >= 2] = -2                    # several: swap2 filters by incidence
+        pvs[cpv >= 2] = -2
         fl = ((cpu > 0).astype(np.int64) | ((cmu > 0) << 1) | ((cpv > 0) << 2)
               | ((cmv > 0) << 3) | (hascoll.astype(np.int64) << 4))
         fl[bad] = -1
-        return fl[o].tolist(), pus[o].tolist(), mvs[o].tolist(), cs[o].tolist()
+        return (fl[o].tolist(), pus[o].tolist(), mvs[o].tolist(), cs[o].tolist(),
+                mus[o].tolist(), pvs[o].tolist())
 
     def _sorted_check(self, S, seq, grp, XY):
         """Exact check that ``seq`` (endpoint ids) is in radial order around S with the
@@ -1127,7 +1133,7 @@ class Sweep:
         """Step 3, batch form: every swap in exact order (see _swap_events)."""
         EA, EB, multi, codes = ev
         if codes is not None:
-            FL, PUS, MVS, CS = codes
+            FL, PUS, MVS, CS, MUS, PVS = codes
         order, pos = self.order, self.pos
         K = len(EA)
         bounds = sorted(multi) + [K]
@@ -1145,7 +1151,7 @@ class Sweep:
                 if codes is None:
                     swap2(i, None)
                 else:
-                    swap2(i, None, FL[j], PUS[j], MVS[j], CS[j])
+                    swap2(i, None, FL[j], PUS[j], MVS[j], CS[j], MUS[j], PVS[j])
             if nxt == K:
                 break
             ln, groups = multi[nxt]
@@ -1249,7 +1255,7 @@ class Sweep:
                     if tt:
                         s_exact = deposit2(g, tt, u, v, L0, L1, p2sign, s_exact)
 
-        def swap2(i, s_exact, fl=-1, pus=-1, mvs=-1, cs=-1):
+        def swap2(i, s_exact, fl=-1, pus=-1, mvs=-1, cs=-1, mus=-2, pvs=-2):
             u = order[i]
             v = order[i + 1]
             L0 = P[u]
@@ -1272,10 +1278,18 @@ class Sweep:
                 collseg = cs if fl & 16 else None
                 if collseg is not None:
                     pu.append(collseg)
+                # the edges to take out of stacks[i] (ids known when single per side)
+                if mus == -2 or pvs == -2:
+                    rm = None
+                elif mus >= 0:
+                    rm = (mus, pvs) if pvs >= 0 else (mus,)
+                else:
+                    rm = (pvs,) if pvs >= 0 else ()
             else:
                 collseg = None
                 pu = []
                 mv = []
+                rm = []
                 mu_n = pv_n = 0
                 for seg, other, oxy in inc_xy[u]:
                     if other == v:
@@ -1295,6 +1309,7 @@ class Sweep:
                         pu.append((seg, oxy, lr))
                     else:
                         mu_n += 1
+                        rm.append(seg)
                 for seg, other, oxy in inc_xy[v]:
                     if other == u:
                         continue
@@ -1309,6 +1324,7 @@ class Sweep:
                             continue
                     if lr == p2sign:
                         pv_n += 1
+                        rm.append(seg)
                     else:
                         mv.append((seg, oxy, lr))
                 hpu = bool(pu)
@@ -1323,13 +1339,22 @@ class Sweep:
                     mv = sort2(v, mv)
                 if collseg is not None:
                     pu.append(collseg)
+            # C = stacks[i] without the edges at u and v. Before the swap region i holds
+            # exactly u's S0-side edges, v's S1-side edges and the edge uv: taken out in
+            # place (stacks[i] is replaced by the updated list anyway)
             st = stacks[i]
+            C = st
             if st:
-                iu = inc_set[u]
-                iv = inc_set[v]
-                C = [x for x in st if x not in iu and x not in iv]
-            else:
-                C = st
+                if rm is None:
+                    C = [x for x in st if x not in inc_set[u] and x not in inc_set[v]]
+                else:
+                    try:
+                        if collseg is not None:
+                            st.remove(collseg)
+                        for x in rm:
+                            st.remove(x)
+                    except ValueError:        # not as expected: filter by incidence
+                        C = [x for x in st if x not in inc_set[u] and x not in inc_set[v]]
             if not C:
                 new = pu + mv
                 if graz:
