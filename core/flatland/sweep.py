@@ -34,8 +34,10 @@ Event queue: two forms, same events in the same order
   ``_graz_receivers``. Blocks of three or more collinear endpoints take the general
   path. Equivalences used by the fast paths (each follows from the sweep's invariants:
   a pair swaps once, stacks are ordered along the rays): before its swap u precedes v,
-  so the S1 side of L is -sigma; a segment nearer than u is nearer than v; Step 4 only
-  asks whether the point is nearer than the top of the stack.
+  so the S1 side of L is -sigma; the region between them holds exactly u's S0-side
+  edges, v's S1-side edges and the edge uv (taken out in place; filtered by incidence
+  if not found); a segment nearer than u is nearer than v; Step 4 only asks whether the
+  point is nearer than the top of the stack.
 
 Events and their treatment
 --------------------------
