@@ -173,8 +173,8 @@ def write(rows):
                   + ", ".join(f"{r['t_sweep'] * 1e6 / r['events']:.1f} µs at k = {r['events']}"
                               for r in sc_rows)
                   + "), consistent with (n + k) log n: the batch queue is an O(k log k) numpy "
-                  "sort, each swap a binary search in one region's stack plus a copy of that "
-                  "stack (a few entries in these scenes; linear in the stack size at worst)."]
+                  "sort, each swap a binary search in one region's stack plus in-place list "
+                  "edits (a few entries in these scenes; linear in the stack size at worst)."]
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", "flatland.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
