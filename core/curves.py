@@ -8,7 +8,8 @@ without knowing their kind.
 
 * ``kind``: :class:`CurveKind` (the integer values are the "kind" edge attribute that the
   add-on writes on the curves object: 0 = D0, 1 = D1, 2 = EV, 3 = VE, 4 = EEE,
-  5 = EEV: an occluder vertex and an occluder edge, ``core/surfaces/eev.py``).
+  5 = EEV: an occluder vertex and an occluder edge, ``core/surfaces/eev.py``; 6 = HVE: a
+  horizon vertex of the receiver and an occluder edge, ``core/surfaces/horizon.py``).
 * ``points``: an (m, 3) world-space polyline, m >= 2 (line segments have m = 2; conics
   from EEE surfaces will be polylines).
 * ``receiver``: ``(mesh, face)``, the receiving face the whole polyline lies on.
@@ -35,6 +36,7 @@ class CurveKind(IntEnum):
     VE = 3  # light vertex x occluder edge wedge (D2)
     EEE = 4  # three edges (quadric); not produced yet
     EEV = 5  # occluder vertex x occluder edge, rays meeting the light (non-emitter EV, D2)
+    HVE = 6  # horizon vertex (receiver plane x light boundary) x occluder edge (surfaces/horizon.py)
 
 
 def light_edge(i: int) -> tuple:

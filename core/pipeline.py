@@ -36,7 +36,7 @@ from .surfaces.wedges import find_wedges
 
 __all__ = ["ALL_KINDS", "Cancelled", "CurveResult", "MeshResult", "find_curves", "build_mesh"]
 
-ALL_KINDS = ("D0", "D1", "EV", "VE", "EEV")
+ALL_KINDS = ("D0", "D1", "EV", "VE", "EEV", "HVE")
 
 
 class Cancelled(Exception):
@@ -135,6 +135,10 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
         res.curves.extend(find_contact_curves(scene, tol=tol))
     if "D1" in kinds:
         res.curves.extend(light_plane_curves(scene, grid, tol))
+    if "HVE" in kinds:
+        from .surfaces.horizon import find_horizon_curves
+
+        res.curves.extend(find_horizon_curves(scene, tol))
     if "D1" in kinds and surfaces:
         curves, st = cast_d1_surfaces(scene, surfaces, tol=tol)
         res.curves.extend(curves)

@@ -334,6 +334,10 @@ class Evaluator:
             + np.outer(Nrm @ u, self.L2[:, 0])
             + np.outer(Nrm @ v, self.L2[:, 1])
         )  # (n, k): (y - x) . n at each light vertex
+        # A light vertex within tol of the tangent plane is on it (as occluder vertices are):
+        # otherwise a light edge lying in the receiver's plane is labelled light edge or
+        # horizon at random, by the sign of rounding noise.
+        g = np.where(np.abs(g) <= self.tol, 0.0, g)
         L2 = np.broadcast_to(self.L2, (n, k, 2)).copy()
         LT = np.broadcast_to(np.arange(k), (n, k)).copy()
         Lc = np.full(n, k)

@@ -9,10 +9,10 @@ samples disagree is a *mixed cell*. Each mixed cell is then explained or not:
 * it is *explained by EEE* when three edges among the features of the two topologies
   (light edges or occluder edges) admit a line through the change point meeting all
   three (the quadric EEE surfaces, out of scope for now, produce exactly these);
-* it is a *horizon event* when the receiver's own horizon (its plane cutting the light) is
-  one of the features that change: the clipped light has extra vertices where the face
-  plane crosses the light's boundary, and their VE wedges are not cast yet (a documented
-  gap; such events carry irradiance of order cos(theta) ~ 0 and are invisible);
+* (only with ``horizon=True``; the key test runs with ``False`` since the HVE curves of
+  ``core/surfaces/horizon.py`` exist) it is a *horizon event* when the receiver's own
+  horizon (its plane cutting the light) is one of the features that change (kept for
+  comparing meshes made without HVE curves);
 * it is an *evaluator band* when the change lies within the evaluator's plane tolerance
   (``Evaluator.tol``) of the plane of an occluder face touching every changed edge, and the
   mesh has a D1 curve of that plane right there: the evaluator ignores a face whose plane
@@ -246,7 +246,7 @@ def _horizon_neighbours(topo):
     return out
 
 
-def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
+def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=True):
     """Returns a dict of counters and the list of unexplained mixed cells."""
     rng = np.random.default_rng(seed)
     ev = Evaluator(scene)
@@ -300,8 +300,8 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0):
             near_horizon = _horizon_neighbours(t1) | _horizon_neighbours(t2)
             if not (valid_backprojection(ev, a, nrm, 1e-9 * R) and valid_backprojection(ev, b, nrm, 1e-9 * R)):
                 stats["evaluator"] += 1
-            elif changed and (any(f.kind == "horizon" for f in changed) or changed <= near_horizon
-                            or horizon_ve_explains(scene, x, nrm, feats, 1e-6 * R)):
+            elif horizon and changed and (any(f.kind == "horizon" for f in changed) or changed <= near_horizon
+                                          or horizon_ve_explains(scene, x, nrm, feats, 1e-6 * R)):
                 stats["horizon"] += 1
             elif eee_explains(scene, x, feats, 1e-6 * R):
                 stats["eee"] += 1

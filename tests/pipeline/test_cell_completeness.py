@@ -45,7 +45,7 @@ def _sample_scene(name):
 
 def _assert_complete(scene, max_faces):
     result = build_mesh(scene)
-    st = check_cells(scene, result, per_face=5, max_faces=max_faces, seed=1)
+    st = check_cells(scene, result, per_face=5, max_faces=max_faces, seed=1, horizon=False)
     assert st["faces"] > 0
     assert not st["unexplained"], (st["mixed"], st["eee"], st["horizon"],
                                    [(m, f, x.tolist()) for m, f, x, *_ in st["unexplained"][:3]])
