@@ -144,16 +144,17 @@ class FeatureTable:
         out[hz] = 1.0  # (y - x) . n > 0 above the horizon
         seg = kd == _SEG
         if np.any(seg):
+            # N . (W - x) = N . D for D = W - P (N is normal to P - x and Q - x): the
+            # sign tells on which side of the plane (x, P, Q) the face lies next to the
+            # edge, whatever the heights of W (points of the face next to the edge
+            # project with a positive factor: the line's sign there is the same)
             N = np.cross(self.P[fid[seg]] - X[seg], self.Q[fid[seg]] - X[seg])
-            hX = (X[seg] - self.o) @ self.nL
             best = np.zeros(int(seg.sum()))
             score = np.full(int(seg.sum()), -1.0)
             for W in (self.W1, self.W2):
                 w = W[fid[seg]]
-                hW = (w - self.o) @ self.nL
                 val = np.einsum("ij,ij->i", N, w - X[seg])
-                ok = (hW < hX) & (hW > 0)
-                sc = np.where(ok, np.abs(val), -1.0)
+                sc = np.abs(val)
                 better = sc > score
                 best = np.where(better, -np.sign(val), best)
                 score = np.maximum(score, sc)

@@ -34,7 +34,7 @@ import numpy as np
 
 from .visibility import Feature
 
-__all__ = ["local_chains", "apply_chains", "UpdateError"]
+__all__ = ["local_chains", "apply_chains", "UpdateError", "snap_parallel"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -54,6 +54,18 @@ def _in_arcs(theta, arcs):
         if _norm(theta - a0) <= w:
             return True
     return False
+
+
+def snap_parallel(arcs, tol=1e-7):
+    """Arcs with every ray within ``tol`` rad of l's direction (0 or pi) made exactly
+    parallel: the rays along the D1 plane's own generator in the jittered D2 updates of
+    §4.2, which at x* lie on l and never meet it in the infinitesimal local model."""
+
+    def sn(a):
+        k = round(a / math.pi)
+        return k * math.pi if abs(a - k * math.pi) < tol else a
+
+    return [(sn(a0), sn(a1), f0, f1) for a0, a1, f0, f1 in arcs]
 
 
 def local_chains(arcs, ell, side, mode):
@@ -89,6 +101,8 @@ def local_chains(arcs, ell, side, mode):
     ray_cross = {}
     for idx, (th, f, role) in enumerate(rays):
         sy = math.sin(th)
+        if abs(sy) < 1e-12:  # parallel to l (a D1 decomposition): never meets it
+            continue
         if s * sy < 0.0:
             r = -s / sy
             xc = r * math.cos(th)
@@ -357,6 +371,45 @@ def _face_data(ctx, m, f):
     return vids, pts, names, convex
 
 
+FAR = Feature("far", -1, -1, -1)  # a clip edge of the face that projects beyond the light
+
+
+def _clip_face(ctx, m, f, vids, pts, names):
+    """The part of face ``f`` that can occlude x*: in front of the light plane (``h >=
+    0``; the cut is the face's pierce line, feature edge ``-1``) and nearer the light than
+    x* (``h < h(x*)``; the cut projects to infinity: :data:`FAR`). Returns
+    ``(vids, pts, names)`` with ``vids[j] = -1`` for cut vertices."""
+    geo = ctx.geo
+    hx = geo.h(ctx.xs)
+    hs = np.array([geo.h(p) for p in pts])
+    top = hx * (1.0 - 1e-7)
+    if np.all(hs >= 0.0) and np.all(hs < top):
+        return vids, pts, names
+    cuts = [(0.0, 1.0, Feature("occluder", m, f, -1)), (top, -1.0, FAR)]
+    V = [(vids[j], pts[j], names[j]) for j in range(len(vids))]  # name = edge j -> j+1
+    for level, sgn, cut_name in cuts:
+        if not V:
+            break
+        out = []
+        k = len(V)
+        for j in range(k):
+            va, pa, na = V[j]
+            vb, pb, _ = V[(j + 1) % k]
+            da, db = sgn * (geo.h(pa) - level), sgn * (geo.h(pb) - level)
+            ina, inb = da >= 0, db >= 0
+            if ina:
+                out.append((va, pa, na))
+            if ina != inb:
+                w = da / (da - db)
+                q = pa + w * (pb - pa)
+                # entering: the new vertex starts edge na; leaving: it starts the cut
+                out.append((-1, q, na if not ina else cut_name))
+        V = out
+    if len(V) < 3:
+        raise UpdateError("face does not occlude x*")
+    return [v[0] for v in V], np.array([v[1] for v in V]), [v[2] for v in V]
+
+
 def _lambda_params(ctx, pts):
     """Central projections of the face's vertices through x* onto the light plane, as
     parameters along their common line lambda (§4: at x* the face is seen edge-on)."""
@@ -387,33 +440,57 @@ def _meet_t(ctx, feat, origin, d):
     return -(l[0] * origin[0] + l[1] * origin[1] + l[2]) / a
 
 
-def _find_edge_binary(chain_t, chain_edges, t):
-    """§4.1: the edge of a monotone chain (vertex parameters ``chain_t``) containing t."""
+def _ends_before(tv, t, toward, inc):
+    """Does a chain edge ending at value ``tv`` end before the point ``t + toward * 0+``
+    (symbolic tie), in the direction of the chain (increasing if ``inc``)?"""
+    if inc:
+        return tv < t or (tv == t and toward > 0)
+    return tv > t or (tv == t and toward < 0)
+
+
+def _find_edge_binary(chain_t, chain_edges, t, toward):
+    """§4.1: the edge of a monotone chain (vertex parameters ``chain_t``) containing the
+    point just on the ``toward`` side of t (binary search, O(log n)); a t at or beyond an
+    end of the chain (a neighbour meeting the face at its extreme vertex) takes the end
+    edge."""
+    inc = chain_t[-1] >= chain_t[0]
     lo, hi = 0, len(chain_edges) - 1
-    inc = chain_t[-1] > chain_t[0]
-    if not (min(chain_t[0], chain_t[-1]) <= t <= max(chain_t[0], chain_t[-1])):
-        raise UpdateError("run end beyond the face")
     while lo < hi:
         mid = (lo + hi) // 2
-        if (chain_t[mid + 1] >= t) == inc:
-            hi = mid
-        else:
+        if _ends_before(chain_t[mid + 1], t, toward, inc):
             lo = mid + 1
+        else:
+            hi = mid
     return chain_edges[lo]
 
 
-def _find_edge_radial(order_edges, order_t, t):
-    """§4.3/4.4: walk the subfaces in radial order around the apex t' (O(k), Lemma 2):
-    subface i spans [order_t[i], order_t[i+1]] on lambda; the first that contains t."""
+def _find_edge_radial(order_edges, order_t, t, toward):
+    """The same edge by a walk along the chain (O(k), the symbolic mode's order)."""
+    inc = order_t[-1] >= order_t[0]
     for i, e in enumerate(order_edges):
-        a, b = order_t[i], order_t[i + 1]
-        if min(a, b) <= t <= max(a, b):
+        if not _ends_before(order_t[i + 1], t, toward, inc):
             return e
-    raise UpdateError("run end beyond the face")
+    return order_edges[-1]
+
+
+def _shared_vertex(ctx, feat, m, vids):
+    """The index in ``vids`` of an endpoint of occluder edge ``feat`` that is a vertex of
+    the face (so the two meet on lambda exactly there), or None."""
+    if feat.kind != "occluder" or feat.mesh != m or feat.edge < 0:
+        return None
+    mesh = ctx.geo.scene.meshes[m]
+    fv = mesh.face(feat.face)
+    if feat.edge >= len(fv):
+        return None
+    a, b = int(fv[feat.edge]), int(fv[(feat.edge + 1) % len(fv)])
+    hit = [j for j, v in enumerate(vids) if v >= 0 and v in (a, b)]
+    return hit[0] if len(hit) == 1 else None
 
 
 def _update_face(cycles, ctx, m, f, method, gen_feats):
     vids, pts, names, convex = _face_data(ctx, m, f)
+    if convex:
+        vids, pts, names = _clip_face(ctx, m, f, vids, pts, names)
     n = len(vids)
     if not convex:
         method = "chains"  # §4.1 for non-convex faces (chains computed per run below)
@@ -436,21 +513,33 @@ def _update_face(cycles, ctx, m, f, method, gen_feats):
         dist = np.abs((pts - ctx.xs) @ ctx.n)
         apex = int(np.argmax(dist))
 
-    def locate(ch, t):
+    span = float(np.max(tpar) - np.min(tpar))
+    tol_t = 1e-7 * span
+
+    def locate(ch, t, toward):
         ts, es = chain_arrays(ch)
+        if t < min(ts[0], ts[-1]) - tol_t or t > max(ts[0], ts[-1]) + tol_t:
+            raise UpdateError("run end beyond the face")
         if method == "chains":
-            return _find_edge_binary(ts, es, t)
-        # radial order around the apex: the chain's edges as seen from the apex side
-        start = 0 if (apex in (es[0], (es[-1] + 1) % n)) and apex == es[0] else None
-        order = es if start is not None or tpar[es[0]] == tpar[apex] else es
-        return _find_edge_radial(order, ts, t)
+            return _find_edge_binary(ts, es, t, toward)
+        return _find_edge_radial(es, ts, t, toward)
+
+    def meet(feat):
+        sv = _shared_vertex(ctx, feat, m, vids)
+        if sv is not None:
+            return float(tpar[sv])
+        return _meet_t(ctx, feat, origin, d)
 
     out = []
     for c in cycles:
         m_ = len(c)
         inF = [ft in Fset for ft in c]
         if all(inF):
-            out.append(c)
+            # the whole face alone bounds a hole: seen from the other side of its plane
+            # its edges come in the reverse cyclic order
+            if set(c) != Fset or len(c) != n:
+                raise UpdateError("cycle made of part of the face only")
+            out.append(tuple(reversed(c)))
             continue
         if not any(inF):
             out.append(c)
@@ -473,16 +562,21 @@ def _update_face(cycles, ctx, m, f, method, gen_feats):
             prev_f, next_f = cc[j - 1], cc[k % m_]
             if prev_f in gen_feats or next_f in gen_feats:
                 raise UpdateError("run bounded by another generator of the D1 plane")
-            t0 = _meet_t(ctx, prev_f, origin, d)
-            t1 = _meet_t(ctx, next_f, origin, d)
+            t0 = meet(prev_f)
+            t1 = meet(next_f)
             e_first, e_last = idx_of[run[0]], idx_of[run[-1]]
             if len(run) >= 2:
                 fwd = (idx_of[run[1]] - e_first) % n == 1
             else:
                 fwd = (tpar[(e_first + 1) % n] - tpar[e_first]) * (t1 - t0) > 0
+            # directions along lambda of the run's first and last edges, as walked
+            d_first = tpar[(e_first + 1) % n] - tpar[e_first]
+            d_last = tpar[(e_last + 1) % n] - tpar[e_last]
+            if not fwd:
+                d_first, d_last = -d_first, -d_last
             opp = {"U": "D", "D": "U"}
-            s_edge = locate(opp[chain_of[e_first]], t0)
-            e_edge = locate(opp[chain_of[e_last]], t1)
+            s_edge = locate(opp[chain_of[e_first]], t0, 1.0 if d_first > 0 else -1.0)
+            e_edge = locate(opp[chain_of[e_last]], t1, -1.0 if d_last > 0 else 1.0)
             step = -1 if fwd else 1
             seq = [s_edge]
             e = s_edge
@@ -493,6 +587,8 @@ def _update_face(cycles, ctx, m, f, method, gen_feats):
                 guard += 1
                 if guard > n:
                     raise UpdateError("chain walk does not end")
+            if any(names[e] == FAR for e in seq):
+                raise UpdateError("replacement chain runs beyond x*'s level")
             new.extend(names[e] for e in seq)
             j = k
         # merge duplicates

@@ -53,13 +53,14 @@ from .backprojection3d import CellBackprojection, FeatureTable, canonical, consi
 from .curves import CurveKind
 from .d1_update import UpdateError
 from .scene import Scene, SceneError
-from .visibility import Evaluator, Feature
+from .visibility import HORIZON, Evaluator, Feature
 
 __all__ = ["Propagation", "ReceiverPropagation", "propagate", "shade", "METHODS"]
 
 log = logging.getLogger(__name__)
 
 METHODS = ("symbolic", "chains")
+_HVE = getattr(CurveKind, "HVE", None)  # horizon-vertex VE curves (core/surfaces/horizon.py)
 
 
 @dataclass
@@ -267,13 +268,16 @@ def _pt_seg(p, a, b):
     return float(np.linalg.norm(p - (a + t * d)))
 
 
-def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int):
-    """EV: occluder vertex ``v`` of mesh ``m`` crosses light edge ``i`` (module docstring)."""
+def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int, snap: bool = False):
+    """EV: occluder vertex ``v`` of mesh ``m`` crosses light edge ``i`` (module docstring).
+    ``snap``: rays along the light edge are exactly parallel (§4.2 decomposition)."""
     geo = ctx.geo
     a, b = geo.L2[i], geo.L2[(i + 1) % geo.k]
     t = b - a
     th = math.atan2(t[1], t[0])
     arcs = _cone_at_vertex(geo, m, v, ctx.xs, th, ctx.tol)
+    if snap:
+        arcs = d1u.snap_parallel(arcs)
     V = geo.scene.meshes[m].vertices[v]
     PB = geo.proj(ctx.xb, V)
     sB = 1.0 if (t[0] * (PB[1] - a[1]) - t[1] * (PB[0] - a[0])) > 0 else -1.0
@@ -297,25 +301,172 @@ def _edge_line(ctx: _Ctx, x, feat: Feature):
     return Ls[0], -side
 
 
-def update_ve(cycles, ctx: _Ctx, j: int, m: int, a: int, b: int):
-    """VE: occluder edge ``ab`` of mesh ``m`` crosses light vertex ``j``."""
+def update_eev(cycles, ctx: _Ctx, mv: int, v: int, me: int, a: int, b: int, snap: bool = False):
+    """EEV: the projection of occluder vertex ``v`` (mesh ``mv``) crosses the projection of
+    occluder edge ``ab`` (mesh ``me``) inside the light.
+
+    Locally the light is the whole plane and the visible region is the complement of the
+    vertex's cone ``C`` and the edge's occluder half-plane ``H_E``: ``R = not H_E \\ C``.
+    That is the EV model (``H \\ C``, ``H`` on the left of ``l``) with ``H`` the *visible*
+    side of the edge, so ``l`` runs with the visible side on its left, exactly as the edge
+    runs in a cycle. Depth order is irrelevant (the backprojection is the light minus the
+    union of the projections)."""
     geo = ctx.geo
-    feat = geo.edge_name(m, a, b)
+    feat = geo.edge_name(me, a, b)
+    ln, occ = _edge_line(ctx, ctx.xs, feat)
+    g = -ln[:2] * occ  # gradient pointing into the visible side
+    t = np.array([g[1], -g[0]])  # visible side on the left
+    th = math.atan2(t[1], t[0])
+    arcs = _cone_at_vertex(geo, mv, v, ctx.xs, th, ctx.tol)
+    if snap:
+        arcs = d1u.snap_parallel(arcs)
+    V = geo.scene.meshes[mv].vertices[v]
+    lnB, occB = _edge_line(ctx, ctx.xb, feat)
+    PB = geo.proj(ctx.xb, V)
+    sB = 1.0 if -occB * (lnB[0] * PB[0] + lnB[1] * PB[1] + lnB[2]) > 0 else -1.0
+    old = d1u.local_chains(arcs, feat, -sB, "EV")
+    new = d1u.local_chains(arcs, feat, sB, "EV")
+    P2 = geo.proj(ctx.xs, V)
+    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
+
+
+def _update_corner(cycles, ctx: _Ctx, feat: Feature, Pt, out_dir, out_feat, back_dir, back_feat, snap=False):
+    """An occluder edge ``feat`` crosses a corner of the (clipped) light at ``Pt``: its
+    outgoing boundary ray ``out_dir`` (feature ``out_feat``) and the reversed incoming one
+    ``back_dir`` (``back_feat``); the corner's interior runs CCW from the first to the
+    second. The local region is the corner minus the occluder side of the edge."""
     ln, occ = _edge_line(ctx, ctx.xs, feat)
     g = ln[:2] * occ  # gradient pointing into the occluder side
     t = np.array([g[1], -g[0]])  # occluder (positive side) on the left
     th = math.atan2(t[1], t[0])
-    k = geo.k
-    Lj = geo.L2[j]
-    dn = geo.L2[(j + 1) % k] - Lj
-    dp = geo.L2[(j - 1) % k] - Lj
-    arcs = [(math.atan2(dn[1], dn[0]) - th, math.atan2(dp[1], dp[0]) - th,
-             Feature("light", -1, -1, j), Feature("light", -1, -1, (j - 1) % k))]
+    arcs = [(math.atan2(out_dir[1], out_dir[0]) - th, math.atan2(back_dir[1], back_dir[0]) - th,
+             out_feat, back_feat)]
+    if snap:
+        arcs = d1u.snap_parallel(arcs)
     lnB, occB = _edge_line(ctx, ctx.xb, feat)
-    sB = 1.0 if occB * (lnB[0] * Lj[0] + lnB[1] * Lj[1] + lnB[2]) > 0 else -1.0
+    sB = 1.0 if occB * (lnB[0] * Pt[0] + lnB[1] * Pt[1] + lnB[2]) > 0 else -1.0
     old = d1u.local_chains(arcs, feat, -sB, "VE")
     new = d1u.local_chains(arcs, feat, sB, "VE")
-    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, Lj))
+    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, Pt))
+
+
+def update_ve(cycles, ctx: _Ctx, j: int, m: int, a: int, b: int, snap: bool = False):
+    """VE: occluder edge ``ab`` of mesh ``m`` crosses light vertex ``j``."""
+    geo = ctx.geo
+    k = geo.k
+    Lj = geo.L2[j]
+    return _update_corner(cycles, ctx, geo.edge_name(m, a, b), Lj,
+                          geo.L2[(j + 1) % k] - Lj, Feature("light", -1, -1, j),
+                          geo.L2[(j - 1) % k] - Lj, Feature("light", -1, -1, (j - 1) % k), snap)
+
+
+def update_hve(cycles, ctx: _Ctx, i: int, m: int, a: int, b: int):
+    """HVE: occluder edge ``ab`` of mesh ``m`` crosses the horizon vertex on light edge
+    ``i`` (where the receiver's tangent plane cuts the light's boundary; the plane is the
+    same on both sides of a curve inside one receiving face). A VE update whose corner is
+    bounded by light edge ``i`` and the horizon."""
+    geo = ctx.geo
+    k = geo.k
+    A, B = geo.L2[i], geo.L2[(i + 1) % k]
+    hz = ctx.table.lines(np.array([ctx.table.index[HORIZON]]), ctx.xs[None, :], ctx.n[None, :])[0]
+    li = np.cross([A[0], A[1], 1.0], [B[0], B[1], 1.0])
+    Hh = np.cross(li, hz)
+    if abs(Hh[2]) <= 1e-300:
+        raise UpdateError("horizon parallel to the light edge")
+    Pt = Hh[:2] / Hh[2]
+    te = B - A
+    dh = np.array([hz[1], -hz[0]])  # along the horizon, visible (above) side on the left
+    above_b = hz[0] * B[0] + hz[1] * B[1] + hz[2] > 0
+    feat = geo.edge_name(m, a, b)
+    Li = Feature("light", -1, -1, i)
+    if above_b:  # ... horizon -> H -> light edge i
+        return _update_corner(cycles, ctx, feat, Pt, te, Li, -dh, HORIZON)
+    return _update_corner(cycles, ctx, feat, Pt, dh, HORIZON, -te, Li)
+
+
+def _in_light(geo, P2, eps):
+    L2 = geo.L2
+    k = len(L2)
+    for i in range(k):
+        a, b = L2[i], L2[(i + 1) % k]
+        e = b - a
+        if e[0] * (P2[1] - a[1]) - e[1] * (P2[0] - a[0]) < -eps * math.hypot(e[0], e[1]):
+            return False
+    return True
+
+
+def update_two_edges(cycles, ctx: _Ctx, gens):
+    """§4.2, Lemma 1: a D1 surface of two separate coplanar edges ``ab`` and ``cd`` (an
+    occluder edge and a light edge, or two occluder edges). Jittering ``a`` out of the
+    plane splits it into four D2 surfaces ``acd, bcd`` (a / b crosses cd's line: EV, or
+    EEV for an occluder edge) and ``cab, dab`` (c / d crosses ab's line: VE, or EEV); the
+    update is the sequence of their updates in the realizable crossing order
+    ``[acd, bcd, cab, dab]`` if ``(b - a).(d - c) > 0``, else ``[bcd, acd, cab, dab]``. At
+    x* the rays along the other edge are exactly parallel (:func:`d1_update.snap_parallel`);
+    a surface whose vertex does not project inside the other edge's extent (and the light)
+    is not crossed. Constant time per pair."""
+    geo = ctx.geo
+    eds = [g for g in gens if g[0] == "edge"]
+    les = [g for g in gens if g[0] == "light-edge"]
+    if len(eds) + len(les) != 2 or len(gens) != 2 or len(eds) == 0:
+        raise UpdateError(f"D1 of generators {tuple(g[0] for g in gens)}: no two-edge update")
+    _, m1, a, b = eds[0]
+    M1 = geo.scene.meshes[m1].vertices
+    A3, B3 = M1[a], M1[b]
+    if les:
+        i = les[0][1]
+        k = geo.k
+        C3, D3 = geo.scene.light.vertices[i], geo.scene.light.vertices[(i + 1) % k]
+        C2, D2 = geo.L2[i], geo.L2[(i + 1) % k]
+    else:
+        _, m2, c, d = eds[1]
+        M2 = geo.scene.meshes[m2].vertices
+        C3, D3 = M2[c], M2[d]
+        C2, D2 = geo.proj(ctx.xs, C3), geo.proj(ctx.xs, D3)
+    A2, B2 = geo.proj(ctx.xs, A3), geo.proj(ctx.xs, B3)
+    # parameters along the common line at x*
+    dl = D2 - C2
+    if float(dl @ dl) == 0.0:
+        raise UpdateError("edge projects to a point")
+    par = lambda P: float((P - C2) @ dl) / float(dl @ dl)  # noqa: E731
+    ta, tb = par(A2), par(B2)
+    lo, hi = min(ta, tb), max(ta, tb)
+    eps = 1e-12
+
+    def inside(P2):
+        return _in_light(geo, P2, 1e-9 * float(np.max(np.abs(geo.L2))))
+
+    if les:
+        ev = {
+            "acd": (lambda cy: update_ev(cy, ctx, i, m1, a, snap=True)) if eps < ta < 1 - eps else None,
+            "bcd": (lambda cy: update_ev(cy, ctx, i, m1, b, snap=True)) if eps < tb < 1 - eps else None,
+            "cab": (lambda cy: update_ve(cy, ctx, i, m1, a, b, snap=True)) if lo + eps < 0 < hi - eps else None,
+            "dab": (lambda cy: update_ve(cy, ctx, (i + 1) % k, m1, a, b, snap=True)) if lo + eps < 1 < hi - eps else None,
+        }
+    else:
+        ev = {
+            "acd": (lambda cy: update_eev(cy, ctx, m1, a, m2, c, d, snap=True))
+            if eps < ta < 1 - eps and inside(A2) else None,
+            "bcd": (lambda cy: update_eev(cy, ctx, m1, b, m2, c, d, snap=True))
+            if eps < tb < 1 - eps and inside(B2) else None,
+            "cab": (lambda cy: update_eev(cy, ctx, m2, c, m1, a, b, snap=True))
+            if lo + eps < 0 < hi - eps and inside(C2) else None,
+            "dab": (lambda cy: update_eev(cy, ctx, m2, d, m1, a, b, snap=True))
+            if lo + eps < 1 < hi - eps and inside(D2) else None,
+        }
+    first = ["acd", "bcd"] if float((B3 - A3) @ (D3 - C3)) > 0 else ["bcd", "acd"]
+    orders = [first + ["cab", "dab"], first[::-1] + ["dab", "cab"]]  # same parity
+    err = None
+    for order in orders:
+        try:
+            cur = list(cycles)
+            for nm in order:
+                if ev[nm] is not None:
+                    cur = ev[nm](cur)
+            return cur
+        except UpdateError as e:
+            err = e
+    raise err
 
 
 # ---------------------------------------------------------------------------- the mesh graph
@@ -558,6 +709,11 @@ def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps
         kinds.append("mesh-edge")
     if any(c.kind == CurveKind.D0 for c in curves):
         return "reseed", "D0"
+    if any(c.kind == CurveKind.D1 and ("light-plane",) in c.generators for c in curves):
+        # the light's own plane: behind it nothing is lit; coming out of it, re-seed
+        if geo.h(xb) <= tol:
+            return [], "light-plane"
+        return "reseed", "light-plane"
     if not curves:
         return res, "+".join(kinds) or "mesh-edge"
     ctx = _Ctx(geo, table, xs, xb, n, tol, eps)
@@ -596,7 +752,17 @@ def _apply_curve(cycles, c, ctx: _Ctx, method):
         lv = [gg for gg in gens if gg[0] == "light-vertex"][0]
         ed = [gg for gg in gens if gg[0] == "edge"][0]
         return update_ve(cycles, ctx, lv[1], ed[1], ed[2], ed[3])
+    if _HVE is not None and c.kind == _HVE:
+        hv = [gg for gg in gens if gg[0] == "horizon-vertex"][0]
+        ed = [gg for gg in gens if gg[0] == "edge"][0]
+        return update_hve(cycles, ctx, hv[3], ed[1], ed[2], ed[3])
+    if c.kind == CurveKind.EEV:
+        vx = [gg for gg in gens if gg[0] == "vertex"][0]
+        ed = [gg for gg in gens if gg[0] == "edge"][0]
+        return update_eev(cycles, ctx, vx[1], vx[2], ed[1], ed[2], ed[3])
     if c.kind == CurveKind.D1:
+        if not any(gg[0] == "face" for gg in gens):
+            return update_two_edges(cycles, ctx, gens)
         return d1u.update_d1(cycles, ctx, gens, method)
     raise UpdateError(f"no update for curve kind {c.kind.name}")
 

@@ -1,0 +1,129 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Single updates of core/propagate.py judged by the evaluator's brute force, curve by curve.
+
+For every output edge shared by two cells that lies on a curve of the wanted kind, the
+brute-force backprojection just on one side of the edge's midpoint is updated across the
+edge (:func:`core.propagate._update`) and must equal the brute-force backprojection just on
+the other side. Probing next to the edge (not at the cells' centroids) isolates the update
+rule from the mesh's completeness (EEE events, which the mesh does not contain, may change a
+cell's topology between its centroid and its edges).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from core import propagate as P
+from core.backprojection3d import FeatureTable, canonical
+from core.curves import CurveKind
+from core.d1_update import UpdateError
+from core.pipeline import build_mesh
+from core.scene import Light, Mesh, Scene
+from core.visibility import Evaluator
+
+from tests.propagate.test_propagate import _box, _grid
+
+
+def local_updates(scene, result, kinds, offset, method="symbolic", receivers=None, keep=None):
+    """``[(curve kinds, before, after, ours | error string)]`` for every shared edge on a
+    curve whose kind is in ``kinds``; ``offset`` (relative to the scene size) is the probe
+    distance from the edge."""
+    ev = Evaluator(scene)
+    table = FeatureTable(scene, ev.tol)
+    geo = P._Geo(scene, table)
+    out = []
+    for mid, sub in result.subdivisions.items():
+        if receivers is not None and mid not in receivers:
+            continue
+        g = P._Graph(scene, mid, sub, result.curves.for_mesh(mid), 1e-6 * scene.scale)
+        jobs, X, N = [], [], []
+        for a in sorted(g.adj):
+            for b, fa, fb, key in g.adj[a]:
+                curves = g.curves_on(key, [fa, fb])
+                if not curves or not any(c.kind in kinds for c in curves):
+                    continue
+                if keep is not None and not all(keep(c) for c in curves):
+                    continue
+                if any(c.kind == CurveKind.D0 for c in curves) or g.origin[fa] != g.origin[fb]:
+                    continue
+                p, q = g.pos[key[0]], g.pos[key[1]]
+                n = g.fn[int(g.origin[fb])]
+                side = np.cross(n, q - p)
+                side /= np.linalg.norm(side)
+                xs = 0.5 * (p + q)
+                if (g.centroid[fb] - xs) @ side < 0:
+                    side = -side
+                jobs.append((g, a, b, fa, fb, key, curves))
+                X += [xs - offset * scene.scale * side, xs + offset * scene.scale * side]
+                N += [n, n]
+        if not jobs:
+            continue
+        r = ev.evaluate(np.array(X), np.array(N), backprojection=True)
+        for j, (g, a, b, fa, fb, key, curves) in enumerate(jobs):
+            ta = r.backprojections[2 * j].topology()
+            tb = r.backprojections[2 * j + 1].topology()
+            try:
+                res, _ = P._update(scene, g, table, geo, ta, a, b, fa, fb, key, method, 1e-9 * scene.scale)
+                res = canonical(res) if isinstance(res, list) else res
+            except UpdateError as e:
+                res = f"error: {e}"
+            out.append((tuple(sorted(c.kind.name for c in curves)), ta, tb, res))
+    return out
+
+
+def _two_boxes():
+    """A box under a smaller one yawed by 0.7 rad: the upper box's corners cross the lower
+    box's edges inside the light (EEV), besides EV, VE and face-plane D1 curves."""
+    light = Light(np.array([[-0.4, -0.4, 3.0], [-0.4, 0.4, 3.0], [0.4, 0.4, 3.0], [0.4, -0.4, 3.0]]))
+    Vf, Ff = _grid(4, 2.0)
+    Vb, Fb = _box((0.1, 0.0, 1.0), (0.3, 0.25, 0.1))
+    Vc, Fc = _box((0.0, 0.0, 0.0), (0.15, 0.15, 0.05))
+    c, s = math.cos(0.7), math.sin(0.7)
+    Vc = Vc @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T + [-0.15, 0.2, 2.0]
+    return Scene(light, [Mesh.from_faces("Floor", Vf, Ff, occluder=False),
+                         Mesh.from_faces("Box", Vb, Fb, receiver=False),
+                         Mesh.from_faces("Top", Vc, Fc, receiver=False)])
+
+
+def _check(rows, want_kind, min_rows):
+    rows = [r for r in rows if want_kind is None or want_kind in r[0]]
+    assert len(rows) >= min_rows, len(rows)
+    bad = [r for r in rows if r[3] != r[2]]
+    assert not bad, bad[:3]
+    # the oracle is not vacuous: these crossings change the topology
+    assert sum(r[1] != r[2] for r in rows) >= min_rows // 2
+
+
+def test_eev_updates_two_boxes():
+    sc = _two_boxes()
+    _check(local_updates(sc, build_mesh(sc), {CurveKind.EEV}, 1e-7), "EEV", 10)
+
+
+@pytest.mark.parametrize("seed", [11, 13])
+def test_eev_updates_random_scenes(seed):
+    from tests.surfaces.test_wedges import random_scene
+
+    sc = random_scene(seed, 3)
+    _check(local_updates(sc, build_mesh(sc), {CurveKind.EEV}, 1e-7, receivers={0}), "EEV", 8)
+
+
+@pytest.mark.parametrize("method", ["symbolic", "chains"])
+def test_face_d1_updates_two_boxes(method):
+    # face-plane D1: probes farther out than the evaluator's plane tolerance (1e-6 R),
+    # inside which the face is ignored
+    sc = _two_boxes()
+    rows = local_updates(sc, build_mesh(sc), {CurveKind.D1}, 1e-5, method=method,
+                         keep=lambda c: c.generators and c.generators[0][0] == "face")
+    _check(rows, "D1", 10)
+
+
+@pytest.mark.parametrize("seed", [11, 14])
+def test_d2_updates_random_scenes(seed):
+    from tests.surfaces.test_wedges import random_scene
+
+    sc = random_scene(seed, 3)
+    rows = local_updates(sc, build_mesh(sc), {CurveKind.EV, CurveKind.VE}, 1e-7, receivers={0})
+    _check([r for r in rows if r[0] in (("EV",), ("VE",))], None, 100)
