@@ -159,9 +159,10 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
 def snap_endpoints(curves: list, tol: float) -> list:
     """Merge curve endpoints closer than ``tol`` (a few coplanarity tolerances), per receiving
     mesh, onto one representative: a D0 endpoint if the cluster has one, else the first.
-    An endpoint only *slides* along its curve (sideways offset <= 1e-3 tol): moving it
-    sideways would turn the segment and shift the discontinuity along its whole length
-    (found by the cell oracle on 'pile-of-boxes').
+    Moving an endpoint turns its segment by up to ``tol`` at that end: the stated price of
+    a conforming mesh without slivers (keeping both points makes triangles a few 1e-7 R
+    thin, which Blender cannot even give a normal). The cell oracle allows topology
+    changes within ``tol`` of a mesh curve for this reason.
 
     Casting keeps clear of generators by ``tol`` (a VE curve from a box's vertical edge
     starts ``tol`` from the box's corner on the floor, where the D0 footprint has its
@@ -171,7 +172,6 @@ def snap_endpoints(curves: list, tol: float) -> list:
     order = sorted(range(len(curves)), key=lambda i: int(curves[i].kind))  # D0 first
     reps: dict = {}
     h = 2.0 * tol
-    slide = 1e-3 * tol
     out = list(curves)
     for i in order:
         c = curves[i]
@@ -179,19 +179,14 @@ def snap_endpoints(curves: list, tol: float) -> list:
         changed = False
         for k in (0, len(pts) - 1):
             p = pts[k]
-            u = pts[1] - pts[0] if k == 0 else pts[-1] - pts[-2]
-            u = u / max(float(np.linalg.norm(u)), 1e-300)
             key = tuple(np.floor(p / h).astype(np.int64))
             best, bestd = None, tol
             for dx in (-1, 0, 1):
                 for dy in (-1, 0, 1):
                     for dz in (-1, 0, 1):
                         for q in reps.get((c.receiver[0], key[0] + dx, key[1] + dy, key[2] + dz), ()):
-                            dq = q - p
-                            dd = float(np.linalg.norm(dq))
-                            # only slide along the curve: moving an endpoint sideways would
-                            # turn the whole segment and misplace the discontinuity
-                            if dd <= bestd and np.linalg.norm(dq - (dq @ u) * u) <= slide:
+                            dd = float(np.linalg.norm(q - p))
+                            if dd <= bestd:
                                 best, bestd = q, dd
             if best is None:
                 reps.setdefault((c.receiver[0], *key), []).append(p.copy())

@@ -23,9 +23,10 @@ samples disagree is a *mixed cell*. Each mixed cell is then explained or not:
   there the generator touches the receiver or lies on it (self-shadowing), every wedge of that edge
   passes through the point, and casting deliberately stays a tolerance clear of
   generators (``core/cast_wedge.py``), so cells of that size are not resolved;
-* it is *precision* when the change lies within ``1e-8 R`` of a curve of the mesh on that
-  receiver: the discontinuity is in the mesh, and the sample fell between the exact curve
-  and the cell's float boundary (slivers next to fans of curves from a vertex);
+* it is *snapping* when the change lies within the endpoint snapping distance (four
+  coplanarity tolerances, ``core.pipeline.snap_endpoints``) of a curve of the mesh on that
+  receiver: the discontinuity is in the mesh, moved by at most the stated snap distance
+  (or the sample fell between the exact curve and the cell's float boundary);
 * it is an *evaluator defect* when one of the two backprojections is not a valid boundary
   (an empty topology while F > 0, or a loop that does not close): the oracle cannot judge
   there, and the count is reported (tests/core covers the evaluator's own invariants);
@@ -252,7 +253,7 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=Tr
     ev = Evaluator(scene)
     R = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes)))
     stats = {"faces": 0, "points": 0, "mixed": 0, "eee": 0, "horizon": 0, "evaluator": 0, "band": 0,
-             "contact": 0, "precision": 0, "unexplained": []}
+             "contact": 0, "snapping": 0, "unexplained": []}
     ctol = coplanarity_tolerance(scene)
     curves = result.curves.curves
     for mid, sub in result.subdivisions.items():
@@ -309,8 +310,8 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=Tr
                 stats["band"] += 1
             elif contact_explains(scene, x, feats, ctol) or self_contact_explains(scene, mid, x, ctol):
                 stats["contact"] += 1
-            elif on_curve(curves, mid, x, 1e-8 * R):
-                stats["precision"] += 1
+            elif on_curve(curves, mid, x, 4.0 * ctol):
+                stats["snapping"] += 1
             else:
                 stats["unexplained"].append((mid, int(f), x, t1, t2, a, b, nrm))
     return stats
