@@ -14,6 +14,9 @@ compare backprojection topologies:
 * ``EEE``: the change is explained by a line meeting three edges (quadric surfaces, which
   neither program casts);
 * ``horizon``: the change involves the receiver's own horizon (clipped-light vertices);
+* ``displaced``: the probe crosses one of our curves and the topology changes only there
+  (:func:`changes_only_at_our_curves`): the peer's segment runs beside a discontinuity we
+  have, farther than the coverage distance (the temple's column footprints);
 * ``missed``: a real change we did not mesh.
 
 Writes ``benchmarks/results/peer_agreement.md``.
@@ -105,6 +108,43 @@ def judge(scenes, evaluators, x, seg_dir, delta, tol):
     return "no discontinuity"
 
 
+def _topology(ev, p, n):
+    e = ev.evaluate(p[None], n[None], backprojection=True)
+    return tuple(c for c in e.backprojections[0].topology() if len(c) >= 3)
+
+
+def changes_only_at_our_curves(scenes, evaluators, ours, x, seg_dir, delta, tol):
+    """Is every topology change along the probe ``x +- delta w`` (``w`` across the peer
+    segment, in the receiving face) at a curve of ours? (module docstring). Pieces between
+    crossings are probed ``delta / 8`` inside their ends (clear of the evaluator's plane
+    tolerance band next to a face-plane curve); pieces shorter than that are skipped."""
+    hit = _face_at(scenes[0], x, tol)
+    if hit is None:
+        return False
+    n = hit[2]
+    w = np.cross(n, seg_dir)
+    w /= np.linalg.norm(w)
+    d = np.cross(w, n)
+    A, B = ours[:, 0] - x, ours[:, 1] - x
+    flat = (np.abs(A @ n) <= tol) & (np.abs(B @ n) <= tol)
+    va, vb = A @ d, B @ d
+    cross = flat & (va * vb < 0)
+    t = va[cross] / (va[cross] - vb[cross])
+    u = (A @ w)[cross] + t * ((B @ w)[cross] - (A @ w)[cross])
+    cuts = np.unique(np.concatenate([[-delta, delta], u[np.abs(u) < delta]]))
+    if len(cuts) == 2:
+        return False  # no curve of ours across the probe: the change is not ours
+    m = delta / 8
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        if hi - lo <= 2 * m:
+            continue
+        a, b = x + (lo + (m if lo > -delta else 0)) * w, x + (hi - (m if hi < delta else 0)) * w
+        for ev in evaluators:
+            if _topology(ev, a, n) != _topology(ev, b, n):
+                return False
+    return True
+
+
 def run_scene(name, *, samples=16):
     from peer_scenes import load_obj_lights, read_lines
 
@@ -139,13 +179,15 @@ def run_scene(name, *, samples=16):
         # Judge the middle sample of each uncovered run.
         k = int(np.flatnonzero(~near)[len(np.flatnonzero(~near)) // 2])
         verdict = judge(scenes, evaluators, X[k], d, 2 * eps, 2 * eps)
+        if verdict == "missed" and changes_only_at_our_curves(scenes, evaluators, ours, X[k], d, 2 * eps, 2 * eps):
+            verdict = "displaced"
         out["uncovered"][verdict] = out["uncovered"].get(verdict, 0.0) + length * (~near).mean() / total
     out["covered"] = covered / total
     return out
 
 
 def table(rows) -> str:
-    kinds = ["no discontinuity", "EEE", "horizon", "missed", "off surface"]
+    kinds = ["no discontinuity", "EEE", "horizon", "displaced", "missed", "off surface"]
     head = "| scene | peer passes its test | lights | peer segs | our segs | covered | " + " | ".join(
         f"uncovered: {k}" for k in kinds) + " | our time s |"
     lines = [head, "|" + "|".join(["---"] * (7 + len(kinds))) + "|"]

@@ -9,7 +9,7 @@ the same.
 Displaced copies: the benchmark's judge probes across an uncovered peer point at +-2e-4 x
 the diameter and calls any topology change "missed". Where one of our curves crosses that
 probe (the peer segment runs beside ours, farther than the coverage distance), the change
-may be ours. :func:`changes_only_at_our_curves` then cuts the probe at every curve of ours
+may be ours. :func:`benchmarks.peer_agreement.changes_only_at_our_curves` then cuts the probe at every curve of ours
 crossing it and compares the evaluator's topologies at both ends of each piece: if none
 changes inside a piece, the only discontinuities along the probe are curves we have, and
 the peer's segment is a displaced copy ("displaced"). On 'temple' this is the whole 1.5%
@@ -23,50 +23,14 @@ import os
 import numpy as np
 import pytest
 
-from benchmarks.peer_agreement import PEER_DIR, SLOW, _dist_to_segments, _face_at, judge, scene_names
+from benchmarks.peer_agreement import (PEER_DIR, SLOW, _dist_to_segments, changes_only_at_our_curves, judge,
+                                      scene_names)
 from core.curves import CurveKind
 from core.pipeline import find_curves
 from core.scene import Scene
 from core.visibility import Evaluator
 
 KNOWN: dict = {}  # scene -> reason for an expected failure (none at present)
-
-
-def _topology(ev, p, n):
-    e = ev.evaluate(p[None], n[None], backprojection=True)
-    return tuple(c for c in e.backprojections[0].topology() if len(c) >= 3)
-
-
-def changes_only_at_our_curves(scenes, evaluators, ours, x, seg_dir, delta, tol):
-    """Is every topology change along the probe ``x +- delta w`` (``w`` across the peer
-    segment, in the receiving face) at a curve of ours? (module docstring). Pieces between
-    crossings are probed ``delta / 8`` inside their ends (clear of the evaluator's plane
-    tolerance band next to a face-plane curve); pieces shorter than that are skipped."""
-    hit = _face_at(scenes[0], x, tol)
-    if hit is None:
-        return False
-    n = hit[2]
-    w = np.cross(n, seg_dir)
-    w /= np.linalg.norm(w)
-    d = np.cross(w, n)
-    A, B = ours[:, 0] - x, ours[:, 1] - x
-    flat = (np.abs(A @ n) <= tol) & (np.abs(B @ n) <= tol)
-    va, vb = A @ d, B @ d
-    cross = flat & (va * vb < 0)
-    t = va[cross] / (va[cross] - vb[cross])
-    u = (A @ w)[cross] + t * ((B @ w)[cross] - (A @ w)[cross])
-    cuts = np.unique(np.concatenate([[-delta, delta], u[np.abs(u) < delta]]))
-    if len(cuts) == 2:
-        return False  # no curve of ours across the probe: the change is not ours
-    m = delta / 8
-    for lo, hi in zip(cuts[:-1], cuts[1:]):
-        if hi - lo <= 2 * m:
-            continue
-        a, b = x + (lo + (m if lo > -delta else 0)) * w, x + (hi - (m if hi < delta else 0)) * w
-        for ev in evaluators:
-            if _topology(ev, a, n) != _topology(ev, b, n):
-                return False
-    return True
 
 
 def agreement(name, *, samples=16):
