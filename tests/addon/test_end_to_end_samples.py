@@ -281,6 +281,11 @@ def _subset_object(out, step):
     me.loops.foreach_set("vertex_index", vidx[corners])
     me.polygons.add(len(faces))
     me.polygons.foreach_set("loop_start", np.concatenate([[0], np.cumsum(total[faces])[:-1]]).astype(np.int32))
+    # keep the faces' shading: a smooth subset would average normals over the few faces it
+    # keeps, and a vertex left with only thin slivers around it gets a zero normal
+    smooth = np.empty(len(out.data.polygons), dtype=bool)
+    out.data.polygons.foreach_get("use_smooth", smooth)
+    me.polygons.foreach_set("use_smooth", smooth[faces])
     me.update(calc_edges=True)
     for mat in out.data.materials:
         me.materials.append(mat)

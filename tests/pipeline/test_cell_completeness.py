@@ -31,7 +31,10 @@ SAMPLES = sorted(os.path.basename(p)[:-6] for p in glob.glob(os.path.join(ROOT, 
 PEER_FAST = ["adjacent", "backface-light", "circle-light", "contact-shadow", "contact-shadow-d0-coincident",
              "coplanar", "cube", "eee-test", "eight-cubes", "four-boxes", "penetrating-cube", "pile-of-boxes",
              "polygon-plane-intersects-light", "shadow-creep-bug", "three-spheres", "triangle-four-square",
-             "temple", "triangle-square", "triangles", "two-cubes", "two-triangles", "wall"]
+             "temple", "triangle-square", "triangles", "two-cubes", "two-triangles", "wall", "cylinders", "well"]
+# Scenes with several lights: each light is its own scene.
+PEER_MULTI_LIGHT = ["cube-light", "four-lights", "light-split"]
+# man and waffle take minutes: benchmarks/cell_completeness.py.
 
 
 def _sample_scene(name):
@@ -65,3 +68,16 @@ def test_peer_scene_cells_are_complete(name):
 
     scene, _ = load_obj(os.path.join(PEER, name + ".obj"))
     _assert_complete(scene, max_faces=300)
+
+
+@pytest.mark.parametrize("name", PEER_MULTI_LIGHT)
+def test_peer_multi_light_scene_cells_are_complete(name):
+    from peer_scenes import load_obj_lights
+
+    from core.scene import Scene
+
+    base, lights = load_obj_lights(os.path.join(PEER, name + ".obj"))
+    for light in lights:
+        result = build_mesh(Scene(light, base.meshes))
+        st = check_cells(Scene(light, base.meshes), result, per_face=5, max_faces=300, seed=1, horizon=False)
+        assert not st["unexplained"], [(m, f, x.tolist()) for m, f, x, *_ in st["unexplained"][:3]]
