@@ -33,6 +33,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.flatland
 	$(PY) -m benchmarks.d1
 	$(PY) -m benchmarks.peer_agreement
+	$(PY) -m benchmarks.cell_completeness
 	$(PY) -m benchmarks.arrangement
 	-$(PY) -m benchmarks.mesh_error
 	$(PY) -m benchmarks.propagation
