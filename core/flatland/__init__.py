@@ -412,7 +412,7 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
         F = Fraction
         w = (F(sg.a[0]) + te * (F(sg.b[0]) - F(sg.a[0])),
              F(sg.a[1]) + te * (F(sg.b[1]) - F(sg.a[1])))
-        for tt, pts, src, z in prop.walk(u, vpt, w):
+        for tt, pts, src, z in walk_of(link, w):
             toks, ch = prop.apply(pts, src, toks, lambda L0, L1: orient2d(L0, L1, up), z)
             tr["walk"].append((pts, src, ch))
         ws = []
@@ -430,6 +430,35 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
             ws.append(d2.tag)
         tr["at_w"] = ws
         return toks, tr
+
+    walk_cache: dict = {}
+
+    def w_exact(link):
+        sid, k = link[1], link[3]
+        sg, te = plan[sid][0], plan[sid][1][k][1]
+        F = Fraction
+        return (F(sg.a[0]) + te * (F(sg.b[0]) - F(sg.a[0])),
+                F(sg.a[1]) + te * (F(sg.b[1]) - F(sg.a[1])))
+
+    def walk_of(link, w):
+        """The walk of ``link`` (Propagator.walks, batched: on a miss, the walks of the
+        next links in the queue whose cell is still unknown are computed with it)."""
+        key = (link[5], link[1], link[3])
+        got = walk_cache.get(key)
+        if got is None:
+            batch, keys = [(link[5], link[6], w)], [key]
+            for ln in queue:
+                if len(batch) >= 64:
+                    break
+                kk = (ln[5], ln[1], ln[3])
+                if kk in walk_cache or kk in keys or toks_of[ln[1]][ln[2]] is not None:
+                    continue
+                batch.append((ln[5], ln[6], w_exact(ln)))
+                keys.append(kk)
+            for kk, res in zip(keys, prop.walks(batch)):
+                walk_cache[kk] = res
+            got = walk_cache[key]
+        return got
 
     n_direct = n_prop = 0
     # segments no link can reach: seeded directly, in one batch

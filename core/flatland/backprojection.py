@@ -1167,3 +1167,356 @@ class Propagator:
         dx, dy = self.geom.d
         S0 = self.S0
         return self.sc.sigma * (dx * (p[1] - S0[1]) - dy * (p[0] - S0[0]))
+
+    # ------------------------------------------- the walk, batched over many links
+    def _rows(self):
+        """The candidate lines of every walk, once per scene: one row per pair of
+        :meth:`pairs`, then (source0, e) and (source1, e) for every emit-side endpoint e
+        (the order of :meth:`walk`). Arrays: first point RA, second point RB (float),
+        RH = the larger height of the row's endpoints, ra / rb endpoint ids (ra = -1 for
+        a source end), rk = 0 pair / 1 source0 / 2 source1; plus float source points
+        PS with absolute error bounds ePS (the line's meeting point with the source)."""
+        if getattr(self, "_rw", None) is not None:
+            return self._rw
+        np = self.np
+        I, J = self.pairs()
+        E = np.array(self.emit, dtype=np.int64)
+        XY, H = self.XY, self.H
+        S0, S1 = self.S0, self.S1
+        nP, nE = len(I), len(E)
+        ra = np.concatenate([I, -np.ones(2 * nE, np.int64)])
+        rb = np.concatenate([J, E, E])
+        rk = np.concatenate([np.zeros(nP, np.int64), np.ones(nE, np.int64),
+                             np.full(nE, 2, np.int64)])
+        RA = np.concatenate([XY[I], np.broadcast_to(np.array(S0, float), (nE, 2)),
+                             np.broadcast_to(np.array(S1, float), (nE, 2))]).reshape(-1, 2)
+        RB = XY[rb].reshape(-1, 2)
+        RH = np.concatenate([np.maximum(H[I], H[J]), H[E], H[E]])
+        # source points of the pair lines: p* = S0 + s d, s = oa / (oa - ob)
+        a0, b0 = XY[I], XY[J]
+        ex, ey = b0[:, 0] - a0[:, 0], b0[:, 1] - a0[:, 1]
+        l0, r0 = ex * (S0[1] - a0[:, 1]), ey * (S0[0] - a0[:, 0])
+        l1, r1 = ex * (S1[1] - a0[:, 1]), ey * (S1[0] - a0[:, 0])
+        oa, ob = l0 - r0, l1 - r1
+        ea = _ORIENT_BOUND * (np.abs(l0) + np.abs(r0))
+        eb = _ORIENT_BOUND * (np.abs(l1) + np.abs(r1))
+        den = np.abs(oa - ob)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = oa / (oa - ob)
+            es = (ea * np.abs(1 - s) + eb * np.abs(s)) / (den - ea - eb) + 4 * _EPS
+        es = np.where(den > 2 * (ea + eb), es, np.inf)
+        dd = np.array(self.geom.d, float)
+        PSp = np.array(S0, float)[None, :] + s[:, None] * dd[None, :]
+        mag = np.abs(S0[0]) + np.abs(S0[1]) + np.abs(S1[0]) + np.abs(S1[1])
+        ePSp = es * (abs(dd[0]) + abs(dd[1])) + 4 * _EPS * mag
+        PS = np.concatenate([PSp.reshape(-1, 2), RA[nP:]]).reshape(-1, 2)
+        ePS = np.concatenate([ePSp, np.zeros(2 * nE)])
+        # float height errors: H = sig * d x (p - S0), |error| <= eH for every point used
+        ext = np.abs(XY).max() if len(XY) else 0.0
+        ext = max(ext, np.abs(np.array([S0, S1], float)).max())
+        self._eH = 16 * _EPS * (abs(dd[0]) + abs(dd[1])) * (2 * ext + 1e-300)
+        self._rw = dict(RA=RA, RB=RB, RH=RH, ra=ra, rb=rb, rk=rk, PS=PS, ePS=ePS, nP=nP)
+        self._members = {}
+        return self._rw
+
+    def _line_members(self, r):
+        """(members sorted by exact height [(h, e)], source end or None) of row r's line:
+        the emit-side endpoints exactly on it, and the source end it passes through
+        (cached per row; float filter, exact orientation when uncertain)."""
+        got = self._members.get(r)
+        if got is not None:
+            return got
+        np = self.np
+        rw = self._rw
+        P, S0, S1 = self.P, self.S0, self.S1
+        k = int(rw["rk"][r])
+        pb = P[int(rw["rb"][r])]
+        pa = P[int(rw["ra"][r])] if k == 0 else (S0 if k == 1 else S1)
+        E = self._emit_arr
+        X = self.XY[E]
+        l_ = (pb[0] - pa[0]) * (X[:, 1] - pa[1])
+        r_ = (pb[1] - pa[1]) * (X[:, 0] - pa[0])
+        d_ = l_ - r_
+        cand = np.nonzero(np.abs(d_) <= _ORIENT_BOUND * (np.abs(l_) + np.abs(r_)))[0]
+        mem = []
+        for i in cand.tolist():
+            e = int(E[i])
+            if orient2d(pa, pb, P[e]) == 0:
+                mem.append((self._hex(e), e))
+        mem.sort()
+        src = None
+        for s, S in (("source0", S0), ("source1", S1)):
+            if orient2d(pa, pb, S) == 0:
+                src = s
+        got = self._members[r] = (mem, src)
+        return got
+
+    def _hex(self, e):
+        """Exact height of endpoint e (cached)."""
+        c = self._hcache.get(e)
+        if c is None:
+            c = self._hcache[e] = self.height_exact(self.P[e])
+        return c
+
+    def walks(self, queries):
+        """:meth:`walk` for many links at once: ``queries`` = [(u, vpt, w)] (w exact).
+        Same lines, same order, same exactness: the crossing test (the line separates u
+        and w strictly), the "beyond" test (the crossing z is farther from the source
+        line than the line's endpoints) and the obstruction test (case vi: a blocking
+        segment meets p*-z) are decided by float determinants with forward error bounds
+        (the bounds include the errors of the constructed points z and p*), over all
+        (link, line) pairs with numpy; only the uncertain ones are decided with exact
+        rationals, as :meth:`walk` does for every candidate."""
+        np = self.np
+        if not hasattr(self, "_emit_arr"):
+            self._emit_arr = np.array(self.emit, dtype=np.int64)
+            self._hcache = {}
+        rw = self._rows()
+        RA, RB, RH, rk = rw["RA"], rw["RB"], rw["RH"], rw["rk"]
+        m = len(RH)
+        out = [[] for _ in queries]
+        if not m or not queries:
+            return out
+        P, H, eH = self.P, self.H, self._eH
+        nq = len(queries)
+        U = np.array([P[q[0]] for q in queries], float).reshape(-1, 2)
+        W = np.array([(float(q[2][0]), float(q[2][1])) for q in queries], float).reshape(-1, 2)
+        UI = np.array([q[0] for q in queries], np.int64)
+        HU = H[UI]
+        HW = np.array([self._hf(tuple(w)) for w in W.tolist()], float)
+        ex, ey = RB[:, 0] - RA[:, 0], RB[:, 1] - RA[:, 1]
+        aex = np.abs(ex) + np.abs(ey)
+        step = max(1, 2_000_000 // m)
+        cand = []              # (query, row, t float, et, sure) in (query, row) order
+        for q0 in range(0, nq, step):
+            q1 = min(nq, q0 + step)
+            u, w = U[q0:q1, None, :], W[q0:q1, None, :]
+            lu = ex[None] * (u[..., 1] - RA[None, :, 1])
+            ru = ey[None] * (u[..., 0] - RA[None, :, 0])
+            ou = lu - ru
+            eu = _ORIENT_BOUND * (np.abs(lu) + np.abs(ru))
+            lw = ex[None] * (w[..., 1] - RA[None, :, 1])
+            rw_ = ey[None] * (w[..., 0] - RA[None, :, 0])
+            ow = lw - rw_
+            # w is a rounded exact point: its rounding moves ow by <= 2 eps |w| |b - a|
+            ew = (_ORIENT_BOUND * (np.abs(lw) + np.abs(rw_))
+                  + 4 * _EPS * (np.abs(w[..., 0]) + np.abs(w[..., 1])) * aex[None])
+            su, sw_ = np.abs(ou) > eu, np.abs(ow) > ew
+            same = su & sw_ & (ou * ow > 0)
+            cross = su & sw_ & (ou * ow < 0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = ou / (ou - ow)
+                et = (eu * np.abs(1 - t) + ew * np.abs(t)) / (np.abs(ou - ow) - eu - ew) \
+                    + 4 * _EPS
+                hz = HU[q0:q1, None] + t * (HW[q0:q1, None] - HU[q0:q1, None])
+                ehz = et * np.abs(HW[q0:q1, None] - HU[q0:q1, None]) + 3 * eH
+            beyond = hz - RH[None] > ehz
+            notb = RH[None] - hz > ehz
+            sure = cross & beyond
+            keep = ~same & ~(cross & notb)
+            # u is exactly on the lines through u: never a strict crossing
+            uq = UI[q0:q1, None]
+            keep &= (rw["ra"][None] != uq) & (rw["rb"][None] != uq)
+            qi, ri = np.nonzero(keep)
+            if len(qi):
+                cand.append((qi + q0, ri, t[qi, ri], et[qi, ri], sure[qi, ri]))
+        if not cand:
+            return out
+        qi = np.concatenate([c[0] for c in cand])
+        ri = np.concatenate([c[1] for c in cand])
+        tf = np.concatenate([c[2] for c in cand])
+        etf = np.concatenate([c[3] for c in cand])
+        sure = np.concatenate([c[4] for c in cand])
+        # obstruction pre-filter on the sure ones: a blocking segment crossing p*-z
+        # properly (certified, with the errors of p* and z) hides the line there
+        if len(self.BA):
+            sel = np.nonzero(sure)[0]
+            if len(sel):
+                Z = U[qi[sel]] + tf[sel, None] * (W[qi[sel]] - U[qi[sel]])
+                dUW = np.abs(W[qi[sel]] - U[qi[sel]]).sum(axis=1)
+                eZ = etf[sel] * dUW + 4 * _EPS * (np.abs(U[qi[sel]]).sum(axis=1)
+                                                 + np.abs(W[qi[sel]]).sum(axis=1))
+                blocked, _ = self._blocked_bounded(rw["PS"][ri[sel]], rw["ePS"][ri[sel]],
+                                                   Z, eZ)
+                drop = np.zeros(len(qi), bool)
+                drop[sel[blocked]] = True
+                keepm = ~drop
+                qi, ri, tf, etf, sure = qi[keepm], ri[keepm], tf[keepm], etf[keepm], sure[keepm]
+        S0, S1 = self.S0, self.S1
+        F = Fraction
+        ra_, rb_ = rw["ra"], rw["rb"]
+
+        def line_pts(r):
+            k = int(rk[r])
+            pb = P[int(rb_[r])]
+            return (P[int(ra_[r])] if k == 0 else (S0 if k == 1 else S1)), pb
+
+        def exact_tz(q, r):
+            u, _, w = queries[q]
+            up = P[u]
+            pa, pb = line_pts(r)
+            oU = orient2d_exact(pa, pb, up)
+            oW = orient2d_exact(pa, pb, w)
+            if not (oU * oW < 0):
+                return None
+            tt = oU / (oU - oW)
+            return tt, (F(up[0]) + tt * (w[0] - F(up[0])), F(up[1]) + tt * (w[1] - F(up[1])))
+        # per query, in row order: confirm the uncertain candidates exactly, find the
+        # line's endpoints nearer the source than z (float heights with error bounds),
+        # keep the first row of each line
+        bounds = np.searchsorted(qi, np.arange(nq + 1))
+        items = []           # [q, r, pts, src, t float, et, (tt, z) exact or None]
+        for q in range(nq):
+            i0, i1 = int(bounds[q]), int(bounds[q + 1])
+            if i0 == i1:
+                continue
+            seen = set()
+            dH = float(HW[q] - HU[q])
+            for j in range(i0, i1):
+                r = int(ri[j])
+                ex_ = None
+                if sure[j]:
+                    t_, et_ = float(tf[j]), float(etf[j])
+                else:
+                    ex_ = exact_tz(q, r)
+                    if ex_ is None:
+                        continue
+                    hz_ = self.height_exact(ex_[1])
+                    pa, pb = line_pts(r)
+                    if int(rk[r]) == 0:
+                        if not (self.height_exact(pa) < hz_ and self.height_exact(pb) < hz_):
+                            continue
+                    elif not self.height_exact(pb) < hz_:
+                        continue
+                    t_, et_ = float(ex_[0]), 2 * _EPS
+                mem, src = self._line_members(r)
+                hzf = float(HU[q]) + t_ * dH
+                ehz = et_ * abs(dH) + 4 * eH
+                pts = []
+                for he, e in mem:
+                    d_ = hzf - float(he)
+                    if abs(d_) <= ehz:
+                        if ex_ is None:
+                            ex_ = exact_tz(q, r)
+                        ok = he < self.height_exact(ex_[1])
+                    else:
+                        ok = d_ > 0
+                    if ok:
+                        pts.append(e)
+                pts = tuple(pts)
+                if not (len(pts) >= 2 or (pts and src)):
+                    continue
+                key = (pts, src)
+                if key not in seen:
+                    seen.add(key)
+                    items.append([q, r, pts, src, t_, et_, ex_])
+        if not items:
+            return out
+        # the final obstruction test (case vi), certified; exact only where uncertain
+        ok = self._clear_items(items, U, W, exact_tz)
+        res = {}
+        for it, g in zip(items, ok):
+            if g:
+                if it[6] is None:
+                    it[6] = exact_tz(it[0], it[1])
+                tt, z = it[6]
+                res.setdefault(it[0], []).append((tt, it[2], it[3], z))
+        for q, lst in res.items():
+            lst.sort(key=lambda x: x[0])
+            out[q] = lst
+        return out
+
+    def _clear_items(self, items, U, W, exact_tz):
+        """:meth:`clear` for walk items [q, r, pts, src, t, et, exact (tt, z) or None]:
+        p* of row r and z = u + t (w - u) as floats with error bounds; exact p* and z
+        only for the uncertain blocking segments."""
+        np = self.np
+        rw = self._rw
+        n = len(items)
+        if not len(self.blk_ids):
+            return [True] * n
+        q = np.array([it[0] for it in items], np.int64)
+        R = np.array([it[1] for it in items], np.int64)
+        T = np.array([it[4] for it in items], float)
+        ET = np.array([it[5] for it in items], float)
+        Uq, Wq = U[q], W[q]
+        Z = Uq + T[:, None] * (Wq - Uq)
+        eZ = ET * np.abs(Wq - Uq).sum(axis=1) + 4 * _EPS * (np.abs(Uq).sum(axis=1)
+                                                           + np.abs(Wq).sum(axis=1))
+        blocked, unsure = self._blocked_bounded(rw["PS"][R], rw["ePS"][R], Z, eZ,
+                                                want_unsure=True)
+        out = []
+        for i, it in enumerate(items):
+            pts, src = it[2], it[3]
+            excl = set()
+            for e in pts:
+                excl.update(self.blk_inc[e])
+            if blocked[i] and any(k not in excl for k in blocked[i]):
+                out.append(False)
+                continue
+            good = True
+            todo = [k for k in unsure[i] if k not in excl] if unsure[i] else []
+            if todo:
+                if it[6] is None:
+                    it[6] = exact_tz(it[0], it[1])
+                z = it[6][1]
+                if src:
+                    ps = self.src_point(0 if src == "source0" else 1)
+                else:
+                    from ..predicates import line_source_param_exact
+                    ps = self.src_point(line_source_param_exact(self.P[pts[0]], self.P[pts[-1]],
+                                                                self.S0, self.S1))
+                for k in todo:
+                    self.counts["exact_obstruction"] += 1
+                    if _crosses(tuple(self.BA[k]), tuple(self.BB[k]), ps, z):
+                        good = False
+                        break
+            out.append(good)
+        return out
+
+    def _blocked_bounded(self, PS, ePS, Z, eZ, want_unsure=False):
+        """Rows (p*, z) given as floats with absolute error bounds: which blocking
+        segments certainly cross the closed segment p*-z properly, and (with
+        ``want_unsure``) which ones cannot be decided in floats. Without
+        ``want_unsure``: a boolean per row (some certain proper crossing)."""
+        np = self.np
+        m = len(PS)
+        A, B = self.BA, self.BB
+        n = len(A)
+        res_any = np.zeros(m, dtype=bool)
+        hits, uns = ([None] * m, [None] * m) if want_unsure else (None, None)
+        step = max(1, 400000 // max(n, 1))
+        for i0 in range(0, m, step):
+            i1 = min(m, i0 + step)
+            ps, z = PS[i0:i1, None, :], Z[i0:i1, None, :]
+            ep, ez = ePS[i0:i1, None], eZ[i0:i1, None]
+            a, b = A[None, :, :], B[None, :, :]
+
+            def ori(p, q, r, e_p, e_q):
+                l_ = (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
+                r_ = (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+                d_ = l_ - r_
+                e_ = (_ORIENT_BOUND * (np.abs(l_) + np.abs(r_))
+                      + 2 * (e_p + e_q) * (np.abs(q[..., 0] - p[..., 0]) + np.abs(q[..., 1] - p[..., 1])
+                                           + np.abs(r[..., 0] - p[..., 0]) + np.abs(r[..., 1] - p[..., 1]))
+                      + 4 * (e_p + e_q) ** 2 + 1e-300)
+                return np.sign(d_), np.abs(d_) > e_
+            with np.errstate(invalid="ignore", over="ignore"):
+                o1, s1 = ori(ps, z, a, ep, ez)
+                o2, s2 = ori(ps, z, b, ep, ez)
+                o3, s3 = ori(a, b, ps, 0.0, ep)      # error of p* moves only r
+                o4, s4 = ori(a, b, z, 0.0, ez)
+            sep = (s1 & s2 & (o1 * o2 > 0)) | (s3 & s4 & (o3 * o4 > 0))
+            hit = s1 & s2 & s3 & s4 & (o1 * o2 < 0) & (o3 * o4 < 0)
+            if not want_unsure:
+                res_any[i0:i1] = hit.any(axis=1)
+                continue
+            unsure = ~sep & ~hit
+            for r in range(i1 - i0):
+                hr = np.nonzero(hit[r])[0]
+                ur = np.nonzero(unsure[r])[0]
+                hits[i0 + r] = hr.tolist() if len(hr) else None
+                uns[i0 + r] = ur.tolist() if len(ur) else None
+        if want_unsure:
+            return hits, uns
+        return res_any, None
