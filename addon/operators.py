@@ -20,7 +20,7 @@ from bpy.props import FloatProperty, IntProperty
 
 from . import job as jobmod
 from .errors import DMError
-from .properties import DEFAULT_DISK_SEGMENTS
+from .properties import DEFAULT_DISK_SEGMENTS, REFINE_ERROR
 from .read_scene import pick_light, pick_receivers
 
 #: Seconds of evaluation per timer tick in modal mode.
@@ -59,18 +59,7 @@ class OBJECT_OT_discontinuity_mesh(bpy.types.Operator):
         max=4096,
     )
 
-    refine_error: FloatProperty(
-        name="Refine Error",
-        description=(
-            "Also refine inside the shadow cells until linear interpolation is within this fraction "
-            "of the brightest value (0 = off: vertices only on discontinuity curves)"
-        ),
-        default=0.0,
-        min=0.0,
-        max=1.0,
-        precision=4,
-        step=0.1,
-    )
+    refine_error: FloatProperty(**REFINE_ERROR)
 
     @classmethod
     def poll(cls, context):

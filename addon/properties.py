@@ -8,6 +8,20 @@ from bpy.props import BoolProperty, FloatProperty, IntProperty
 #: Default number of sides of the regular polygon standing in for DISK/ELLIPSE lights.
 DEFAULT_DISK_SEGMENTS = 32
 
+#: The in-cell refinement target (core/refine.py), shared by the scene setting and the operator.
+REFINE_ERROR = dict(
+    name="Refine Error",
+    description=(
+        "Also refine inside the shadow cells until linear interpolation is within this fraction "
+        "of the brightest value (0 = off: vertices only on discontinuity curves)"
+    ),
+    default=0.0,
+    min=0.0,
+    max=1.0,
+    precision=4,
+    step=0.1,
+)
+
 
 def is_excluded(obj) -> bool:
     """True when the user excluded ``obj`` from the occluders."""
@@ -30,18 +44,7 @@ def register():
         min=3,
         max=4096,
     )
-    bpy.types.Scene.dm_refine_error = FloatProperty(
-        name="Refine Error",
-        description=(
-            "Also refine inside the shadow cells until linear interpolation is within this fraction "
-            "of the brightest value (0 = off: vertices only on discontinuity curves)"
-        ),
-        default=0.0,
-        min=0.0,
-        max=1.0,
-        precision=4,
-        step=0.1,
-    )
+    bpy.types.Scene.dm_refine_error = FloatProperty(**REFINE_ERROR)
 
 
 def unregister():

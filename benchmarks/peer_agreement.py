@@ -145,7 +145,9 @@ def changes_only_at_our_curves(scenes, evaluators, ours, x, seg_dir, delta, tol)
     return True
 
 
-def run_scene(name, *, samples=16):
+def run_scene(name, *, samples=16, keep=False):
+    """Coverage of the peer's segments by our curves, the rest judged (module docstring);
+    ``keep``: also return our ``curves`` and the ``scenes`` (one per light)."""
     from peer_scenes import load_obj_lights, read_lines
 
     path = os.path.join(PEER_DIR, name + ".obj")
@@ -162,6 +164,8 @@ def run_scene(name, *, samples=16):
     ours = np.array([s for c in curves for s in c.segments()]).reshape(-1, 2, 3)
     out = {"name": name, "lights": len(lights), "peer": len(peer), "ours": len(ours), "seconds": seconds,
            "covered": 1.0, "uncovered": {}}
+    if keep:
+        out["curves"], out["scenes"] = curves, scenes
     if not len(peer):
         return out
     lengths = np.linalg.norm(peer[:, 1] - peer[:, 0], axis=1)

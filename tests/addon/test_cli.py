@@ -181,3 +181,22 @@ def test_cli_blender_binary_style(small_blend, tmp_path):
     assert r.returncode == 0, r.stderr
     bpy.ops.wm.open_mainfile(filepath=str(out))
     assert "Floor DM" in bpy.data.objects and "Box DM" not in bpy.data.objects
+
+
+def test_cli_refine(small_blend, tmp_path):
+    """--refine adds vertices inside the cells (core/refine.py), reports them in --stats,
+    and every written corner is still the exact value; a target outside (0, 1) is refused."""
+    plain, fine = tmp_path / "plain.blend", tmp_path / "fine.blend"
+    sp, sf = tmp_path / "p.json", tmp_path / "f.json"
+    assert cli(small_blend, "--out", plain, "--stats", sp).returncode == 0
+    r = cli(small_blend, "--out", fine, "--stats", sf, "--refine", 0.01)
+    assert r.returncode == 0, r.stderr
+    p, f = json.loads(sp.read_text()), json.loads(sf.read_text())
+    assert "refinement" not in p
+    ref = f["refinement"]
+    assert ref["max_error"] == 0.01 and ref["lines"] > 0 and ref["rounds"] >= 1
+    assert f["receivers"]["Box"]["output_vertices"] > p["receivers"]["Box"]["output_vertices"]
+    assert f["receivers"]["Floor"]["curves"] == p["receivers"]["Floor"]["curves"]  # the same discontinuities
+    for bad in ("0", "1.5", "-0.1"):
+        r = cli(small_blend, "--out", tmp_path / "x.blend", "--refine", bad)
+        assert r.returncode == 2 and "--refine" in r.stderr and not (tmp_path / "x.blend").exists()

@@ -18,54 +18,19 @@ inside the true ones, which our D0 curves cover exactly (tests/surfaces/test_con
 :func:`test_temple_footprints_are_whole` below checks them on the temple itself).
 """
 
-import os
 
 import numpy as np
 import pytest
 
-from benchmarks.peer_agreement import (PEER_DIR, SLOW, _dist_to_segments, changes_only_at_our_curves, judge,
-                                      scene_names)
+from benchmarks.peer_agreement import SLOW, _dist_to_segments, run_scene, scene_names
 from core.curves import CurveKind
-from core.pipeline import find_curves
-from core.scene import Scene
-from core.visibility import Evaluator
 
 KNOWN: dict = {}  # scene -> reason for an expected failure (none at present)
 
 
 def agreement(name, *, samples=16):
-    """benchmarks.peer_agreement.run_scene, with "missed" pieces re-judged (docstring)."""
-    from peer_scenes import load_obj_lights, read_lines
-
-    path = os.path.join(PEER_DIR, name + ".obj")
-    base, lights = load_obj_lights(path)
-    scenes = [Scene(light, base.meshes) for light in lights]
-    curves = [c for sc in scenes for c in find_curves(sc).curves]
-    peer = read_lines(path[:-4] + ".lines")
-    eps = 1e-4 * max(sc.scale for sc in scenes)
-    ours = np.array([s for c in curves for s in c.segments()]).reshape(-1, 2, 3)
-    out = {"name": name, "covered": 1.0, "uncovered": {}, "curves": curves, "scenes": scenes}
-    if not len(peer):
-        return out
-    lengths = np.linalg.norm(peer[:, 1] - peer[:, 0], axis=1)
-    total = lengths.sum()
-    t = (np.arange(samples) + 0.5) / samples
-    evaluators = [Evaluator(sc) for sc in scenes]
-    covered = 0.0
-    for seg, length in zip(peer, lengths):
-        X = seg[0] + t[:, None] * (seg[1] - seg[0])
-        near = _dist_to_segments(X, ours) <= eps if len(ours) else np.zeros(len(X), bool)
-        covered += length * near.mean()
-        if near.all() or length <= 0:
-            continue
-        d = (seg[1] - seg[0]) / length
-        k = int(np.flatnonzero(~near)[len(np.flatnonzero(~near)) // 2])
-        verdict = judge(scenes, evaluators, X[k], d, 2 * eps, 2 * eps)
-        if verdict == "missed" and changes_only_at_our_curves(scenes, evaluators, ours, X[k], d, 2 * eps, 2 * eps):
-            verdict = "displaced"
-        out["uncovered"][verdict] = out["uncovered"].get(verdict, 0.0) + length * (~near).mean() / total
-    out["covered"] = covered / total
-    return out
+    """benchmarks.peer_agreement.run_scene, keeping our curves and the scenes."""
+    return run_scene(name, samples=samples, keep=True)
 
 
 @pytest.mark.parametrize("name", [n for n in scene_names() if n not in SLOW])
