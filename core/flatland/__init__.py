@@ -323,6 +323,7 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
                midpoint, verify, link_filter=None):
     """Segment-to-segment propagation (§2.2, Figure 7) as a breadth-first search from the
     segments already seeded; returns (direct seeds, propagated seeds)."""
+    import itertools
     from collections import deque
     from functools import cmp_to_key
     from .backprojection import Propagator, _Arc
@@ -401,6 +402,16 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
               "rot": rot, "rotation": [], "walk": [], "at_w": []}
         arc = _Arc(up, ((T.b if T.a_id == u else T.a), 1), rot)
         d_w = (vpt, -1)
+        if u not in prop._around:
+            us, targets = [u], {(sid, c)}
+            for ln in itertools.islice(queue, 0, 256):
+                if len(us) >= 64:
+                    break
+                if (ln[1], ln[2]) in targets or toks_of[ln[1]][ln[2]] is not None:
+                    continue
+                targets.add((ln[1], ln[2]))
+                us.append(ln[5])
+            prop.around_many(us)
         sel = [x for x in prop.around(u) if arc.strictly_inside(x[0], d_w)]
         sel.sort(key=cmp_to_key(lambda a, b: arc.cmp(a[0], b[0])))
         for dr, pts, src in sel:
@@ -412,9 +423,10 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
         F = Fraction
         w = (F(sg.a[0]) + te * (F(sg.b[0]) - F(sg.a[0])),
              F(sg.a[1]) + te * (F(sg.b[1]) - F(sg.a[1])))
-        for tt, pts, src, z in walk_of(link, w):
-            toks, ch = prop.apply(pts, src, toks, lambda L0, L1: orient2d(L0, L1, up), z)
-            tr["walk"].append((pts, src, ch))
+        for h in walk_of(link, w):
+            toks, ch = prop.apply(h.pts, h.src, toks, lambda L0, L1: orient2d(L0, L1, up),
+                                  lambda h=h: h.z)
+            tr["walk"].append((h.pts, h.src, ch))
         ws = []
 
         def pos_at_w(tk, dp):
@@ -447,14 +459,17 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
         got = walk_cache.get(key)
         if got is None:
             batch, keys = [(link[5], link[6], w)], [key]
+            targets = {(link[1], link[2])}
             for ln in queue:
                 if len(batch) >= 64:
                     break
                 kk = (ln[5], ln[1], ln[3])
-                if kk in walk_cache or kk in keys or toks_of[ln[1]][ln[2]] is not None:
+                if kk in walk_cache or kk in keys or (ln[1], ln[2]) in targets or \
+                        toks_of[ln[1]][ln[2]] is not None:
                     continue
                 batch.append((ln[5], ln[6], w_exact(ln)))
                 keys.append(kk)
+                targets.add((ln[1], ln[2]))
             for kk, res in zip(keys, prop.walks(batch)):
                 walk_cache[kk] = res
             got = walk_cache[key]

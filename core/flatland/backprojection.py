@@ -712,6 +712,33 @@ def _dot_sign(a0, a1, b0, b1) -> int:
     return (v > 0) - (v < 0)
 
 
+class _WalkHit:
+    """One crossing of the walk u->w (:meth:`Propagator.walks`): ``pts``, ``src`` of the
+    line, float parameter ``tf`` (error bound ``et``) along u->w; the exact parameter
+    ``tt`` and point ``z`` are computed on first use. Unpacks as (tt, pts, src, z)."""
+    __slots__ = ("q", "row", "pts", "src", "tf", "et", "_ex", "_fn")
+
+    def __init__(self, it, exact_tz):
+        self.q, self.row, self.pts, self.src, self.tf, self.et, self._ex = it
+        self._fn = exact_tz
+
+    def _exact(self):
+        if self._ex is None:
+            self._ex = self._fn(self.q, self.row)
+        return self._ex
+
+    @property
+    def tt(self):
+        return self._exact()[0]
+
+    @property
+    def z(self):
+        return self._exact()[1]
+
+    def __iter__(self):
+        return iter((self.tt, self.pts, self.src, self.z))
+
+
 class _Arc:
     """Exact angular order of directions around a point u, measured from ``d0`` in the
     sense ``rot`` (+1 counter-clockwise, -1 clockwise). A direction is (p, sgn) meaning
@@ -795,6 +822,8 @@ class Propagator:
             self.blk_inc[sg.b_id].append(k)
         self._around = {}
         self._pairs = None
+        self._emit_arr = np.array(self.emit, dtype=np.int64)
+        self._hcache = {}
         self.counts = {"rotation_updates": 0, "walk_updates": 0, "w_updates": 0,
                        "exact_obstruction": 0}
 
@@ -885,9 +914,10 @@ class Propagator:
         tag = (src, pts[-1]) if src else (pts[0], pts[-1])
         dep = Deposit(-1, 0.0, tag, tuple(pts), t1, t2, side, s_star, L0=L0, L1=L1)
         geom = self.geom
-        w = (Fraction(view[0]), Fraction(view[1]))
 
         def pos(tk, dp):
+            vw = view() if callable(view) else view
+            w = (Fraction(vw[0]), Fraction(vw[1]))
             k = 0
             for i, (kind, lab) in enumerate(tk):
                 v = 0 if lab == "source0" else (1 if lab == "source1" else
@@ -902,8 +932,64 @@ class Propagator:
     def around(self, u):
         """Discontinuity-line crossings of a viewpoint turning around endpoint u:
         [(direction (p, sgn), pts, src)], unobstructed ones only (cached per u)."""
-        if u in self._around:
-            return self._around[u]
+        if u not in self._around:
+            self.around_many([u])
+        return self._around[u]
+
+    def around_many(self, us):
+        """:meth:`around` for several endpoints at once: the obstruction tests (case vi,
+        p*-u against every blocking segment) of all their lines in one certified float
+        pass (p* = the line's source point as a float with an error bound), exact
+        rationals only for the undecided (segment, line) pairs."""
+        todo = [u for u in dict.fromkeys(us) if u not in self._around]
+        if not todo:
+            return
+        np = self.np
+        specs = []                   # (u, item, ps float, eps, excl pts, src, above0)
+        for u in todo:
+            for item, psf, eps_, excl, src, a0 in self._around_lines(u):
+                specs.append((u, item, psf, eps_, excl, src, a0))
+        res = {u: [] for u in todo}
+        if specs:
+            if len(self.blk_ids):
+                PS = np.array([sp[2] for sp in specs], float).reshape(-1, 2)
+                ePS = np.array([sp[3] for sp in specs], float)
+                Z = np.array([self.P[sp[0]] for sp in specs], float).reshape(-1, 2)
+                blocked, unsure = self._blocked_bounded(PS, ePS, Z, np.zeros(len(specs)),
+                                                        want_unsure=True)
+            else:
+                blocked = unsure = [None] * len(specs)
+            S0, S1 = self.S0, self.S1
+            for k, (u, item, psf, eps_, excl_pts, src, a0) in enumerate(specs):
+                excl = set()
+                for e in excl_pts:
+                    excl.update(self.blk_inc[e])
+                if blocked[k] and any(b not in excl for b in blocked[k]):
+                    continue
+                todo_k = [b for b in unsure[k] if b not in excl] if unsure[k] else []
+                good = True
+                if todo_k:
+                    up = self.P[u]
+                    if src:
+                        ps = self.src_point(0 if src == "source0" else 1)
+                    else:
+                        from ..predicates import line_source_param_exact
+                        ps = self.src_point(line_source_param_exact(up, self.P[a0], S0, S1))
+                    for b in todo_k:
+                        self.counts["exact_obstruction"] += 1
+                        if _crosses(tuple(self.BA[b]), tuple(self.BB[b]), ps,
+                                    (Fraction(up[0]), Fraction(up[1]))):
+                            good = False
+                            break
+                if good:
+                    res[u].extend(item)
+        for u in todo:
+            self._around[u] = res[u]
+
+    def _around_lines(self, u):
+        """The lines through u (and one more emit-side endpoint or a source end) meeting
+        the closed source, grouped by line: [(crossings, p* float, its error bound,
+        endpoints excluded from the obstruction test, src, nearest endpoint)]."""
         np = self.np
         P, S0, S1 = self.P, self.S0, self.S1
         up = P[u]
@@ -958,12 +1044,15 @@ class Propagator:
         for s in ("source0", "source1"):
             if s not in have:
                 groups.append([[], s, None])
-        crossings, rows = [], []
+        out = []
+        dd = self.geom.d
+        mag = abs(S0[0]) + abs(S0[1]) + abs(S1[0]) + abs(S1[1])
+        from ..predicates import line_source_param
         for members, src, _ in groups:
             above = sorted([e for e in members if self.H[e] < hu or
                             (abs(self.H[e] - hu) < 1e-9 * (abs(hu) + 1) and
-                             self.height_exact(P[e]) < self.height_exact(up))],
-                           key=lambda e: self.height_exact(P[e]))
+                             self._hex(e) < self._hex(u))],
+                           key=self._hex)
             below = [e for e in members if e not in above]
             if above:
                 d_up = (P[above[0]], 1)
@@ -979,15 +1068,14 @@ class Propagator:
             if not item:
                 continue
             if src:
-                ps = self.src_point(0 if src == "source0" else 1)
+                psf, eps_ = (S0 if src == "source0" else S1), 0.0
+                a0 = None
             else:
-                from ..predicates import line_source_param_exact
-                ps = self.src_point(line_source_param_exact(up, P[above[0]], S0, S1))
-            crossings.append(item)
-            rows.append((ps, (Fraction(up[0]), Fraction(up[1])), tuple(above) + (u,)))
-        ok = self.clear(rows)
-        out = [c for item, good in zip(crossings, ok) if good for c in item]
-        self._around[u] = out
+                a0 = above[0]
+                sv, es = line_source_param(up, P[a0], S0, S1)
+                psf = (S0[0] + sv * dd[0], S0[1] + sv * dd[1])
+                eps_ = (es + 4 * _EPS * abs(sv)) * (abs(dd[0]) + abs(dd[1])) + 4 * _EPS * mag
+            out.append((item, psf, eps_, tuple(above) + (u,), src, a0))
         return out
 
     # ------------------------------------------------------ the walk from u to w
@@ -1268,9 +1356,6 @@ class Propagator:
         (link, line) pairs with numpy; only the uncertain ones are decided with exact
         rationals, as :meth:`walk` does for every candidate."""
         np = self.np
-        if not hasattr(self, "_emit_arr"):
-            self._emit_arr = np.array(self.emit, dtype=np.int64)
-            self._hcache = {}
         rw = self._rows()
         RA, RB, RH, rk = rw["RA"], rw["RB"], rw["RH"], rw["rk"]
         m = len(RH)
@@ -1284,42 +1369,52 @@ class Propagator:
         UI = np.array([q[0] for q in queries], np.int64)
         HU = H[UI]
         HW = np.array([self._hf(tuple(w)) for w in W.tolist()], float)
+        self._wq = [(q[0], float(hw)) for q, hw in zip(queries, HW)]
         ex, ey = RB[:, 0] - RA[:, 0], RB[:, 1] - RA[:, 1]
         aex = np.abs(ex) + np.abs(ey)
-        step = max(1, 2_000_000 // m)
+        step = max(1, 1_000_000 // m)
         cand = []              # (query, row, t float, et, sure) in (query, row) order
+        ra_all, rb_all = rw["ra"], rw["rb"]
         for q0 in range(0, nq, step):
             q1 = min(nq, q0 + step)
             u, w = U[q0:q1, None, :], W[q0:q1, None, :]
             lu = ex[None] * (u[..., 1] - RA[None, :, 1])
             ru = ey[None] * (u[..., 0] - RA[None, :, 0])
             ou = lu - ru
-            eu = _ORIENT_BOUND * (np.abs(lu) + np.abs(ru))
+            eu = np.abs(lu)
+            eu += np.abs(ru)
+            eu *= _ORIENT_BOUND
             lw = ex[None] * (w[..., 1] - RA[None, :, 1])
             rw_ = ey[None] * (w[..., 0] - RA[None, :, 0])
             ow = lw - rw_
             # w is a rounded exact point: its rounding moves ow by <= 2 eps |w| |b - a|
-            ew = (_ORIENT_BOUND * (np.abs(lw) + np.abs(rw_))
-                  + 4 * _EPS * (np.abs(w[..., 0]) + np.abs(w[..., 1])) * aex[None])
-            su, sw_ = np.abs(ou) > eu, np.abs(ow) > ew
-            same = su & sw_ & (ou * ow > 0)
-            cross = su & sw_ & (ou * ow < 0)
+            ew = np.abs(lw)
+            ew += np.abs(rw_)
+            ew *= _ORIENT_BOUND
+            ew += (4 * _EPS) * (np.abs(w[..., 0]) + np.abs(w[..., 1])) * aex[None]
+            # drop the lines with u and w certainly on one side
+            same = (ou * ow > 0) & (np.abs(ou) > eu) & (np.abs(ow) > ew)
+            uq = UI[q0:q1, None]
+            # u is exactly on the lines through u: never a strict crossing
+            same |= (ra_all[None] == uq) | (rb_all[None] == uq)
+            qi, ri = np.nonzero(~same)
+            if not len(qi):
+                continue
+            ou, eu, ow, ew = ou[qi, ri], eu[qi, ri], ow[qi, ri], ew[qi, ri]
+            qi = qi + q0
+            cross = (np.abs(ou) > eu) & (np.abs(ow) > ew)      # opposite sides, certain
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = ou / (ou - ow)
                 et = (eu * np.abs(1 - t) + ew * np.abs(t)) / (np.abs(ou - ow) - eu - ew) \
                     + 4 * _EPS
-                hz = HU[q0:q1, None] + t * (HW[q0:q1, None] - HU[q0:q1, None])
-                ehz = et * np.abs(HW[q0:q1, None] - HU[q0:q1, None]) + 3 * eH
-            beyond = hz - RH[None] > ehz
-            notb = RH[None] - hz > ehz
+                dH = HW[qi] - HU[qi]
+                hz = HU[qi] + t * dH
+                ehz = et * np.abs(dH) + 3 * eH
+            beyond = hz - RH[ri] > ehz
+            notb = RH[ri] - hz > ehz
             sure = cross & beyond
-            keep = ~same & ~(cross & notb)
-            # u is exactly on the lines through u: never a strict crossing
-            uq = UI[q0:q1, None]
-            keep &= (rw["ra"][None] != uq) & (rw["rb"][None] != uq)
-            qi, ri = np.nonzero(keep)
-            if len(qi):
-                cand.append((qi + q0, ri, t[qi, ri], et[qi, ri], sure[qi, ri]))
+            keep = ~(cross & notb)
+            cand.append((qi[keep], ri[keep], t[keep], et[keep], sure[keep]))
         if not cand:
             return out
         qi = np.concatenate([c[0] for c in cand])
@@ -1327,21 +1422,15 @@ class Propagator:
         tf = np.concatenate([c[2] for c in cand])
         etf = np.concatenate([c[3] for c in cand])
         sure = np.concatenate([c[4] for c in cand])
-        # obstruction pre-filter on the sure ones: a blocking segment crossing p*-z
-        # properly (certified, with the errors of p* and z) hides the line there
-        if len(self.BA):
-            sel = np.nonzero(sure)[0]
-            if len(sel):
-                Z = U[qi[sel]] + tf[sel, None] * (W[qi[sel]] - U[qi[sel]])
-                dUW = np.abs(W[qi[sel]] - U[qi[sel]]).sum(axis=1)
-                eZ = etf[sel] * dUW + 4 * _EPS * (np.abs(U[qi[sel]]).sum(axis=1)
-                                                 + np.abs(W[qi[sel]]).sum(axis=1))
-                blocked, _ = self._blocked_bounded(rw["PS"][ri[sel]], rw["ePS"][ri[sel]],
-                                                   Z, eZ)
-                drop = np.zeros(len(qi), bool)
-                drop[sel[blocked]] = True
-                keepm = ~drop
-                qi, ri, tf, etf, sure = qi[keepm], ri[keepm], tf[keepm], etf[keepm], sure[keepm]
+        # obstruction pre-filter: a certain proper crossing of the line by a blocking
+        # segment between p* and z (per line, :meth:`_crossers`) hides z
+        self._crossers(ri)
+        with np.errstate(invalid="ignore"):
+            hzq = HU[qi] + tf * (HW[qi] - HU[qi])
+            ehq = etf * np.abs(HW[qi] - HU[qi]) + 3 * eH
+            blocked = sure & (self._hmin[ri] < hzq - ehq)
+        keepm = ~blocked
+        qi, ri, tf, etf, sure = qi[keepm], ri[keepm], tf[keepm], etf[keepm], sure[keepm]
         S0, S1 = self.S0, self.S1
         F = Fraction
         ra_, rb_ = rw["ra"], rw["rb"]
@@ -1417,48 +1506,57 @@ class Propagator:
         res = {}
         for it, g in zip(items, ok):
             if g:
-                if it[6] is None:
-                    it[6] = exact_tz(it[0], it[1])
-                tt, z = it[6]
-                res.setdefault(it[0], []).append((tt, it[2], it[3], z))
+                res.setdefault(it[0], []).append(_WalkHit(it, exact_tz))
         for q, lst in res.items():
-            lst.sort(key=lambda x: x[0])
+            # order along u->w: floats where the error intervals are disjoint, exact
+            # rationals inside each run of overlapping ones (stable: row order on ties)
+            lst.sort(key=lambda h: h.tf)
+            i = 0
+            while i < len(lst):
+                j, hi = i + 1, lst[i].tf + lst[i].et
+                while j < len(lst) and lst[j].tf - lst[j].et <= hi:
+                    hi = max(hi, lst[j].tf + lst[j].et)
+                    j += 1
+                if j - i > 1:
+                    lst[i:j] = sorted(lst[i:j], key=lambda h: (h.tt, h.row))
+                i = j
             out[q] = lst
         return out
 
     def _clear_items(self, items, U, W, exact_tz):
         """:meth:`clear` for walk items [q, r, pts, src, t, et, exact (tt, z) or None]:
-        p* of row r and z = u + t (w - u) as floats with error bounds; exact p* and z
-        only for the uncertain blocking segments."""
-        np = self.np
-        rw = self._rw
-        n = len(items)
+        z = u + t (w - u) in floats with its height's error bound, against the line's
+        crossers (:meth:`_crossers`): a certain proper crossing certainly between p*
+        and z blocks, one certainly outside does not, the rest (touching, collinear,
+        too close to call) are decided exactly (p* and z as rationals)."""
         if not len(self.blk_ids):
-            return [True] * n
-        q = np.array([it[0] for it in items], np.int64)
-        R = np.array([it[1] for it in items], np.int64)
-        T = np.array([it[4] for it in items], float)
-        ET = np.array([it[5] for it in items], float)
-        Uq, Wq = U[q], W[q]
-        Z = Uq + T[:, None] * (Wq - Uq)
-        eZ = ET * np.abs(Wq - Uq).sum(axis=1) + 4 * _EPS * (np.abs(Uq).sum(axis=1)
-                                                           + np.abs(Wq).sum(axis=1))
-        blocked, unsure = self._blocked_bounded(rw["PS"][R], rw["ePS"][R], Z, eZ,
-                                                want_unsure=True)
+            return [True] * len(items)
+        self._crossers([it[1] for it in items])
+        H, eH = self.H, self._eH
         out = []
-        for i, it in enumerate(items):
-            pts, src = it[2], it[3]
+        for it in items:
+            q, r, pts, src, t_, et_, ex_ = it
+            u = self._wq[q][0]
+            hu, hw = float(H[u]), self._wq[q][1]
+            hz = hu + t_ * (hw - hu)
+            ehz = et_ * abs(hw - hu) + 3 * eH
             excl = set()
             for e in pts:
                 excl.update(self.blk_inc[e])
-            if blocked[i] and any(k not in excl for k in blocked[i]):
-                out.append(False)
-                continue
-            good = True
-            todo = [k for k in unsure[i] if k not in excl] if unsure[i] else []
-            if todo:
+            good, todo = True, []
+            for k, hc, ehc, cert in zip(*self._cr[r]):
+                if k in excl:
+                    continue
+                if cert:
+                    if hc + ehc < 0 or hc - ehc > hz + ehz:
+                        continue
+                    if hc - ehc > 0 and hc + ehc < hz - ehz:
+                        good = False
+                        break
+                todo.append(k)
+            if good and todo:
                 if it[6] is None:
-                    it[6] = exact_tz(it[0], it[1])
+                    it[6] = exact_tz(q, r)
                 z = it[6][1]
                 if src:
                     ps = self.src_point(0 if src == "source0" else 1)
@@ -1520,3 +1618,75 @@ class Propagator:
         if want_unsure:
             return hits, uns
         return res_any, None
+
+    # ------------------------------ per line: the blocking segments meeting it
+    def _crossers(self, R):
+        """For rows ``R`` of :meth:`_rows` (computed once per line, cached): the blocking
+        segments whose endpoints are not certainly on one side of the line, with the
+        float height hc of their crossing with the line (its error bound ehc; heights
+        are the viewpoint heights used everywhere, p* of the line has height 0) and
+        whether the crossing is a certain proper one; and ``hmin`` per row, the least
+        certain upper bound of a certain proper crossing above p* (inf if none): a
+        point z of the line at a height certainly above hmin is certainly hidden from
+        the source along the line (case vi)."""
+        np = self.np
+        if not hasattr(self, "_cr"):
+            self._cr = {}
+            m = len(self._rw["RH"])
+            self._hmin = np.full(m, np.nan)
+            if len(self.BA):
+                dx, dy = self.geom.d
+                S0 = self.S0
+                sg = self.sc.sigma
+                self._BHa = sg * (dx * (self.BA[:, 1] - S0[1]) - dy * (self.BA[:, 0] - S0[0]))
+                self._BHb = sg * (dx * (self.BB[:, 1] - S0[1]) - dy * (self.BB[:, 0] - S0[0]))
+        R = np.unique(np.asarray(R, np.int64))
+        new = R[np.isnan(self._hmin[R])]
+        if not len(new):
+            return
+        if not len(self.BA):
+            self._hmin[new] = np.inf
+            for r in new.tolist():
+                self._cr[r] = ([], [], [], [])
+            return
+        rw = self._rw
+        A, B = self.BA, self.BB
+        eH = self._eH
+        nb = len(A)
+        step = max(1, 400000 // nb)
+        for i0 in range(0, len(new), step):
+            rr = new[i0:i0 + step]
+            pa, pb = rw["RA"][rr][:, None, :], rw["RB"][rr][:, None, :]
+            exx, exy = pb[..., 0] - pa[..., 0], pb[..., 1] - pa[..., 1]
+            la = exx * (A[None, :, 1] - pa[..., 1])
+            ra = exy * (A[None, :, 0] - pa[..., 0])
+            lb = exx * (B[None, :, 1] - pa[..., 1])
+            rb = exy * (B[None, :, 0] - pa[..., 0])
+            oa, ob = la - ra, lb - rb
+            ea = _ORIENT_BOUND * (np.abs(la) + np.abs(ra))
+            eb = _ORIENT_BOUND * (np.abs(lb) + np.abs(rb))
+            sa, sb = np.abs(oa) > ea, np.abs(ob) > eb
+            rel = ~(sa & sb & (oa * ob > 0))
+            ri, ki = np.nonzero(rel)
+            oa, ob, ea, eb = oa[ri, ki], ob[ri, ki], ea[ri, ki], eb[ri, ki]
+            cert = sa[ri, ki] & sb[ri, ki]            # then opposite sides: proper
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tau = oa / (oa - ob)
+                et = (ea * np.abs(1 - tau) + eb * np.abs(tau)) / (np.abs(oa - ob) - ea - eb) \
+                    + 4 * _EPS
+                dHb = self._BHb[ki] - self._BHa[ki]
+                hc = self._BHa[ki] + tau * dHb
+                ehc = et * np.abs(dHb) + 3 * eH
+            cert &= np.isfinite(hc) & np.isfinite(ehc) & (ehc >= 0)
+            hc = np.where(cert, hc, np.nan)
+            ehc = np.where(cert, ehc, np.nan)
+            above = cert & (hc - ehc > 0)
+            ub = np.where(above, hc + ehc, np.inf)
+            hm = np.full(len(rr), np.inf)
+            np.minimum.at(hm, ri, ub)
+            self._hmin[rr] = hm
+            bnd = np.searchsorted(ri, np.arange(len(rr) + 1))
+            kl, hl, el, cl = ki.tolist(), hc.tolist(), ehc.tolist(), cert.tolist()
+            for j, r in enumerate(rr.tolist()):
+                a_, b_ = int(bnd[j]), int(bnd[j + 1])
+                self._cr[r] = (kl[a_:b_], hl[a_:b_], el[a_:b_], cl[a_:b_])

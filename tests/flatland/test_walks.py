@@ -55,9 +55,9 @@ def test_batched_walks_equal_exact_walks():
         ref = [Propagator(sw, g).walk(*q) for q in qs]
         got = Propagator(sw, g).walks(qs)
         for a, b in zip(ref, got):
-            assert [(x[1], x[2]) for x in a] == [(x[1], x[2]) for x in b]
-            assert [x[0] for x in a] == [x[0] for x in b]          # exact crossing order
-            assert [x[3] for x in a] == [x[3] for x in b]          # exact crossing points
+            assert [(x[1], x[2]) for x in a] == [(h.pts, h.src) for h in b]
+            assert [x[0] for x in a] == [h.tt for h in b]          # exact crossing order
+            assert [x[3] for x in a] == [h.z for h in b]           # exact crossing points
             n_q += 1
             n_hit += len(a)
     assert n_q > 300 and n_hit > 100, (n_q, n_hit)
