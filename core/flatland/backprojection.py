@@ -25,6 +25,7 @@ seeding="direct")`` seeds every segment that way (the reference).
 """
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 
 from ..predicates import _EPS, _ORIENT_BOUND, orient2d, orient2d_exact
@@ -951,38 +952,25 @@ class Propagator:
                 specs.append((u, item, psf, eps_, excl, src, a0))
         res = {u: [] for u in todo}
         if specs:
+            rows = [self._row_of(sp[0], sp[5], sp[6]) for sp in specs]
+            self._rows()
             if len(self.blk_ids):
-                PS = np.array([sp[2] for sp in specs], float).reshape(-1, 2)
-                ePS = np.array([sp[3] for sp in specs], float)
-                Z = np.array([self.P[sp[0]] for sp in specs], float).reshape(-1, 2)
-                blocked, unsure = self._blocked_bounded(PS, ePS, Z, np.zeros(len(specs)),
-                                                        want_unsure=True)
-            else:
-                blocked = unsure = [None] * len(specs)
+                self._crossers(rows)
             S0, S1 = self.S0, self.S1
-            for k, (u, item, psf, eps_, excl_pts, src, a0) in enumerate(specs):
-                excl = set()
-                for e in excl_pts:
-                    excl.update(self.blk_inc[e])
-                if blocked[k] and any(b not in excl for b in blocked[k]):
-                    continue
-                todo_k = [b for b in unsure[k] if b not in excl] if unsure[k] else []
-                good = True
-                if todo_k:
-                    up = self.P[u]
-                    if src:
-                        ps = self.src_point(0 if src == "source0" else 1)
-                    else:
-                        from ..predicates import line_source_param_exact
-                        ps = self.src_point(line_source_param_exact(up, self.P[a0], S0, S1))
-                    for b in todo_k:
-                        self.counts["exact_obstruction"] += 1
-                        if _crosses(tuple(self.BA[b]), tuple(self.BB[b]), ps,
-                                    (Fraction(up[0]), Fraction(up[1]))):
-                            good = False
-                            break
-                if good:
-                    res[u].extend(item)
+            eH = self._eH if hasattr(self, "_eH") else 0.0
+            for (u, item, psf, eps_, excl_pts, src, a0), r in zip(specs, rows):
+                if len(self.blk_ids):
+                    def exact_ps_z(u=u, src=src, a0=a0):
+                        up = self.P[u]
+                        if src:
+                            ps = self.src_point(0 if src == "source0" else 1)
+                        else:
+                            from ..predicates import line_source_param_exact
+                            ps = self.src_point(line_source_param_exact(up, self.P[a0], S0, S1))
+                        return ps, (Fraction(up[0]), Fraction(up[1]))
+                    if not self._free_to(r, float(self.H[u]), eH, excl_pts, exact_ps_z):
+                        continue
+                res[u].extend(item)
         for u in todo:
             self._around[u] = res[u]
 
@@ -994,32 +982,16 @@ class Propagator:
         P, S0, S1 = self.P, self.S0, self.S1
         up = P[u]
         hu = self.H[u]
-        others = [e for e in self.emit if e != u]
         groups = []          # (members, src)
-        if others:
-            X = self.XY[others]
-            vx, vy = X[:, 0] - up[0], X[:, 1] - up[1]
-
-            def ori_s(S):
-                l_ = vx * (S[1] - up[1])
-                r_ = vy * (S[0] - up[0])
-                d_ = l_ - r_
-                sure = np.abs(d_) > 8 * _EPS * (np.abs(l_) + np.abs(r_))
-                return np.where(sure, np.sign(d_), 2)
-            A, Bs = ori_s(S0), ori_s(S1)
-            cand = np.nonzero(~((A != 2) & (Bs != 2) & (A * Bs > 0)))[0]
-            keep, srcs = [], []
-            for k in cand.tolist():
-                e = others[k]
-                a_, b_ = int(A[k]), int(Bs[k])
-                if a_ == 2:
-                    a_ = orient2d(up, P[e], S0)
-                if b_ == 2:
-                    b_ = orient2d(up, P[e], S1)
-                if a_ * b_ > 0 or (a_ == 0 and b_ == 0):
-                    continue
-                keep.append(e)
-                srcs.append("source0" if a_ == 0 else ("source1" if b_ == 0 else None))
+        # the other endpoints e whose line with u meets the closed source: u's partners
+        # in pairs() (ascending ids), each with the source end the line passes through
+        keep, srcs = [], []
+        for e in self._partners(u):
+            a_ = orient2d(up, P[e], S0)
+            b_ = orient2d(up, P[e], S1)
+            keep.append(e)
+            srcs.append("source0" if a_ == 0 else ("source1" if b_ == 0 else None))
+        if keep:
             # group collinear ones (same line through u): sort by the "up" direction angle
             if keep:
                 K = np.array(keep)
@@ -1080,16 +1052,65 @@ class Propagator:
 
     # ------------------------------------------------------ the walk from u to w
     def pairs(self):
-        """All lines through two emit-side endpoints meeting the closed source, as index
-        arrays into ``emit`` (one row per pair), plus the source-end lines."""
+        """All lines through two emit-side endpoints meeting the closed source, as arrays
+        of endpoint ids (I < J, sorted by (I, J)).
+
+        Around a source end S, orient(i, j, S) is the sign of the angle from i to j seen
+        from S, so line ij meets the closed source iff the radial orders of i and j around
+        source0 and around source1 are not strictly the same (the sweep's swap pairs
+        plus the lines through a source end). Candidates: with the endpoints sorted by
+        their float angle around source0, the pairs (i, j) whose angles around source1
+        are inverted or within 1e-9 rad (either order), enumerated in windows bounded by
+        a suffix minimum -- about k + n pairs where k is the number of such lines, not
+        n^2; each candidate is then decided by the orientation filter (exact when
+        uncertain)."""
         if self._pairs is not None:
             return self._pairs
         np = self.np
         E = np.array(self.emit, dtype=np.int64)
         n = len(E)
-        I, J = np.triu_indices(n, 1)
-        X = self.XY[E]
+        X = self.XY[E].reshape(-1, 2)
         S0, S1 = self.S0, self.S1
+        dx, dy = self.geom.d
+        dn = math.hypot(dx, dy)
+        sig = self.sc.sigma
+        m = 1e-9
+
+        def ang(S):
+            vx, vy = X[:, 0] - S[0], X[:, 1] - S[1]
+            return np.arctan2(sig * (dx * vy - dy * vx) / dn, (dx * vx + dy * vy) / dn)
+        t0, t1 = ang(S0), ang(S1)
+        order = np.argsort(t0, kind="stable")
+        t0s, t1s = t0[order], t1[order]
+        Is, Js = [], []
+        if n >= 2:
+            sufmin = np.minimum.accumulate(t1s[::-1])[::-1]
+            R = np.maximum(np.searchsorted(sufmin, t1s + m, side="right"),
+                           np.searchsorted(t0s, t0s + m, side="right")) - 1
+            lens = np.maximum(R - np.arange(n), 0)
+            csum = np.concatenate([[0], np.cumsum(lens)])
+            chunk = 4_000_000
+            i0 = 0
+            while i0 < n:
+                # rows i0..i1 with about ``chunk`` candidates
+                i1 = int(np.searchsorted(csum, csum[i0] + chunk, side="right"))
+                i1 = min(n, max(i1 - 1, i0 + 1))
+                ln = lens[i0:i1]
+                tot = int(ln.sum())
+                if tot:
+                    ii = np.repeat(np.arange(i0, i1), ln)
+                    st = np.repeat(csum[i0:i1] - csum[i0], ln)
+                    jj = ii + 1 + (np.arange(tot) - st)
+                    c = (t1s[jj] <= t1s[ii] + m) | (t0s[jj] <= t0s[ii] + m)
+                    Is.append(order[ii[c]])
+                    Js.append(order[jj[c]])
+                i0 = i1
+        if Is:
+            I = np.concatenate(Is)
+            J = np.concatenate(Js)
+        else:
+            I = J = np.zeros(0, np.int64)
+        I, J = np.minimum(I, J), np.maximum(I, J)
 
         def ori(S):
             l_ = (X[J, 0] - X[I, 0]) * (S[1] - X[I, 1])
@@ -1109,8 +1130,26 @@ class Propagator:
                 drop.append(k)
         if drop:
             keep = np.setdiff1d(keep, np.array(drop))
-        self._pairs = (E[I[keep]], E[J[keep]])
+        I, J = I[keep], J[keep]
+        srt = np.lexsort((J, I))
+        self._pairs = (E[I[srt]], E[J[srt]])
         return self._pairs
+
+    def _pairs_bruteforce(self):
+        """:meth:`pairs` by testing all n (n - 1) / 2 pairs (the reference in tests)."""
+        np = self.np
+        E = np.array(self.emit, dtype=np.int64)
+        n = len(E)
+        I, J = np.triu_indices(n, 1)
+        X = self.XY[E]
+        keep = []
+        for k in range(len(I)):
+            a_ = orient2d(tuple(X[I[k]]), tuple(X[J[k]]), self.S0)
+            b_ = orient2d(tuple(X[I[k]]), tuple(X[J[k]]), self.S1)
+            if not (a_ * b_ > 0 or (a_ == 0 and b_ == 0)):
+                keep.append(k)
+        keep = np.array(keep, dtype=np.int64)
+        return (E[I[keep]], E[J[keep]]) if len(keep) else (E[:0], E[:0])
 
     def walk(self, u, vpt, w):
         """Discontinuity lines crossing the open stretch (u, w) beyond their endpoints and
@@ -1304,8 +1343,37 @@ class Propagator:
         ext = max(ext, np.abs(np.array([S0, S1], float)).max())
         self._eH = 16 * _EPS * (abs(dd[0]) + abs(dd[1])) * (2 * ext + 1e-300)
         self._rw = dict(RA=RA, RB=RB, RH=RH, ra=ra, rb=rb, rk=rk, PS=PS, ePS=ePS, nP=nP)
+        self._kN = len(self.P) + 1
+        self._pkeys = I * self._kN + J              # sorted: pairs() is sorted by (I, J)
+        self._epos = {e: k for k, e in enumerate(self.emit)}
         self._members = {}
         return self._rw
+
+    def _partners(self, u):
+        """Endpoints e with a row (u, e) in :meth:`pairs`, ascending."""
+        np = self.np
+        if not hasattr(self, "_poff"):
+            I, J = self.pairs()
+            ends = np.concatenate([I, J])
+            oth = np.concatenate([J, I])
+            o = np.lexsort((oth, ends))
+            self._poth = oth[o].tolist()
+            self._poff = np.searchsorted(ends[o], np.arange(len(self.P) + 1)).tolist()
+        return self._poth[self._poff[u]:self._poff[u + 1]]
+
+    def _row_of(self, u, src, a0):
+        """Row of :meth:`_rows` holding the line through u and a0 (an emit-side endpoint)
+        or through u and the source end ``src``."""
+        np = self.np
+        rw = self._rows()
+        if src is not None and a0 is None:
+            k = self._epos[u]
+            return rw["nP"] + k + (len(self.emit) if src == "source1" else 0)
+        a, b = (a0, u) if a0 < u else (u, a0)
+        key = a * self._kN + b
+        r = int(np.searchsorted(self._pkeys, key))
+        assert r < len(self._pkeys) and self._pkeys[r] == key, "line not among the pairs"
+        return r
 
     def _line_members(self, r):
         """(members sorted by exact height [(h, e)], source end or None) of row r's line:
@@ -1540,37 +1608,51 @@ class Propagator:
             hu, hw = float(H[u]), self._wq[q][1]
             hz = hu + t_ * (hw - hu)
             ehz = et_ * abs(hw - hu) + 3 * eH
-            excl = set()
-            for e in pts:
-                excl.update(self.blk_inc[e])
-            good, todo = True, []
-            for k, hc, ehc, cert in zip(*self._cr[r]):
-                if k in excl:
-                    continue
-                if cert:
-                    if hc + ehc < 0 or hc - ehc > hz + ehz:
-                        continue
-                    if hc - ehc > 0 and hc + ehc < hz - ehz:
-                        good = False
-                        break
-                todo.append(k)
-            if good and todo:
-                if it[6] is None:
-                    it[6] = exact_tz(q, r)
-                z = it[6][1]
-                if src:
-                    ps = self.src_point(0 if src == "source0" else 1)
-                else:
-                    from ..predicates import line_source_param_exact
-                    ps = self.src_point(line_source_param_exact(self.P[pts[0]], self.P[pts[-1]],
-                                                                self.S0, self.S1))
-                for k in todo:
-                    self.counts["exact_obstruction"] += 1
-                    if _crosses(tuple(self.BA[k]), tuple(self.BB[k]), ps, z):
-                        good = False
-                        break
+            good = self._free_to(r, hz, ehz, pts, lambda it=it: self._item_exact(it, exact_tz))
             out.append(good)
         return out
+
+    def _item_exact(self, it, exact_tz):
+        """Exact (p*, z) of a walk item (computed on demand)."""
+        if it[6] is None:
+            it[6] = exact_tz(it[0], it[1])
+        pts, src = it[2], it[3]
+        if src:
+            ps = self.src_point(0 if src == "source0" else 1)
+        else:
+            from ..predicates import line_source_param_exact
+            ps = self.src_point(line_source_param_exact(self.P[pts[0]], self.P[pts[-1]],
+                                                        self.S0, self.S1))
+        return ps, it[6][1]
+
+    def _free_to(self, r, hz, ehz, pts, exact_ps_z):
+        """Case vi along the line of row r: no blocking segment other than those at the
+        endpoints ``pts`` meets the closed segment p*-z, z the line's point at height hz
+        (float, error bound ehz). Decided from the line's crossers (:meth:`_crossers`,
+        computed for r beforehand): certain proper crossings certainly inside [0, hz]
+        block, certainly outside do not; the others are decided exactly with the
+        rational p*, z from ``exact_ps_z()``."""
+        excl = set()
+        for e in pts:
+            excl.update(self.blk_inc[e])
+        todo = []
+        for k, hc, ehc, cert in zip(*self._cr[r]):
+            if k in excl:
+                continue
+            if cert:
+                if hc + ehc < 0 or hc - ehc > hz + ehz:
+                    continue
+                if hc - ehc > 0 and hc + ehc < hz - ehz:
+                    return False
+            todo.append(k)
+        if not todo:
+            return True
+        ps, z = exact_ps_z()
+        for k in todo:
+            self.counts["exact_obstruction"] += 1
+            if _crosses(tuple(self.BA[k]), tuple(self.BB[k]), ps, z):
+                return False
+        return True
 
     def _blocked_bounded(self, PS, ePS, Z, eZ, want_unsure=False):
         """Rows (p*, z) given as floats with absolute error bounds: which blocking

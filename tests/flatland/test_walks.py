@@ -61,3 +61,25 @@ def test_batched_walks_equal_exact_walks():
             n_q += 1
             n_hit += len(a)
     assert n_q > 300 and n_hit > 100, (n_q, n_hit)
+
+
+def test_pairs_window_enumeration_equals_all_pairs():
+    """Propagator.pairs (candidates from the radial orders around the source ends, about
+    k + n of them) finds exactly the pairs whose line meets the closed source, as the test
+    of all n (n - 1) / 2 pairs with exact orientations does, degenerate scenes included
+    (endpoints collinear with a source end, on the source line, shared)."""
+    rng = random.Random(3)
+    scenes = [scene_for(s) for s in range(300)]
+    while len(scenes) < 330:
+        sc = random_float_scene(rng, 15)
+        if sc is not None:
+            scenes.append(sc)
+    n_pairs = 0
+    for sc in scenes:
+        sw = Sweep(sc)
+        sw.run()
+        p = Propagator(sw, Geometry(sc))
+        got, ref = p.pairs(), p._pairs_bruteforce()
+        assert got[0].tolist() == ref[0].tolist() and got[1].tolist() == ref[1].tolist()
+        n_pairs += len(ref[0])
+    assert n_pairs > 2000
