@@ -34,7 +34,7 @@ import numpy as np
 
 from .visibility import Feature
 
-__all__ = ["local_chains", "apply_chains", "UpdateError", "snap_parallel"]
+__all__ = ["local_chains", "apply_chains", "UpdateError", "tilt_parallel"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -56,16 +56,23 @@ def _in_arcs(theta, arcs):
     return False
 
 
-def snap_parallel(arcs, tol=1e-7):
-    """Arcs with every ray within ``tol`` rad of l's direction (0 or pi) made exactly
-    parallel: the rays along the D1 plane's own generator in the jittered D2 updates of
-    §4.2, which at x* lie on l and never meet it in the infinitesimal local model."""
+def tilt_parallel(arcs, side, meets, tol=1e-7, tilt=1e-9):
+    """§4.2's jitter, symbolically: rays of ``arcs`` within ``tol`` rad of l's direction
+    (0 or pi) whose feature is in ``meets`` lie along the D1 plane's other generator at x*.
+    In the jittered configuration such a ray meets l far away (outside the infinitesimal
+    local model) or never; ``meets[feature](side) -> bool`` says which, and the ray is
+    tilted by ``tilt`` towards l (meeting it at distance ~1/tilt) or away from it."""
 
-    def sn(a):
+    def sn(a, f):
         k = round(a / math.pi)
-        return k * math.pi if abs(a - k * math.pi) < tol else a
+        if f not in meets or abs(a - k * math.pi) >= tol:
+            return a
+        toward = meets[f](side)
+        sgn = -side if toward else side  # sign of sin(angle)
+        base = k * math.pi
+        return base + (sgn * tilt if k % 2 == 0 else -sgn * tilt)
 
-    return [(sn(a0), sn(a1), f0, f1) for a0, a1, f0, f1 in arcs]
+    return [(sn(a0, f0), sn(a1, f1), f0, f1) for a0, a1, f0, f1 in arcs]
 
 
 def local_chains(arcs, ell, side, mode):
@@ -627,3 +634,93 @@ def update_d1(cycles, ctx, generators, method):
 
 def _update_edges(cycles, ctx, generators, method):
     raise UpdateError("two-edge D1 update (4.2) not available here")
+
+
+# ---------------------------------------------------------------------------- §4.2 sliver
+def sliver_chains(segments, visible, far):
+    """Chains of the boundary of a planar region given by ``visible(p)``, from a soup of
+    labelled ``segments`` ``[(p0, p1, feature)]`` (the only places the boundary can run;
+    each is split at every crossing with the others). A boundary piece is kept, oriented
+    with the region on its left; pieces are joined at shared endpoints; ``far(p)`` marks
+    endpoints outside the model (ports). Returns ``(chains, loops)`` as
+    :func:`local_chains` does, ports being ``(feature, 'far')``."""
+    segs = [(np.asarray(a, float), np.asarray(b, float), f) for a, b, f in segments]
+    pieces = []
+    for i, (a, b, f) in enumerate(segs):
+        d = b - a
+        ts = [0.0, 1.0]
+        for j, (c, e, _) in enumerate(segs):
+            if i == j:
+                continue
+            g = e - c
+            den = d[0] * g[1] - d[1] * g[0]
+            if den == 0.0:
+                continue
+            w = c - a
+            t = (w[0] * g[1] - w[1] * g[0]) / den
+            u = (w[0] * d[1] - w[1] * d[0]) / den
+            if 0.0 < t < 1.0 and -1e-12 <= u <= 1.0 + 1e-12:
+                ts.append(t)
+        ts = sorted(set(ts))
+        L = float(np.hypot(d[0], d[1]))
+        if L == 0.0:
+            continue
+        nrm = np.array([-d[1], d[0]]) / L
+        for t0, t1 in zip(ts[:-1], ts[1:]):
+            if t1 - t0 < 1e-12:
+                continue
+            p0, p1 = a + t0 * d, a + t1 * d
+            mid = 0.5 * (p0 + p1)
+            dl = 1e-8 * (1.0 + abs(float(mid @ nrm)))  # across the piece: its own scale
+            lv, rv = visible(mid + dl * nrm), visible(mid - dl * nrm)
+            if lv and not rv:
+                pieces.append((p0, p1, f))
+            elif rv and not lv:
+                pieces.append((p1, p0, f))
+
+    def key(p):
+        return (round(float(p[0]), 7), round(float(p[1]), 7))
+
+    starts = {}
+    for i, pc in enumerate(pieces):
+        starts.setdefault(key(pc[0]), []).append(i)
+    used = set()
+    chains, loops = {}, []
+
+    def walk(i):
+        feats = [pieces[i][2]]
+        used.add(i)
+        cur = i
+        while True:
+            endp = pieces[cur][1]
+            if far(endp):
+                return feats, (pieces[cur][2], "far")
+            cands = [j for j in starts.get(key(endp), []) if j not in used]
+            if not cands:
+                return feats, None
+            if len(cands) > 1:
+                raise UpdateError("two-edge model: ambiguous vertex")
+            cur = cands[0]
+            used.add(cur)
+            if pieces[cur][2] != feats[-1]:
+                feats.append(pieces[cur][2])
+
+    for i, pc in enumerate(pieces):
+        if far(pc[0]):
+            feats, out = walk(i)
+            if out is None:
+                raise UpdateError("two-edge model: dangling chain")
+            ip = (pc[2], "far")
+            if ip in chains:
+                raise UpdateError("two-edge model: repeated port")
+            chains[ip] = (tuple(feats), out)
+    for i in range(len(pieces)):
+        if i in used:
+            continue
+        feats, out = walk(i)
+        if out is not None:
+            raise UpdateError("two-edge model: loop reaches far")
+        while len(feats) > 1 and feats[0] == feats[-1]:
+            feats.pop()
+        loops.append(tuple(feats))
+    return chains, loops

@@ -50,7 +50,7 @@ import numpy as np
 
 from . import d1_update as d1u
 from .backprojection3d import CellBackprojection, FeatureTable, canonical, consistent, form_factors
-from .curves import CurveKind
+from .curves import Curve, CurveKind
 from .d1_update import UpdateError
 from .scene import Scene, SceneError
 from .visibility import HORIZON, Evaluator, Feature
@@ -102,6 +102,33 @@ class _Geo:
 
     def h(self, p):
         return float((np.asarray(p) - self.o) @ self.nL)
+
+    def occluder_vertices(self):
+        if not hasattr(self, "_overts"):
+            vs = [mesh.vertices for _, mesh in self.scene.occluders() if mesh.face_count]
+            self._overts = np.concatenate(vs) if vs else np.zeros((0, 3))
+        return self._overts
+
+    def occluder_planes(self):
+        """Unit normals (F, 3), offsets (F,) and ``(mesh, face)`` of every occluder face
+        whose plane cuts the light (a face-plane D1 surface exists)."""
+        if not hasattr(self, "_planes"):
+            N, D, ids = [], [], []
+            lv = self.scene.light.vertices
+            tol = self.t.tol
+            for m, mesh in self.scene.occluders():
+                if not mesh.face_count:
+                    continue
+                nrm = mesh.face_normals()
+                for f in range(mesh.face_count):
+                    d = float(nrm[f] @ mesh.vertices[mesh.face(f)[0]])
+                    sd = lv @ nrm[f] - d
+                    if np.any(sd > tol) and np.any(sd < -tol):
+                        N.append(nrm[f])
+                        D.append(d)
+                        ids.append((m, f))
+            self._planes = (np.array(N).reshape(-1, 3), np.array(D), ids)
+        return self._planes
 
     def to2(self, y):
         d = np.asarray(y) - self.o
@@ -268,24 +295,30 @@ def _pt_seg(p, a, b):
     return float(np.linalg.norm(p - (a + t * d)))
 
 
-def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int, snap: bool = False):
+def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int, meets=None):
     """EV: occluder vertex ``v`` of mesh ``m`` crosses light edge ``i`` (module docstring).
-    ``snap``: rays along the light edge are exactly parallel (§4.2 decomposition)."""
+    ``meets``: rays along the light edge in a §4.2 decomposition
+    (:func:`core.d1_update.tilt_parallel`)."""
     geo = ctx.geo
     a, b = geo.L2[i], geo.L2[(i + 1) % geo.k]
     t = b - a
     th = math.atan2(t[1], t[0])
     arcs = _cone_at_vertex(geo, m, v, ctx.xs, th, ctx.tol)
-    if snap:
-        arcs = d1u.snap_parallel(arcs)
     V = geo.scene.meshes[m].vertices[v]
     PB = geo.proj(ctx.xb, V)
     sB = 1.0 if (t[0] * (PB[1] - a[1]) - t[1] * (PB[0] - a[0])) > 0 else -1.0
     ell = Feature("light", -1, -1, i)
-    old = d1u.local_chains(arcs, ell, -sB, "EV")
-    new = d1u.local_chains(arcs, ell, sB, "EV")
+    old, new = _two_models(arcs, ell, sB, "EV", meets)
     P2 = geo.proj(ctx.xs, V)
     return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
+
+
+def _two_models(arcs, ell, sB, mode, meets):
+    """The local models before (side ``-sB``) and after (``sB``) the crossing."""
+    if meets:
+        return (d1u.local_chains(d1u.tilt_parallel(arcs, -sB, meets), ell, -sB, mode),
+                d1u.local_chains(d1u.tilt_parallel(arcs, sB, meets), ell, sB, mode))
+    return d1u.local_chains(arcs, ell, -sB, mode), d1u.local_chains(arcs, ell, sB, mode)
 
 
 def _edge_line(ctx: _Ctx, x, feat: Feature):
@@ -301,7 +334,7 @@ def _edge_line(ctx: _Ctx, x, feat: Feature):
     return Ls[0], -side
 
 
-def update_eev(cycles, ctx: _Ctx, mv: int, v: int, me: int, a: int, b: int, snap: bool = False):
+def update_eev(cycles, ctx: _Ctx, mv: int, v: int, me: int, a: int, b: int, meets=None):
     """EEV: the projection of occluder vertex ``v`` (mesh ``mv``) crosses the projection of
     occluder edge ``ab`` (mesh ``me``) inside the light.
 
@@ -318,19 +351,16 @@ def update_eev(cycles, ctx: _Ctx, mv: int, v: int, me: int, a: int, b: int, snap
     t = np.array([g[1], -g[0]])  # visible side on the left
     th = math.atan2(t[1], t[0])
     arcs = _cone_at_vertex(geo, mv, v, ctx.xs, th, ctx.tol)
-    if snap:
-        arcs = d1u.snap_parallel(arcs)
     V = geo.scene.meshes[mv].vertices[v]
     lnB, occB = _edge_line(ctx, ctx.xb, feat)
     PB = geo.proj(ctx.xb, V)
     sB = 1.0 if -occB * (lnB[0] * PB[0] + lnB[1] * PB[1] + lnB[2]) > 0 else -1.0
-    old = d1u.local_chains(arcs, feat, -sB, "EV")
-    new = d1u.local_chains(arcs, feat, sB, "EV")
+    old, new = _two_models(arcs, feat, sB, "EV", meets)
     P2 = geo.proj(ctx.xs, V)
     return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
 
 
-def _update_corner(cycles, ctx: _Ctx, feat: Feature, Pt, out_dir, out_feat, back_dir, back_feat, snap=False):
+def _update_corner(cycles, ctx: _Ctx, feat: Feature, Pt, out_dir, out_feat, back_dir, back_feat, meets=None):
     """An occluder edge ``feat`` crosses a corner of the (clipped) light at ``Pt``: its
     outgoing boundary ray ``out_dir`` (feature ``out_feat``) and the reversed incoming one
     ``back_dir`` (``back_feat``); the corner's interior runs CCW from the first to the
@@ -341,23 +371,20 @@ def _update_corner(cycles, ctx: _Ctx, feat: Feature, Pt, out_dir, out_feat, back
     th = math.atan2(t[1], t[0])
     arcs = [(math.atan2(out_dir[1], out_dir[0]) - th, math.atan2(back_dir[1], back_dir[0]) - th,
              out_feat, back_feat)]
-    if snap:
-        arcs = d1u.snap_parallel(arcs)
     lnB, occB = _edge_line(ctx, ctx.xb, feat)
     sB = 1.0 if occB * (lnB[0] * Pt[0] + lnB[1] * Pt[1] + lnB[2]) > 0 else -1.0
-    old = d1u.local_chains(arcs, feat, -sB, "VE")
-    new = d1u.local_chains(arcs, feat, sB, "VE")
+    old, new = _two_models(arcs, feat, sB, "VE", meets)
     return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, Pt))
 
 
-def update_ve(cycles, ctx: _Ctx, j: int, m: int, a: int, b: int, snap: bool = False):
+def update_ve(cycles, ctx: _Ctx, j: int, m: int, a: int, b: int, meets=None):
     """VE: occluder edge ``ab`` of mesh ``m`` crosses light vertex ``j``."""
     geo = ctx.geo
     k = geo.k
     Lj = geo.L2[j]
     return _update_corner(cycles, ctx, geo.edge_name(m, a, b), Lj,
                           geo.L2[(j + 1) % k] - Lj, Feature("light", -1, -1, j),
-                          geo.L2[(j - 1) % k] - Lj, Feature("light", -1, -1, (j - 1) % k), snap)
+                          geo.L2[(j - 1) % k] - Lj, Feature("light", -1, -1, (j - 1) % k), meets)
 
 
 def update_hve(cycles, ctx: _Ctx, i: int, m: int, a: int, b: int):
@@ -395,78 +422,126 @@ def _in_light(geo, P2, eps):
     return True
 
 
+def _wall_at(geo, ctx, m, v, fab, th):
+    """The other boundary ray at occluder vertex ``v`` of the cone arc bounded by edge
+    ``fab``: ``(feature, sign of its sine relative to direction th)``."""
+    arcs = _cone_at_vertex(geo, m, v, ctx.xs, th, ctx.tol)
+    for a0, a1, f0, f1 in arcs:
+        if f0 == fab:
+            return f1, math.copysign(1.0, math.sin(a1))
+        if f1 == fab:
+            return f0, math.copysign(1.0, math.sin(a0))
+    raise UpdateError("D1 edge is not a silhouette at its vertex")
+
+
 def update_two_edges(cycles, ctx: _Ctx, gens):
     """§4.2, Lemma 1: a D1 surface of two separate coplanar edges ``ab`` and ``cd`` (an
-    occluder edge and a light edge, or two occluder edges). Jittering ``a`` out of the
-    plane splits it into four D2 surfaces ``acd, bcd`` (a / b crosses cd's line: EV, or
-    EEV for an occluder edge) and ``cab, dab`` (c / d crosses ab's line: VE, or EEV); the
-    update is the sequence of their updates in the realizable crossing order
-    ``[acd, bcd, cab, dab]`` if ``(b - a).(d - c) > 0``, else ``[bcd, acd, cab, dab]``. At
-    x* the rays along the other edge are exactly parallel (:func:`d1_update.snap_parallel`);
-    a surface whose vertex does not project inside the other edge's extent (and the light)
-    is not crossed. Constant time per pair."""
+    occluder edge and a light edge, or two occluder edges), in constant time.
+
+    At x* the projections of ``ab`` and ``cd`` lie on one line; next to it, on either side,
+    the projected ``ab`` line leaves ``cd``'s by an infinitesimal angle, so the change is
+    confined to a sliver along the common line. Scaling the distances across the line
+    (the limit of §4.2's jittered EV surfaces, whose four crossings in a realizable order
+    compose to this), the sliver is an exact small arrangement: the line of ``cd`` (with
+    the light, or ``cd``'s occluder, on its side), ``ab``'s line through the offsets of
+    ``a`` and ``b`` measured next to x* in cell b (negated on the other side), and, as
+    walls across the sliver, the boundary rays at ``a``, ``b`` (their silhouette
+    neighbours) and at ``c``, ``d`` (the adjacent light edges or silhouette neighbours).
+    Its boundary chains on the two sides (:func:`core.d1_update.sliver_chains`) are
+    exchanged by the port reconnection."""
     geo = ctx.geo
     eds = [g for g in gens if g[0] == "edge"]
     les = [g for g in gens if g[0] == "light-edge"]
     if len(eds) + len(les) != 2 or len(gens) != 2 or len(eds) == 0:
         raise UpdateError(f"D1 of generators {tuple(g[0] for g in gens)}: no two-edge update")
+    xs = ctx.xs
+    xq = xs + 1e-3 * (ctx.xb - xs)
     _, m1, a, b = eds[0]
     M1 = geo.scene.meshes[m1].vertices
     A3, B3 = M1[a], M1[b]
+    fab = geo.edge_name(m1, a, b)
+    k = geo.k
     if les:
         i = les[0][1]
-        k = geo.k
-        C3, D3 = geo.scene.light.vertices[i], geo.scene.light.vertices[(i + 1) % k]
         C2, D2 = geo.L2[i], geo.L2[(i + 1) % k]
+        Cq, Dq = C2, D2
     else:
         _, m2, c, d = eds[1]
         M2 = geo.scene.meshes[m2].vertices
         C3, D3 = M2[c], M2[d]
-        C2, D2 = geo.proj(ctx.xs, C3), geo.proj(ctx.xs, D3)
-    A2, B2 = geo.proj(ctx.xs, A3), geo.proj(ctx.xs, B3)
-    # parameters along the common line at x*
+        C2, D2 = geo.proj(xs, C3), geo.proj(xs, D3)
+        Cq, Dq = geo.proj(xq, C3), geo.proj(xq, D3)
+        fcd = geo.edge_name(m2, c, d)
     dl = D2 - C2
-    if float(dl @ dl) == 0.0:
+    ll = float(dl @ dl)
+    if ll == 0.0:
         raise UpdateError("edge projects to a point")
-    par = lambda P: float((P - C2) @ dl) / float(dl @ dl)  # noqa: E731
-    ta, tb = par(A2), par(B2)
-    lo, hi = min(ta, tb), max(ta, tb)
-    eps = 1e-12
+    tdir = dl / math.sqrt(ll)
+    nleft = np.array([-tdir[1], tdir[0]])
+    th = math.atan2(tdir[1], tdir[0])
+    ta = float((geo.proj(xs, A3) - C2) @ dl) / ll
+    tb = float((geo.proj(xs, B3) - C2) @ dl) / ll
+    dq = Dq - Cq
+    lq = float(np.hypot(dq[0], dq[1]))
 
-    def inside(P2):
-        return _in_light(geo, P2, 1e-9 * float(np.max(np.abs(geo.L2))))
+    def off(P):
+        w = P - Cq
+        return float(dq[0] * w[1] - dq[1] * w[0]) / lq
 
+    ya, yb = off(geo.proj(xq, A3)), off(geo.proj(xq, B3))
+    sc = max(abs(ya), abs(yb))
+    if sc == 0.0:
+        raise UpdateError("edge does not leave the D1 line")
+    ya, yb = ya / sc, yb / sc
+    ln, occ = _edge_line(ctx, xs, fab)
+    sig_o = 1.0 if float((ln[:2] * occ) @ nleft) > 0 else -1.0
+    ra, tau_a = _wall_at(geo, ctx, m1, a, fab, th)
+    rb, tau_b = _wall_at(geo, ctx, m1, b, fab, th)
+    if tau_a != sig_o or tau_b != sig_o:
+        raise UpdateError("reflex silhouette at a D1 edge's vertex")
+    Y = 1e6
+    lo_ab, hi_ab = min(ta, tb), max(ta, tb)
+    walls = []
     if les:
-        ev = {
-            "acd": (lambda cy: update_ev(cy, ctx, i, m1, a, snap=True)) if eps < ta < 1 - eps else None,
-            "bcd": (lambda cy: update_ev(cy, ctx, i, m1, b, snap=True)) if eps < tb < 1 - eps else None,
-            "cab": (lambda cy: update_ve(cy, ctx, i, m1, a, b, snap=True)) if lo + eps < 0 < hi - eps else None,
-            "dab": (lambda cy: update_ve(cy, ctx, (i + 1) % k, m1, a, b, snap=True)) if lo + eps < 1 < hi - eps else None,
-        }
+        walls = [((0.0, 0.0), (1.0, 0.0), Feature("light", -1, -1, i)),
+                 ((0.0, 0.0), (0.0, Y), Feature("light", -1, -1, (i - 1) % k)),
+                 ((1.0, 0.0), (1.0, Y), Feature("light", -1, -1, (i + 1) % k))]
+
+        def lit(p):
+            return 0.0 < p[0] < 1.0 and p[1] > 0.0
+        sig_c = 0.0
     else:
-        ev = {
-            "acd": (lambda cy: update_eev(cy, ctx, m1, a, m2, c, d, snap=True))
-            if eps < ta < 1 - eps and inside(A2) else None,
-            "bcd": (lambda cy: update_eev(cy, ctx, m1, b, m2, c, d, snap=True))
-            if eps < tb < 1 - eps and inside(B2) else None,
-            "cab": (lambda cy: update_eev(cy, ctx, m2, c, m1, a, b, snap=True))
-            if lo + eps < 0 < hi - eps and inside(C2) else None,
-            "dab": (lambda cy: update_eev(cy, ctx, m2, d, m1, a, b, snap=True))
-            if lo + eps < 1 < hi - eps and inside(D2) else None,
-        }
-    first = ["acd", "bcd"] if float((B3 - A3) @ (D3 - C3)) > 0 else ["bcd", "acd"]
-    orders = [first + ["cab", "dab"], first[::-1] + ["dab", "cab"]]  # same parity
-    err = None
-    for order in orders:
-        try:
-            cur = list(cycles)
-            for nm in order:
-                if ev[nm] is not None:
-                    cur = ev[nm](cur)
-            return cur
-        except UpdateError as e:
-            err = e
-    raise err
+        lnc, occc = _edge_line(ctx, xs, fcd)
+        sig_c = 1.0 if float((lnc[:2] * occc) @ nleft) > 0 else -1.0
+        rc, tau_c = _wall_at(geo, ctx, m2, c, fcd, th)
+        rd, tau_d = _wall_at(geo, ctx, m2, d, fcd, th)
+        if tau_c != sig_c or tau_d != sig_c:
+            raise UpdateError("reflex silhouette at a D1 edge's vertex")
+        walls = [((0.0, 0.0), (1.0, 0.0), fcd), ((0.0, 0.0), (0.0, sig_c * Y), rc),
+                 ((1.0, 0.0), (1.0, sig_c * Y), rd)]
+
+        def lit(p):
+            return not (0.0 < p[0] < 1.0 and sig_c * p[1] > 0.0)
+
+    def model(s):
+        ua, ub = s * ya, s * yb
+        segs = walls + [((ta, ua), (tb, ub), fab), ((ta, ua), (ta, ua + sig_o * Y), ra),
+                        ((tb, ub), (tb, ub + sig_o * Y), rb)]
+
+        def yab(t):
+            return ua + (t - ta) * (ub - ua) / (tb - ta)
+
+        def vis(p):
+            if not lit(p):
+                return False
+            return not (lo_ab < p[0] < hi_ab and sig_o * (p[1] - yab(p[0])) > 0.0)
+
+        return d1u.sliver_chains(segs, vis, lambda p: abs(p[1]) >= 0.999 * Y)
+
+    old, new = model(-1.0), model(1.0)
+    lo, hi = max(lo_ab, 0.0), min(hi_ab, 1.0)
+    P2 = C2 + dl * (0.5 * (lo + hi))
+    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
 
 
 # ---------------------------------------------------------------------------- the mesh graph
@@ -496,6 +571,7 @@ class _Graph:
     def __init__(self, scene, mid, sub, curves, tol):
         mesh = scene.meshes[mid]
         self.mesh = mesh
+        self.mid = mid
         self.pos = _positions(mesh, sub)
         off = np.asarray(sub.face_offsets)
         idx = np.asarray(sub.face_indices)
@@ -698,6 +774,11 @@ def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps
     curves = g.curves_on(key, [fa, fb])
     res = list(cycles)
     kinds = []
+    if oa != ob:
+        hidden = _curves_along_mesh_edge(scene, g, geo, key, oa, curves, tol)
+        if hidden == "reseed":
+            return "reseed", "aligned-mesh-edge"
+        curves = curves + hidden
     if oa != ob and not _coplanar(g, fa, fb, tol):
         # receiver's own horizon / self-occlusion change (module docstring)
         lv = scene.light.vertices
@@ -709,6 +790,10 @@ def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps
         kinds.append("mesh-edge")
     if any(c.kind == CurveKind.D0 for c in curves):
         return "reseed", "D0"
+    if any(c.kind == CurveKind.D1 and not _d1_handled(c.generators) for c in curves):
+        # several generators in one plane (a face with a coplanar light edge, three
+        # edges, ...): no symbolic update; re-seeded by design (counted as reseeds)
+        return "reseed", "D1-multi"
     if any(c.kind == CurveKind.D1 and ("light-plane",) in c.generators for c in curves):
         # the light's own plane: behind it nothing is lit; coming out of it, re-seed
         if geo.h(xb) <= tol:
@@ -734,6 +819,44 @@ def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps
     if last_err is not None:
         raise last_err
     return cur, "+".join(kinds + [_kind_name(c, method) for c in perms[-1]])
+
+
+def _curves_along_mesh_edge(scene, g, geo, key, face, curves, tol):
+    """Critical surfaces containing an original edge of the receiver: their curves run
+    along the edge and split no face, so the mesh does not list them. Face-plane D1
+    surfaces (an occluder face's plane through the edge, cutting the light) are returned
+    as curves; a light edge's plane through the edge (EV / edge-light-edge D1 surfaces
+    along it) returns ``'reseed'``."""
+    p, q = g.pos[key[0]], g.pos[key[1]]
+    lv = scene.light.vertices
+    k = len(lv)
+    for i in range(k):
+        c, d = lv[i], lv[(i + 1) % k]
+        nn = np.cross(d - c, p - c)
+        ln = float(np.linalg.norm(nn))
+        if ln > 0 and abs(float(nn @ (q - c))) / ln <= tol:
+            # an occluder vertex in front of the light on that plane: EV / D1 along the edge
+            V = geo.occluder_vertices()
+            hv = (V - geo.o) @ geo.nL
+            if np.any((np.abs((V - c) @ nn) / ln <= tol) & (hv > tol) & (hv < geo.h(p) - tol)):
+                return "reseed"
+    N, D, ids = geo.occluder_planes()
+    if not len(ids):
+        return []
+    on = np.nonzero((np.abs(N @ p - D) <= tol) & (np.abs(N @ q - D) <= tol))[0]
+    have = {c.generators for c in curves}
+    out = []
+    for j in on:
+        m, f = ids[j]
+        gens = (("face", int(m), int(f)),)
+        if gens not in have:
+            out.append(Curve(CurveKind.D1, np.array([p, q]), (g.mid, int(face)), gens))
+    return out
+
+
+def _d1_handled(gens) -> bool:
+    kinds = sorted(g[0] for g in gens)
+    return kinds in (["face"], ["edge", "light-edge"], ["edge", "edge"], ["light-plane"])
 
 
 def _kind_name(c, method):

@@ -127,3 +127,18 @@ def test_d2_updates_random_scenes(seed):
     sc = random_scene(seed, 3)
     rows = local_updates(sc, build_mesh(sc), {CurveKind.EV, CurveKind.VE}, 1e-7, receivers={0})
     _check([r for r in rows if r[0] in (("EV",), ("VE",))], None, 100)
+
+
+def _two_edge(c):
+    return c.kind != CurveKind.D1 or sorted(g[0] for g in c.generators) in (["edge", "light-edge"], ["edge", "edge"])
+
+
+@pytest.mark.parametrize("which", ["aligned-box"])
+def test_two_edge_d1_updates(which):
+    # §4.2: an occluder edge coplanar with a light edge (the box's edges parallel to the
+    # square light's) or with another occluder edge; the sliver model against brute force
+    from tests.propagate.test_propagate import _scene
+
+    sc = _scene(0.0) if which == "aligned-box" else _two_boxes()
+    rows = local_updates(sc, build_mesh(sc), {CurveKind.D1}, 1e-5, keep=_two_edge)
+    _check(rows, "D1", 8)
