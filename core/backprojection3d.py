@@ -217,52 +217,75 @@ class CellBackprojection:
 
 def form_factors(bps, X, Nrm, table: FeatureTable | None = None) -> np.ndarray:
     """F for each point ``X[i]`` (normal ``Nrm[i]``, unit) from backprojection ``bps[i]``
-    (a :class:`CellBackprojection`; repeated objects are grouped), fully vectorised."""
+    (a :class:`CellBackprojection` or None; repeated objects are grouped), vectorised."""
+    N = len(X)
+    if N == 0:
+        return np.zeros(0)
+    uniq: dict = {}
+    group = np.empty(N, dtype=np.int64)
+    objs = []
+    for i, bp in enumerate(bps):
+        key = id(bp)
+        j = uniq.get(key)
+        if j is None:
+            j = uniq[key] = len(objs)
+            objs.append(bp)
+        group[i] = j
+    if table is None:
+        table = next((bp.table for bp in objs if bp is not None), None)
+        if table is None:
+            return np.zeros(N)
+    return grouped_form_factors(objs, group, X, Nrm, table)
+
+
+def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable) -> np.ndarray:
+    """F at points ``X`` (N, 3) (unit normals ``Nrm``), point ``i`` seeing the light through
+    backprojection ``objs[group[i]]`` (None or no cycles: 0). All points of all groups at
+    once: each group's slot arrays (generator per slot, next, previous) are expanded to its
+    points with ``np.repeat``, then the polygon vertices (intersections of consecutive
+    generator lines at each point) and Lambert's edge terms are computed in one pass."""
     N = len(X)
     F = np.zeros(N)
-    if N == 0:
+    if N == 0 or not objs:
         return F
-    if table is None:
-        table = bps[0].table
-    # group points by backprojection object
-    fids, nxts, prvs, owners = [], [], [], []
-    base = 0
-    cache = {}
-    for i, bp in enumerate(bps):
+    sizes = np.zeros(len(objs), dtype=np.int64)
+    fids, nxts, prvs = [], [], []
+    for j, bp in enumerate(objs):
         if bp is None or not bp.cycles:
             continue
-        key = id(bp)
-        if key not in cache:
-            cache[key] = bp.arrays()
-        fid, nxt, prv = cache[key]
+        fid, nxt, prv = bp.arrays()
+        sizes[j] = len(fid)
         fids.append(fid)
-        nxts.append(nxt + base)
-        prvs.append(prv + base)
-        owners.append(np.full(len(fid), i, dtype=np.int64))
-        base += len(fid)
+        nxts.append(nxt)
+        prvs.append(prv)
     if not fids:
         return F
-    fid = np.concatenate(fids)
-    nxt = np.concatenate(nxts)
-    prv = np.concatenate(prvs)
-    own = np.concatenate(owners)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    cfid, cnxt, cprv = np.concatenate(fids), np.concatenate(nxts), np.concatenate(prvs)
+    per = sizes[group]  # slots per point
+    T = int(per.sum())
+    if T == 0:
+        return F
+    own = np.repeat(np.arange(N), per)
+    pbase = np.concatenate([[0], np.cumsum(per)[:-1]])  # first slot of each point
+    local = np.arange(T) - pbase[own]
+    gidx = starts[group][own] + local
+    fid = cfid[gidx]
+    nxt = pbase[own] + cnxt[gidx]
+    prv = pbase[own] + cprv[gidx]
     Xs, Ns = X[own], Nrm[own]
     V, _ = polygon_points(table, fid, nxt, Xs, Ns)
-    # coincident consecutive lines (a point on a D1 plane): the vertex between them is
-    # undefined but both edges lie on one line, so any point of it will do: the next one
-    # Every vertex of a visible polygon lies in the light: one far outside is an
-    # intersection of nearly coincident lines (x on or next to a D1 plane), ill-conditioned;
-    # both edges lie on (almost) one line, so the same replacement applies.
+    # Every vertex of a visible polygon lies in the light: one far outside (or undefined)
+    # is an intersection of (nearly) coincident consecutive lines (x on or next to a D1
+    # plane); both edges lie on (almost) one line, so the next vertex replaces it.
     L2 = table.L2
     k = len(L2)
     with np.errstate(invalid="ignore"):
         Ed = np.roll(L2, -1, axis=0) - L2
         lens = np.hypot(Ed[:, 0], Ed[:, 1])
-        outside = np.zeros(len(V), dtype=bool)
         slack = 1e-7 * float(np.max(lens))
-        for i in range(k):
-            val = (Ed[i, 0] * (V[:, 1] - L2[i, 1]) - Ed[i, 1] * (V[:, 0] - L2[i, 0])) / lens[i]
-            outside |= val < -slack
+        val = (Ed[None, :, 0] * (V[:, 1:2] - L2[None, :, 1]) - Ed[None, :, 1] * (V[:, 0:1] - L2[None, :, 0])) / lens
+        outside = np.any(val < -slack, axis=1)
     bad = ~np.all(np.isfinite(V), axis=1) | outside
     for _ in range(4):
         if not np.any(bad):

@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import d1_update as d1u
-from .backprojection3d import CellBackprojection, FeatureTable, canonical, consistent, form_factors
+from .backprojection3d import CellBackprojection, FeatureTable, canonical, consistent, grouped_form_factors
 from .curves import Curve, CurveKind
 from .d1_update import UpdateError
 from .scene import Scene, SceneError
@@ -604,19 +604,51 @@ class _Graph:
         self.tol = tol
         self.fn = mesh.face_normals()
 
+    def _face_segments(self, f):
+        """(A, B, curves) of every curve segment on original face f, as arrays."""
+        cache = self.__dict__.setdefault("_segs", {})
+        if f not in cache:
+            A, B, own = [], [], []
+            cs = self.by_face.get(f, [])
+            for ci, c in enumerate(cs):
+                sg = c.segments()
+                A.append(sg[:, 0])
+                B.append(sg[:, 1])
+                own.append(np.full(len(sg), ci))
+            if cs:
+                A, B, own = np.concatenate(A), np.concatenate(B), np.concatenate(own)
+                D = B - A
+                L2 = np.einsum("ij,ij->i", D, D)
+                cache[f] = (A, D, np.where(L2 > 0, L2, np.inf), own, cs)
+            else:
+                cache[f] = None
+        return cache[f]
+
     def curves_on(self, key, faces):
+        """Curves of the faces' original faces with the edge ``key`` on one of their
+        segments (both ends within the snap tolerance), vectorised per face."""
         p, q = self.pos[key[0]], self.pos[key[1]]
         out = []
         seen = set()
-        for f in faces:
-            for c in self.by_face.get(int(self.origin[f]), []):
-                if id(c) in seen:
-                    continue
-                for a, b in c.segments():
-                    if _on_segment(p, q, a, b, self.tol):
-                        out.append(c)
-                        seen.add(id(c))
-                        break
+        tol2 = self.tol * self.tol
+        for f in {int(self.origin[ff]) for ff in faces}:
+            data = self._face_segments(f)
+            if data is None:
+                continue
+            A, D, L2, own, cs = data
+            ok = np.ones(len(A), dtype=bool)
+            sl = self.tol / np.sqrt(L2)
+            for x in (p, q):
+                W = x - A
+                t = np.einsum("ij,ij->i", W, D) / L2
+                ok &= (t >= -sl) & (t <= 1 + sl)
+                R = W - t[:, None] * D
+                ok &= np.einsum("ij,ij->i", R, R) <= tol2
+            for ci in np.unique(own[ok]):
+                c = cs[int(ci)]
+                if id(c) not in seen:
+                    seen.add(id(c))
+                    out.append(c)
         return out
 
 
@@ -677,21 +709,39 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
         fs = g.cells[c]
         return g.centroid[fs[0]]
 
-    def seed(c, x, why):
-        topo = _brute(ev, x, normals[c])
-        cells[c] = CellBackprojection(topo, table, source=why)
+    pending: dict = {}  # cell -> (point, why): brute-force seeds, evaluated in batches
 
-    order = sorted(g.cells)
-    for start in order:
-        if start in cells:
+    def flush():
+        ids = list(pending)
+        pts = np.array([pending[c][0] for c in ids])
+        nrm = np.array([normals[c] for c in ids])
+        r = ev.evaluate(pts, nrm, backprojection=True)
+        for c, bp in zip(ids, r.backprojections):
+            cells[c] = CellBackprojection(bp.topology(), table, source=pending[c][1])
+        pending.clear()
+        return ids
+
+    # one seed per connected component of the cell graph, all in one evaluator call
+    comp_seen = set()
+    for start in sorted(g.cells):
+        if start in comp_seen:
             continue
-        seed(start, rep_point(start), "seed")
+        comp_seen.add(start)
+        stack = [start]
+        while stack:
+            a = stack.pop()
+            for b, *_ in g.adj.get(a, []):
+                if b not in comp_seen:
+                    comp_seen.add(b)
+                    stack.append(b)
+        pending[start] = (rep_point(start), "seed")
         st["seeds"] += 1
-        queue = deque([start])
+    queue = deque(flush() if pending else [])
+    while queue:
         while queue:
             a = queue.popleft()
             for b, fa, fb, key in g.adj.get(a, []):
-                if b in cells:
+                if b in cells or b in pending:
                     continue
                 xb = g.centroid[fb]
                 nb = normals[b]
@@ -700,10 +750,9 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                 except (UpdateError, ZeroDivisionError, FloatingPointError) as e:
                     res, kind = None, f"error: {e}"
                 if res == "reseed":
-                    seed(b, xb, "reseed")
+                    pending[b] = (xb, "reseed")
                     st["reseeds"] += 1
                     bump(st["updates"], kind)
-                    queue.append(b)
                     continue
                 ok = res is not None and (verify == "none" or consistent(res, table, xb, nb, eps))
                 if ok and verify == "strict":
@@ -711,13 +760,15 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                 if ok:
                     cells[b] = CellBackprojection(res, table)
                     bump(st["updates"], kind)
+                    queue.append(b)
                 else:
                     st["fallbacks"] += 1
                     bump(st["rejected"], kind.split(":")[0])
                     logbook.append((mid, a, b, kind))
                     log.info("propagation fallback on mesh %d cell %d -> %d (%s)", mid, a, b, kind)
-                    seed(b, xb, "fallback")
-                queue.append(b)
+                    pending[b] = (xb, "fallback")
+        if pending:
+            queue.extend(flush())
     if verify == "full" and cells:
         ids = sorted(cells)
         pts = np.array([rep_point(c) for c in ids])
@@ -825,32 +876,47 @@ def _curves_along_mesh_edge(scene, g, geo, key, face, curves, tol):
     """Critical surfaces containing an original edge of the receiver: their curves run
     along the edge and split no face, so the mesh does not list them. Face-plane D1
     surfaces (an occluder face's plane through the edge, cutting the light) are returned
-    as curves; a light edge's plane through the edge (EV / edge-light-edge D1 surfaces
-    along it) returns ``'reseed'``."""
-    p, q = g.pos[key[0]], g.pos[key[1]]
-    lv = scene.light.vertices
-    k = len(lv)
-    for i in range(k):
-        c, d = lv[i], lv[(i + 1) % k]
-        nn = np.cross(d - c, p - c)
-        ln = float(np.linalg.norm(nn))
-        if ln > 0 and abs(float(nn @ (q - c))) / ln <= tol:
-            # an occluder vertex in front of the light on that plane: EV / D1 along the edge
-            V = geo.occluder_vertices()
-            hv = (V - geo.o) @ geo.nL
-            if np.any((np.abs((V - c) @ nn) / ln <= tol) & (hv > tol) & (hv < geo.h(p) - tol)):
-                return "reseed"
-    N, D, ids = geo.occluder_planes()
-    if not len(ids):
-        return []
-    on = np.nonzero((np.abs(N @ p - D) <= tol) & (np.abs(N @ q - D) <= tol))[0]
+    as curves; a light edge's plane through the edge holding an occluder vertex (EV /
+    edge-light-edge D1 surfaces along it) returns ``'reseed'``. Cached per edge."""
+    if "_along" not in g.__dict__:
+        g._along = _along_edges(scene, g, geo, tol)
+    res = g._along.get(key, ())
+    if res == "reseed":
+        return res
     have = {c.generators for c in curves}
-    out = []
-    for j in on:
-        m, f = ids[j]
-        gens = (("face", int(m), int(f)),)
-        if gens not in have:
-            out.append(Curve(CurveKind.D1, np.array([p, q]), (g.mid, int(face)), gens))
+    p, q = g.pos[key[0]], g.pos[key[1]]
+    return [Curve(CurveKind.D1, np.array([p, q]), (g.mid, int(face)), gens) for gens in res if gens not in have]
+
+
+def _along_edges(scene, g, geo, tol):
+    """``key -> 'reseed' | (generators, ...)`` for every original edge of the receiver
+    (edges between output faces of different original faces), all at once."""
+    keys = sorted({key for lst in g.adj.values() for _, fa, fb, key in lst if g.origin[fa] != g.origin[fb]})
+    out = {}
+    if not keys:
+        return out
+    K = np.array(keys)
+    P, Q = g.pos[K[:, 0]], g.pos[K[:, 1]]
+    lv = scene.light.vertices
+    V = geo.occluder_vertices()
+    hv = (V - geo.o) @ geo.nL
+    for i in range(len(lv)):
+        c, d = lv[i], lv[(i + 1) % len(lv)]
+        nn = np.cross(d - c, P - c)
+        ln = np.linalg.norm(nn, axis=1)
+        hit = np.nonzero((ln > 0) & (np.abs(np.einsum("ij,ij->i", nn, Q - c)) <= tol * ln))[0]
+        for e in hit:
+            front = (hv > tol) & (hv < geo.h(P[e]) - tol)
+            if np.any((np.abs((V - c) @ nn[e]) <= tol * ln[e]) & front):
+                out[keys[e]] = "reseed"
+    N, D, ids = geo.occluder_planes()
+    if len(ids):
+        on = (np.abs(P @ N.T - D) <= tol) & (np.abs(Q @ N.T - D) <= tol)
+        for e, j in zip(*np.nonzero(on)):
+            if out.get(keys[e]) == "reseed":
+                continue
+            m, f = ids[j]
+            out[keys[e]] = out.get(keys[e], ()) + ((("face", int(m), int(f)),),)
     return out
 
 
@@ -906,9 +972,10 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
         X = pos[np.asarray(sub.face_indices)]
         cf = sub.corner_face()
         cell = np.asarray(sub.face_cell)[cf] if sub.face_cell is not None else cf
-        bps = [rp.cells[int(c)] for c in cell]
-        Ncell = np.array([rp.cell_normal[int(c)] for c in cell]).reshape(-1, 3)
-        F = form_factors(bps, X, Ncell, propagation.table)
+        ucell, inv = np.unique(np.asarray(cell, dtype=np.int64), return_inverse=True)
+        objs = [rp.cells.get(int(c)) for c in ucell]
+        Ncell = np.array([rp.cell_normal[int(c)] for c in ucell]).reshape(-1, 3)[inv]
+        F = grouped_form_factors(objs, inv, X, Ncell, propagation.table)
         # points behind / on the light plane get 0 like the evaluator
         h = (X - propagation.table.o) @ propagation.table.nL
         F[h <= propagation.evaluator.tol] = 0.0
