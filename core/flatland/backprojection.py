@@ -1443,7 +1443,14 @@ class Propagator:
         step = max(1, 1_000_000 // m)
         cand = []              # (query, row, t float, et, sure) in (query, row) order
         ra_all, rb_all = rw["ra"], rw["rb"]
-        for q0 in range(0, nq, step):
+        if m > self.walk_dense_rows:
+            # many lines: per link, only the lines with both endpoints in the bounding
+            # box of (source, u, w) can cross (u, w) beyond them (they lie on p*-z)
+            cand = self._walk_sparse(U, W, UI, HU, HW, ex, ey, aex)
+            nq_dense = 0
+        else:
+            nq_dense = nq
+        for q0 in range(0, nq_dense, step):
             q1 = min(nq, q0 + step)
             u, w = U[q0:q1, None, :], W[q0:q1, None, :]
             lu = ex[None] * (u[..., 1] - RA[None, :, 1])
@@ -1591,6 +1598,105 @@ class Propagator:
             out[q] = lst
         return out
 
+    walk_dense_rows = 20000     # above this many lines, :meth:`walks` selects per link
+
+    def _walk_sparse(self, U, W, UI, HU, HW, ex, ey, aex):
+        """First stage of :meth:`walks` for many lines: per link the rows whose endpoints
+        lie in the bounding box of (S0, S1, u, w) (pairs) or (S, u, w) (lines through a
+        source end S) -- every line crossing the stretch beyond its endpoints does, as
+        they lie on p*-z -- then the same certified tests as the dense stage."""
+        np = self.np
+        rw = self._rw
+        RA, RH, rk = rw["RA"], rw["RH"], rw["rk"]
+        ra, rb = rw["ra"], rw["rb"]
+        nP = rw["nP"]
+        E = self._emit_arr
+        nE = len(E)
+        XY = self.XY
+        X = XY[E]
+        S0, S1 = self.S0, self.S1
+        eH = self._eH
+        out = []
+        qs_, rs_ = [], []
+        tot = 0
+
+        def flush():
+            if not qs_:
+                return
+            qi = np.concatenate(qs_)
+            ri = np.concatenate(rs_)
+            qs_.clear()
+            rs_.clear()
+            u, w = U[qi], W[qi]
+            A = RA[ri]
+            exr, eyr = ex[ri], ey[ri]
+            lu = exr * (u[:, 1] - A[:, 1])
+            ru = eyr * (u[:, 0] - A[:, 0])
+            ou = lu - ru
+            eu = _ORIENT_BOUND * (np.abs(lu) + np.abs(ru))
+            lw = exr * (w[:, 1] - A[:, 1])
+            rw_ = eyr * (w[:, 0] - A[:, 0])
+            ow = lw - rw_
+            ew = (_ORIENT_BOUND * (np.abs(lw) + np.abs(rw_))
+                  + 4 * _EPS * (np.abs(w[:, 0]) + np.abs(w[:, 1])) * aex[ri])
+            same = (ou * ow > 0) & (np.abs(ou) > eu) & (np.abs(ow) > ew)
+            same |= (ra[ri] == UI[qi]) | (rb[ri] == UI[qi])
+            k = np.nonzero(~same)[0]
+            qi, ri, ou, eu, ow, ew = qi[k], ri[k], ou[k], eu[k], ow[k], ew[k]
+            cross = (np.abs(ou) > eu) & (np.abs(ow) > ew)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = ou / (ou - ow)
+                et = (eu * np.abs(1 - t) + ew * np.abs(t)) / (np.abs(ou - ow) - eu - ew) \
+                    + 4 * _EPS
+                dH = HW[qi] - HU[qi]
+                hz = HU[qi] + t * dH
+                ehz = et * np.abs(dH) + 3 * eH
+            beyond = hz - RH[ri] > ehz
+            notb = RH[ri] - hz > ehz
+            keep = ~(cross & notb)
+            out.append((qi[keep], ri[keep], t[keep], et[keep], (cross & beyond)[keep]))
+        # lines through a source end S and e: e lies on S-z, so its angle around S lies
+        # between those of u and w (float angles, 1e-9 rad margin): a slice of the
+        # endpoints sorted by angle around S
+        dx, dy = self.geom.d
+        dn = math.hypot(dx, dy)
+        sig = self.sc.sigma
+
+        def ang(S, px, py):
+            vx, vy = px - S[0], py - S[1]
+            return np.arctan2(sig * (dx * vy - dy * vx) / dn, (dx * vx + dy * vy) / dn)
+        by_ang = []
+        for S in (S0, S1):
+            a_ = ang(S, X[:, 0], X[:, 1])
+            o = np.argsort(a_, kind="stable")
+            by_ang.append((o, a_[o], ang(S, U[:, 0], U[:, 1]), ang(S, W[:, 0], W[:, 1])))
+        for q in range(len(U)):
+            u, w = U[q], W[q]
+            mw = 4 * _EPS * (abs(w[0]) + abs(w[1])) + 1e-300
+            xs = [u[0], w[0], S0[0], S1[0]]
+            ys = [u[1], w[1], S0[1], S1[1]]
+            x0, x1, y0, y1 = min(xs) - mw, max(xs) + mw, min(ys) - mw, max(ys) + mw
+            inb = (X[:, 0] >= x0) & (X[:, 0] <= x1) & (X[:, 1] >= y0) & (X[:, 1] <= y1)
+            full = np.zeros(len(XY), bool)
+            full[E[inb]] = True
+            sel = [np.nonzero(full[ra[:nP]] & full[rb[:nP]])[0]]
+            for base, (o, a_s, au, aw) in zip((nP, nP + nE), by_ang):
+                lo = min(au[q], aw[q]) - 1e-9
+                hi = max(au[q], aw[q]) + 1e-9
+                i0 = int(np.searchsorted(a_s, lo))
+                i1 = int(np.searchsorted(a_s, hi, side="right"))
+                sel.append(base + np.sort(o[i0:i1]))
+            r = np.concatenate(sel)
+            if len(r):
+                qs_.append(np.full(len(r), q, np.int64))
+                rs_.append(r)
+                tot += len(r)
+                if tot > 1_000_000:
+                    flush()
+                    tot = 0
+        flush()
+        return out
+
     def _clear_items(self, items, U, W, exact_tz):
         """:meth:`clear` for walk items [q, r, pts, src, t, et, exact (tt, z) or None]:
         z = u + t (w - u) in floats with its height's error bound, against the line's
@@ -1735,23 +1841,51 @@ class Propagator:
         A, B = self.BA, self.BB
         eH = self._eH
         nb = len(A)
-        step = max(1, 400000 // nb)
-        for i0 in range(0, len(new), step):
-            rr = new[i0:i0 + step]
-            pa, pb = rw["RA"][rr][:, None, :], rw["RB"][rr][:, None, :]
-            exx, exy = pb[..., 0] - pa[..., 0], pb[..., 1] - pa[..., 1]
-            la = exx * (A[None, :, 1] - pa[..., 1])
-            ra = exy * (A[None, :, 0] - pa[..., 0])
-            lb = exx * (B[None, :, 1] - pa[..., 1])
-            rb = exy * (B[None, :, 0] - pa[..., 0])
+        if not hasattr(self, "_bx"):
+            # blocking segments sorted by their smallest x, for the x-window of a line
+            bx0 = np.minimum(A[:, 0], B[:, 0])
+            o = np.argsort(bx0, kind="stable")
+            self._bx = (o, bx0[o], float(np.max(np.abs(A[:, 0] - B[:, 0]))))
+            self._Hmax = float(max(np.max(self.H), np.max(self._BHa), np.max(self._BHb)))
+        bo, bx0s, maxlen = self._bx
+        for i0 in range(0, len(new), 4096):
+            rr = new[i0:i0 + 4096]
+            # the part of the line any viewpoint can reach: heights 0 .. Hmax (every
+            # viewpoint is on a segment); its x-range, widened by error margins, bounds
+            # the blocking segments that can meet it
+            PSr, Br = rw["PS"][rr], rw["RB"][rr]
+            hB = self.H[rw["rb"][rr]]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                top = PSr + ((self._Hmax + 4 * eH) / hB)[:, None] * (Br - PSr)
+            x0 = np.minimum(PSr[:, 0], top[:, 0])
+            x1 = np.maximum(PSr[:, 0], top[:, 0])
+            mg = 1e-9 * (np.abs(x0) + np.abs(x1) + np.abs(PSr[:, 0]) + np.abs(top[:, 0])) \
+                + rw["ePS"][rr] * (2 + np.abs((self._Hmax + 4 * eH) / hB)) + 1e-300
+            ok = np.isfinite(x0) & np.isfinite(x1) & np.isfinite(mg) & (hB > 0)
+            lo = np.where(ok, np.searchsorted(bx0s, x0 - mg - maxlen), 0)
+            hi = np.where(ok, np.searchsorted(bx0s, x1 + mg, side="right"), nb)
+            ln = np.maximum(hi - lo, 0)
+            tot = int(ln.sum())
+            ri = np.repeat(np.arange(len(rr)), ln)
+            cs = np.concatenate([[0], np.cumsum(ln)[:-1]])
+            ki = bo[np.repeat(lo, ln) + (np.arange(tot) - np.repeat(cs, ln))]
+            pa, pb = rw["RA"][rr][ri], rw["RB"][rr][ri]
+            exx, exy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
+            Ak, Bk = A[ki], B[ki]
+            la = exx * (Ak[:, 1] - pa[:, 1])
+            ra = exy * (Ak[:, 0] - pa[:, 0])
+            lb = exx * (Bk[:, 1] - pa[:, 1])
+            rb = exy * (Bk[:, 0] - pa[:, 0])
             oa, ob = la - ra, lb - rb
             ea = _ORIENT_BOUND * (np.abs(la) + np.abs(ra))
             eb = _ORIENT_BOUND * (np.abs(lb) + np.abs(rb))
             sa, sb = np.abs(oa) > ea, np.abs(ob) > eb
-            rel = ~(sa & sb & (oa * ob > 0))
-            ri, ki = np.nonzero(rel)
-            oa, ob, ea, eb = oa[ri, ki], ob[ri, ki], ea[ri, ki], eb[ri, ki]
-            cert = sa[ri, ki] & sb[ri, ki]            # then opposite sides: proper
+            rel = np.nonzero(~(sa & sb & (oa * ob > 0)))[0]
+            ri, ki = ri[rel], ki[rel]
+            srt = np.lexsort((ki, ri))
+            rel, ri, ki = rel[srt], ri[srt], ki[srt]
+            oa, ob, ea, eb = oa[rel], ob[rel], ea[rel], eb[rel]
+            cert = sa[rel] & sb[rel]                  # then opposite sides: proper
             with np.errstate(divide="ignore", invalid="ignore"):
                 tau = oa / (oa - ob)
                 et = (ea * np.abs(1 - tau) + eb * np.abs(tau)) / (np.abs(oa - ob) - ea - eb) \

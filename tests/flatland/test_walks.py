@@ -83,3 +83,25 @@ def test_pairs_window_enumeration_equals_all_pairs():
         assert got[0].tolist() == ref[0].tolist() and got[1].tolist() == ref[1].tolist()
         n_pairs += len(ref[0])
     assert n_pairs > 2000
+
+
+def test_sparse_walk_stage_equals_dense(monkeypatch):
+    """Above Propagator.walk_dense_rows lines, walks() first keeps per link the lines with
+    both endpoints in the bounding box of (source, u, w); forced here on small scenes, the
+    walks are the exact per-link ones."""
+    monkeypatch.setattr(Propagator, "walk_dense_rows", -1)
+    n_hit = 0
+    for k, sc in enumerate(_scenes()):
+        if k % 2:
+            continue
+        sw = Sweep(sc)
+        qs = _queries(sc, sw.run())
+        if not qs:
+            continue
+        g = Geometry(sc)
+        ref = [Propagator(sw, g).walk(*q) for q in qs]
+        got = Propagator(sw, g).walks(qs)
+        for a, b in zip(ref, got):
+            assert [(x[1], x[2], x[0]) for x in a] == [(h.pts, h.src, h.tt) for h in b]
+            n_hit += len(a)
+    assert n_hit > 50
