@@ -66,6 +66,8 @@ are the D1 discontinuity segments. Exact positions: ``DiscontinuityPoint.t_exact
 """
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from fractions import Fraction
 
@@ -133,6 +135,18 @@ class FlatlandMesh:
     trace: dict = None            # per segment id: how its seed was obtained (debugging)
 
 
+@contextmanager
+def _gc_paused():
+    """Cyclic garbage collector off for the duration (restored after)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
 def _exact_t(dep, a, b):
     A = orient2d_exact(dep.L0, dep.L1, a)
     B = orient2d_exact(dep.L0, dep.L1, b)
@@ -155,6 +169,14 @@ def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = Fal
     and turning at w, each with whether it changed the backprojection)."""
     if seeding not in ("propagate", "direct"):
         raise ValueError(f"seeding must be 'propagate' or 'direct', got {seeding!r}")
+    # the backprojection phase allocates many small acyclic objects (tokens, rationals):
+    # pause the cyclic garbage collector as the sweep does (its generation-2 passes
+    # would rescan the whole scene over and over)
+    with _gc_paused():
+        return _compute(scene, seeding, verify, link_filter)
+
+
+def _compute(scene, seeding, verify, link_filter):
     sw = Sweep(scene)
     res = sw.run()
     geom = Geometry(scene)

@@ -794,10 +794,22 @@ class Propagator:
 
     Every update is the §2.2 rule (:func:`replace_local` on the local structures of
     :func:`sweep.local_tokens`), and every sign is exact (float filters, Fraction
-    fallback). Candidate lines are found with numpy: all lines through pairs of emit-side
-    endpoints (and through a source end and an endpoint) that meet the closed source,
-    culled by orientation tests, then confirmed exactly; "unobstructed" is a batched
-    segment-crossing test with an exact fallback."""
+    fallback). The geometry is organised per discontinuity line, once per scene:
+
+    * :meth:`pairs` -- the lines through two emit-side endpoints meeting the closed
+      source (from the radial orders around the source ends, ~k + n candidates), plus
+      the lines through a source end (:meth:`_rows`, with float p* and error bounds);
+    * :meth:`_crossers` -- per line (computed when first needed), the blocking segments
+      that may meet it and the height of the crossing: "unobstructed from p* up to
+      height h" (case vi) is then a scan of a short list (:meth:`_free_to`), exact
+      rationals only for touching / too-close-to-call crossings;
+    * :meth:`walks` -- step 2 for a batch of links at once: numpy over (link, line)
+      pairs (all lines, or per link the lines whose endpoints lie in the bounding box /
+      angular slice the stretch allows), certified float tests, exact only where
+      uncertain; the exact crossing points are constructed only when an update needs
+      them. :meth:`walk` is the per-link all-exact reference (tests);
+    * :meth:`around_many` -- step 1's lines through u for a batch of endpoints, from the
+      same pair table and crossers."""
 
     def __init__(self, sweep, geom):
         import numpy as np
