@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Benchmark: backprojections by propagation (core/propagate.py) on sample and peer scenes.
 
-    python -m benchmarks.propagation [--budget SECONDS] [--method symbolic|chains] [names...]
+    python -m benchmarks.propagation [--budget SECONDS] [--method symbolic|chains] [--out FILE] [names...]
 
 Per scene and receiver: cells, seeds, re-seeds, fallbacks (cheap check and, separately,
 after the batched brute-force verification), cells whose propagated backprojection
@@ -65,12 +65,16 @@ def run_one(scene, method):
     ev = Evaluator(scene)
     t0 = time.perf_counter()
     pr = propagate(scene, mr, method=method, evaluator=ev, verify="check")
-    vals = shade(scene, pr, mr.subdivisions)
     t_prop = time.perf_counter() - t0
     t0 = time.perf_counter()
+    vals = shade(scene, pr, mr.subdivisions)
+    t_shade = time.perf_counter() - t0
     prf = propagate(scene, mr, method=method, evaluator=ev, verify="full")
     valsf = shade(scene, prf, mr.subdivisions)
-    t_full = time.perf_counter() - t0
+    causes = {}
+    for _, _, _, kind in prf.log:
+        k = kind.split(":")[0] if not kind.startswith("error") else "error: " + kind.split(":", 1)[1].strip()[:40]
+        causes[k] = causes.get(k, 0) + 1
     t_brute = 0.0
     rows = []
     for mid, sub in mr.subdivisions.items():
@@ -79,57 +83,71 @@ def run_one(scene, method):
         t0 = time.perf_counter()
         E = ev.evaluate(X, N).bake_value
         t_brute += time.perf_counter() - t0
-        scale = max(float(E.max()), 1e-300)
+        scale = max(float(E.max()), 1e-300) if len(E) else 1.0
         d = float(np.max(np.abs(E - valsf[mid]))) / scale if len(E) else 0.0
         d0 = float(np.max(np.abs(E - vals[mid]))) / scale if len(E) else 0.0
         s = pr.receivers[mid].stats
         sf = prf.receivers[mid].stats
         rows.append((mid, scene.meshes[mid].name, s["cells"], s["seeds"], s["reseeds"], s["fallbacks"],
-                     sf["fallbacks"], d0, d, len(E)))
-    return t_mesh, t_prop, t_full, t_brute, rows
+                     sf["fallbacks"], d0, d, len(E), s.get("corner_fallbacks", 0)))
+    return t_mesh, t_prop, t_shade, t_brute, rows, causes
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--budget", type=float, default=120.0, help="skip scenes once this many seconds are spent")
     ap.add_argument("--method", default="symbolic")
-    ap.add_argument("names", nargs="*")
+    ap.add_argument("--out", default=os.path.join(RESULTS, "propagation.md"))
+    ap.add_argument("names", nargs="*", help="scene names (default: every sample and peer scene)")
     a = ap.parse_args(argv)
     from core.scene import Scene
 
     lines = ["# Propagated backprojections vs brute force", "",
-             f"`python -m benchmarks.propagation --method {a.method}` (2 CPUs shared). Fallbacks: 'check' = rejected "
-             "by the cheap consistency check; 'full' = additionally differing from the evaluator in the batched "
-             "verification (includes cells the mesh fails to separate). Corner diff: max |ours - evaluator| / max "
-             "value over the receiver's corners ('check' / 'full'). Speed: brute-force per-corner evaluation time "
-             "over propagation + shading time ('check' / 'full').", "",
+             f"`python -m benchmarks.propagation --method {a.method}` (2 CPUs shared with other jobs: times are "
+             "noisy). Fallbacks: 'check' = updates rejected by the cheap consistency check (the cell is then "
+             "seeded by brute force); 'full' = also cells differing from the evaluator in a batched verification "
+             "(cells the mesh does not separate, e.g. EEE events, which the mesh lacks). Re-seeds are brute-force "
+             "seeds by design (contact curves, folds of the receiver, D1 planes with several generators). "
+             "Corner diff: max |ours - evaluator| / max value over the receiver's corners. Speed: per-corner "
+             "brute force (`Evaluator.evaluate` at every output corner) over shading alone (`shade`) and over "
+             "propagation (verify='check') + shading; corner fb = corners evaluated by brute force inside `shade` "
+             "(points on contact / face-plane D1 curves, where the evaluator's own-face rule differs from the "
+             "cell's limit).", "",
              "| origin | scene | faces | mesh s | receiver | cells | seeds | reseeds | fallbacks check | fallbacks full "
-             "| corner diff check | corner diff full | corners | brute s | prop+shade s (check/full) | ratio check | ratio full | peer s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| corner diff check | corner diff full | corners | corner fb | brute s | prop s | shade s | ratio shade "
+             "| ratio prop+shade | peer s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     spent = 0.0
+    notes = []
     for origin, name, scene in scenes(a.names):
         if spent > a.budget:
-            lines.append(f"| {origin} | {name} | — | skipped (budget) |||||||||||||||")
+            lines.append(f"| {origin} | {name} | — | skipped (budget) ||||||||||||||||||")
             continue
         if not isinstance(scene, Scene):
             continue
         t0 = time.perf_counter()
         try:
-            t_mesh, t_prop, t_full, t_brute, rows = run_one(scene, a.method)
+            t_mesh, t_prop, t_shade, t_brute, rows, causes = run_one(scene, a.method)
         except Exception as e:  # noqa: BLE001
-            lines.append(f"| {origin} | {name} | — | failed: {type(e).__name__}: {e} |||||||||||||||")
+            lines.append(f"| {origin} | {name} | — | failed: {type(e).__name__}: {e} ||||||||||||||||||")
             print(name, "failed", e)
             continue
         spent += time.perf_counter() - t0
         faces = sum(m.face_count for m in scene.meshes)
-        for j, (mid, mname, cells, seeds, reseeds, fb, fbf, d0, d, nc) in enumerate(rows):
+        for j, (mid, mname, cells, seeds, reseeds, fb, fbf, d0, d, nc, cfb) in enumerate(rows):
             lead = (f"| {origin} | {name} | {faces} | {t_mesh:.2f} |" if j == 0 else "| | | | |")
-            tail = (f" {t_brute:.3f} | {t_prop:.3f} / {t_full:.3f} | {t_brute / t_prop:.1f} | {t_brute / t_full:.1f} | "
-                    f"{PEER_TIMES.get(name, '—')} |" if j == 0 else " | | | | |")
-            lines.append(f"{lead} {mname} | {cells} | {seeds} | {reseeds} | {fb} | {fbf} | {d0:.1e} | {d:.1e} | {nc} |" + tail)
+            tail = (f" {t_brute:.3f} | {t_prop:.3f} | {t_shade:.3f} | {t_brute / t_shade:.1f} | "
+                    f"{t_brute / (t_prop + t_shade):.2f} | {PEER_TIMES.get(name, '—')} |" if j == 0 else " | | | | | |")
+            lines.append(f"{lead} {mname} | {cells} | {seeds} | {reseeds} | {fb} | {fbf} | {d0:.1e} | {d:.1e} | {nc} "
+                         f"| {cfb} |" + tail)
+        if causes:
+            notes.append(f"- {name}: " + ", ".join(f"{k} x{v}" for k, v in sorted(causes.items(), key=lambda kv: -kv[1])))
         print(name, "done", f"{time.perf_counter() - t0:.1f}s", flush=True)
-    os.makedirs(RESULTS, exist_ok=True)
-    with open(os.path.join(RESULTS, "propagation.md"), "w") as fh:
+    if notes:
+        lines += ["", "Fallback causes ('full' run; 'verify' = the cell differs from brute force although every "
+                  "update into it passed the check; 'error' = the update could not be applied):", ""] + notes
+    os.makedirs(os.path.dirname(a.out), exist_ok=True)
+    with open(a.out, "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -175,6 +175,37 @@ def cycle_arrays(cycles, table: FeatureTable):
     return np.array(fid, dtype=np.int64), np.array(nxt, dtype=np.int64), np.array(prv, dtype=np.int64)
 
 
+def implied_vertices(table: FeatureTable, fid, nxt):
+    """Slots whose vertex is known symbolically (module docstring): ``(kind (S,), point
+    (S, 3))`` with kind 1 where consecutive occluder edges share an endpoint (the vertex is
+    that point's projection), 2 where consecutive light edges meet (the light vertex, its 2D
+    coordinates in ``point[:, :2]``), 0 for apparent crossings (line intersection)."""
+    S = len(fid)
+    kind = np.zeros(S, dtype=np.int8)
+    pt = np.zeros((S, 3))
+    if S == 0:
+        return kind, pt
+    ka, kb = table.kind[fid], table.kind[fid[nxt]]
+    seg = (ka == _SEG) & (kb == _SEG)
+    if np.any(seg):
+        Pa, Qa = table.P[fid], table.Q[fid]
+        Pb, Qb = table.P[fid[nxt]], table.Q[fid[nxt]]
+        for A in (Pa, Qa):
+            for B in (Pb, Qb):
+                hit = seg & (kind == 0) & np.all(A == B, axis=1) & (fid != fid[nxt])
+                kind[hit] = 1
+                pt[hit] = A[hit]
+    lt = (ka == _LIGHT) & (kb == _LIGHT)
+    if np.any(lt):
+        ia = np.array([table.features[f].edge for f in fid[lt]])
+        ib = np.array([table.features[f].edge for f in fid[nxt][lt]])
+        ok = ib == (ia + 1) % table.k
+        rows = np.nonzero(lt)[0][ok]
+        kind[rows] = 2
+        pt[rows, :2] = table.L2[ib[ok]]
+    return kind, pt
+
+
 def polygon_points(table: FeatureTable, fid, nxt, X, Nrm):
     """Vertices (S, 2) of every slot: slot j's vertex ends its edge (line j x line j+1)."""
     Ls = table.lines(fid, X, Nrm)
@@ -204,7 +235,8 @@ class CellBackprojection:
 
     def arrays(self):
         if self._arr is None:
-            self._arr = cycle_arrays(self.cycles, self.table)
+            fid, nxt, prv = cycle_arrays(self.cycles, self.table)
+            self._arr = (fid, nxt, prv) + implied_vertices(self.table, fid, nxt)
         return self._arr
 
     def form_factor(self, points, normals) -> np.ndarray:
@@ -249,19 +281,22 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable) -> np.ndarray
     if N == 0 or not objs:
         return F
     sizes = np.zeros(len(objs), dtype=np.int64)
-    fids, nxts, prvs = [], [], []
+    fids, nxts, prvs, vks, vps = [], [], [], [], []
     for j, bp in enumerate(objs):
         if bp is None or not bp.cycles:
             continue
-        fid, nxt, prv = bp.arrays()
+        fid, nxt, prv, vk, vp = bp.arrays()
         sizes[j] = len(fid)
         fids.append(fid)
         nxts.append(nxt)
         prvs.append(prv)
+        vks.append(vk)
+        vps.append(vp)
     if not fids:
         return F
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     cfid, cnxt, cprv = np.concatenate(fids), np.concatenate(nxts), np.concatenate(prvs)
+    cvk, cvp = np.concatenate(vks), np.concatenate(vps)
     per = sizes[group]  # slots per point
     T = int(per.sum())
     if T == 0:
@@ -275,6 +310,21 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable) -> np.ndarray
     prv = pbase[own] + cprv[gidx]
     Xs, Ns = X[own], Nrm[own]
     V, _ = polygon_points(table, fid, nxt, Xs, Ns)
+    # vertices known symbolically: projections of shared occluder vertices, light vertices
+    vk = cvk[gidx]
+    occ = np.nonzero(vk == 1)[0]
+    if len(occ):
+        P3 = cvp[gidx[occ]]
+        x = Xs[occ]
+        hx = (x - table.o) @ table.nL
+        hp = (P3 - table.o) @ table.nL
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = x + (P3 - x) * (hx / (hx - hp))[:, None] - table.o
+        V[occ, 0] = y @ table.u
+        V[occ, 1] = y @ table.v
+    lv = np.nonzero(vk == 2)[0]
+    if len(lv):
+        V[lv] = cvp[gidx[lv], :2]
     # Every vertex of a visible polygon lies in the light: one far outside (or undefined)
     # is an intersection of (nearly) coincident consecutive lines (x on or next to a D1
     # plane); both edges lie on (almost) one line, so the next vertex replaces it.
@@ -286,7 +336,7 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable) -> np.ndarray
         slack = 1e-7 * float(np.max(lens))
         val = (Ed[None, :, 0] * (V[:, 1:2] - L2[None, :, 1]) - Ed[None, :, 1] * (V[:, 0:1] - L2[None, :, 0])) / lens
         outside = np.any(val < -slack, axis=1)
-    bad = ~np.all(np.isfinite(V), axis=1) | outside
+    bad = ~np.all(np.isfinite(V), axis=1) | (outside & (vk == 0))  # symbolic vertices are exact
     for _ in range(4):
         if not np.any(bad):
             break

@@ -321,17 +321,42 @@ def _two_models(arcs, ell, sB, mode, meets):
     return d1u.local_chains(arcs, ell, -sB, mode), d1u.local_chains(arcs, ell, sB, mode)
 
 
+def _cross3(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 def _edge_line(ctx: _Ctx, x, feat: Feature):
     """(line, occluder sign): homogeneous line of an occluder edge at x and the sign of the
-    line on the occluder's side."""
-    fid = ctx.table.ids([feat])
-    X = np.asarray(x, dtype=np.float64)[None, :]
-    Nn = np.asarray(ctx.n, dtype=np.float64)[None, :]
-    Ls = ctx.table.lines(fid, X, Nn)
-    side = ctx.table.visible_sides(fid, X, Nn, Ls)[0]
-    if side == 0:
+    line on the occluder's side (:meth:`FeatureTable.lines` / ``visible_sides`` for one
+    segment feature, in scalar arithmetic)."""
+    t = ctx.table
+    j = t.index[feat]
+    if t.kind[j] != 1:  # not a segment feature
+        fid = np.array([j])
+        X = np.asarray(x, dtype=np.float64)[None, :]
+        Nn = np.asarray(ctx.n, dtype=np.float64)[None, :]
+        Ls = t.lines(fid, X, Nn)
+        side = t.visible_sides(fid, X, Nn, Ls)[0]
+        if side == 0:
+            raise UpdateError("edge side unknown")
+        return Ls[0], -side
+    xl = (float(x[0]), float(x[1]), float(x[2]))
+    P, Q = t.P[j], t.Q[j]
+    N = _cross3((P[0] - xl[0], P[1] - xl[1], P[2] - xl[2]), (Q[0] - xl[0], Q[1] - xl[1], Q[2] - xl[2]))
+    o, u, v = t.o, t.u, t.v
+    line = np.array([_dot3(N, u), _dot3(N, v), _dot3(N, (o[0] - xl[0], o[1] - xl[1], o[2] - xl[2]))])
+    best, score = 0.0, -1.0
+    for W in (t.W1[j], t.W2[j]):
+        val = _dot3(N, (W[0] - xl[0], W[1] - xl[1], W[2] - xl[2]))
+        if abs(val) > score:
+            score, best = abs(val), (-1.0 if val > 0 else 1.0)
+    if score <= 0:
         raise UpdateError("edge side unknown")
-    return Ls[0], -side
+    return line, -best
 
 
 def update_eev(cycles, ctx: _Ctx, mv: int, v: int, me: int, a: int, b: int, meets=None):
@@ -764,6 +789,10 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                 else:
                     st["fallbacks"] += 1
                     bump(st["rejected"], kind.split(":")[0])
+                    # the update from a failed: a itself may not be one region (an EEE
+                    # event inside it); its corners are shaded by brute force too
+                    if cells[a].source == "propagated":
+                        cells[a].source = "suspect"
                     logbook.append((mid, a, b, kind))
                     log.info("propagation fallback on mesh %d cell %d -> %d (%s)", mid, a, b, kind)
                     pending[b] = (xb, "fallback")
@@ -782,22 +811,25 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                 logbook.append((mid, -1, c, "verify: differs from brute force"))
                 log.info("propagation fallback on mesh %d cell %d (differs from brute force)", mid, c)
                 cells[c] = CellBackprojection(topo, table, source="fallback")
-    d0 = set()
     # vertices where the evaluator's convention differs from the cell's limit: contact (D0)
-    # curves, and D1 traces of occluder face planes (a face whose plane passes through x
-    # never shadows x)
-    segs = [sg for c in g.by_face.values() for cv in c
-            if cv.kind == CurveKind.D0 or (cv.kind == CurveKind.D1 and any(t[0] == "face" for t in cv.generators))
-            for sg in cv.segments()]
+    # curves, where irradiance itself jumps. (On a face-plane D1 trace the evaluator
+    # ignores the face, which is seen edge-on: irradiance is continuous there, so the
+    # cell's limit is the value.)
+    d0 = set()
+    segs = [sg for c in g.by_face.values() for cv in c if cv.kind == CurveKind.D0 for sg in cv.segments()]
     if segs:
         A = np.array([sg[0] for sg in segs])
-        B = np.array([sg[1] for sg in segs])
-        D = B - A
+        D = np.array([sg[1] for sg in segs]) - A
         L2 = np.maximum(np.einsum("ij,ij->i", D, D), 1e-300)
-        for vi, x in enumerate(g.pos):
-            t = np.clip(np.einsum("ij,ij->i", x - A, D) / L2, 0, 1)
-            if np.min(np.linalg.norm(x - (A + t[:, None] * D), axis=1)) <= g.tol:
-                d0.add(vi)
+        pos = g.pos
+        step = max(1, 200_000 // len(A))
+        for s0 in range(0, len(pos), step):
+            x = pos[s0:s0 + step]
+            W = x[:, None, :] - A[None, :, :]
+            t = np.clip(np.einsum("vsj,sj->vs", W, D) / L2, 0.0, 1.0)
+            R = W - t[..., None] * D[None, :, :]
+            near = np.min(np.einsum("vsj,vsj->vs", R, R), axis=1) <= g.tol * g.tol
+            d0.update((s0 + np.nonzero(near)[0]).tolist())
     return ReceiverPropagation(mid, cells, normals, st, frozenset(d0))
 
 
@@ -983,11 +1015,17 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
         # corners on contact curves (irradiance jumps) and on face-plane D1 traces: the value
         # at the point itself follows the evaluator's convention (faces through x never
         # shadow it), which is not the cell's limit there
+        # corners of cells that fell back to brute force (the propagated backprojection was
+        # rejected there: the cell may not be one region, e.g. an EEE event the mesh lacks)
+        fbc = np.array([rp.cells[int(c)].source in ("fallback", "suspect") if int(c) in rp.cells else True
+                        for c in ucell])
+        on_fb = fbc[inv]
         if rp.d0_vertices:
-            on = np.nonzero(np.isin(np.asarray(sub.face_indices), np.fromiter(rp.d0_vertices, dtype=np.int64)))[0]
-            if len(on):
-                F[on] = propagation.evaluator.evaluate(X[on], Ncell[on]).form_factor
-                nfb += len(on)
+            on_fb |= np.isin(np.asarray(sub.face_indices), np.fromiter(rp.d0_vertices, dtype=np.int64))
+        on = np.nonzero(on_fb)[0]
+        if len(on):
+            F[on] = propagation.evaluator.evaluate(X[on], Ncell[on]).form_factor
+            nfb += len(on)
         if normals is not None and mid in normals:
             Nc = np.asarray(normals[mid], dtype=np.float64)
             Nc = Nc / np.linalg.norm(Nc, axis=1)[:, None]
