@@ -142,3 +142,41 @@ def test_two_edge_d1_updates(which):
     sc = _scene(0.0) if which == "aligned-box" else _two_boxes()
     rows = local_updates(sc, build_mesh(sc), {CurveKind.D1}, 1e-5, keep=_two_edge)
     _check(rows, "D1", 8)
+
+
+@pytest.mark.parametrize("tilt", [0.0, 0.3], ids=["aligned-box", "yawed-box"])
+def test_single_box_zero_fallbacks_and_exact_shading(tilt):
+    # one box over a floor grid (no EEE events): propagation with the cheap check alone
+    # (EV, VE, face-plane D1 and, aligned, §4.2 edge / light-edge D1 updates, face planes
+    # along the grid's edges) needs no fallback, every cell equals brute force at its
+    # centroid, and shading matches the evaluator at every output corner to 1e-10
+    from core.propagate import _Graph, _positions, propagate, shade
+    from tests.propagate.test_propagate import _scene
+
+    sc = _scene(tilt)
+    mr = build_mesh(sc)
+    ev = Evaluator(sc)
+    pr = propagate(sc, mr, evaluator=ev, verify="check")
+    st = pr.stats()[0]
+    assert st["fallbacks"] == 0, st
+    if tilt == 0.0:
+        assert st["updates"].get("D1-4.2", 0) > 0, st
+    sub = mr.subdivisions[0]
+    g = _Graph(sc, 0, sub, mr.curves.for_mesh(0), 1e-6 * sc.scale)
+    ids = sorted(pr.receivers[0].cells)
+    pts = np.array([g.centroid[g.cells[c][0]] for c in ids])
+    r = ev.evaluate(pts, np.tile([0.0, 0.0, 1.0], (len(ids), 1)), backprojection=True)
+    assert all(pr.receivers[0].cells[c].topology() == bp.topology() for c, bp in zip(ids, r.backprojections))
+    vals = shade(sc, pr, mr.subdivisions)[0]
+    X = _positions(sc.meshes[0], sub)[sub.face_indices]
+    E = ev.evaluate(X, np.tile([0.0, 0.0, 1.0], (len(X), 1))).bake_value
+    assert np.max(np.abs(vals - E)) <= 1e-10 * np.max(E)
+
+
+@pytest.mark.skipif(not hasattr(CurveKind, "HVE"), reason="no horizon-vertex curves in this mesh")
+def test_hve_updates_random_scene():
+    from tests.surfaces.test_wedges import random_scene
+
+    sc = random_scene(14, 3)
+    rows = local_updates(sc, build_mesh(sc), {CurveKind.HVE}, 1e-7, receivers={1, 3})
+    _check(rows, "HVE", 4)
