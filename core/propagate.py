@@ -459,6 +459,71 @@ def _wall_at(geo, ctx, m, v, fab, th):
     raise UpdateError("D1 edge is not a silhouette at its vertex")
 
 
+def _sliver_obstacles(ctx: _Ctx, C2, dl, lo, hi, skip_feats, skip_pts):
+    """Other occluder parts whose projection at x* crosses the common line of a §4.2 D1
+    surface within the parameter range ``(lo, hi)``: ``[(t_in, t_out, f_in, f_out)]``
+    (they hide the strip between their two crossings, across the whole sliver). Parts
+    bounded by the D1 generators themselves (``skip_feats``) or holding their vertices
+    (``skip_pts``) are modelled by the sliver's own walls."""
+    t = ctx.table
+    parts = t.parts
+    if parts.size == 0:
+        return []
+    geo = ctx.geo
+    x = ctx.xs
+    hx = geo.h(x)
+    Vt = parts.verts
+    W = Vt.shape[1]
+    cnt = parts.count
+    hV = (Vt - t.o) @ t.nL
+    ok = np.all(hV < hx - t.tol, axis=1)
+    if not np.any(ok):
+        return []
+    idx = np.nonzero(ok)[0]
+    Vt, cnt, hV = Vt[idx], cnt[idx], hV[idx]
+    lam = hx / (hx - hV)
+    Y = x + (Vt - x) * lam[..., None] - t.o
+    Y2 = np.stack([Y @ t.u, Y @ t.v], axis=-1)
+    ll = float(dl @ dl)
+    sd = dl[0] * (Y2[..., 1] - C2[1]) - dl[1] * (Y2[..., 0] - C2[0])
+    j = np.arange(W)[None, :]
+    nx = (j + 1) % cnt[:, None]
+    sn = np.take_along_axis(sd, nx, axis=1)
+    cross = (sd * sn < 0) & (j < cnt[:, None])
+    out = []
+    skip_pts = [np.asarray(q) for q in skip_pts]
+    for r in np.nonzero(cross.sum(axis=1) == 2)[0]:
+        p = int(idx[r])
+        tags = [Feature("occluder", int(parts.feat_mesh[g]), int(parts.feat_face[g]), int(parts.feat_edge[g]))
+                for g in parts.tags[p, :cnt[r]]]
+        if any(f in skip_feats for f in tags):
+            continue
+        if any(np.any(np.all(parts.verts[p, :cnt[r]] == q, axis=1)) for q in skip_pts):
+            continue
+        ends = []
+        for jj in np.nonzero(cross[r])[0]:
+            a, b = Y2[r, jj], Y2[r, nx[r, jj]]
+            w = sd[r, jj] / (sd[r, jj] - sn[r, jj])
+            pt = a + (b - a) * w
+            ends.append((float((pt - C2) @ dl) / ll, tags[jj]))
+        ends.sort(key=lambda e: e[0])
+        (t1, f1), (t2, f2) = ends
+        if t2 <= lo or t1 >= hi:
+            continue
+        out.append((t1, t2, f1, f2))
+    # the union of the strips (faces of one object share their crossing edges)
+    out.sort(key=lambda e: e[0])
+    merged = []
+    span = max(hi - lo, 1e-300)
+    for t1, t2, f1, f2 in out:
+        if merged and t1 <= merged[-1][1] + 1e-12 * span:
+            if t2 > merged[-1][1]:
+                merged[-1] = (merged[-1][0], t2, merged[-1][2], f2)
+        else:
+            merged.append((t1, t2, f1, f2))
+    return merged
+
+
 def update_two_edges(cycles, ctx: _Ctx, gens):
     """§4.2, Lemma 1: a D1 surface of two separate coplanar edges ``ab`` and ``cd`` (an
     occluder edge and a light edge, or two occluder edges), in constant time.
@@ -548,16 +613,25 @@ def update_two_edges(cycles, ctx: _Ctx, gens):
         def lit(p):
             return not (0.0 < p[0] < 1.0 and sig_c * p[1] > 0.0)
 
+    skip = {fab, ra, rb} | ({fcd, rc, rd} if not les else set())
+    pts3 = [A3, B3] + ([] if les else [C3, D3])
+    obst = _sliver_obstacles(ctx, C2, dl, min(lo_ab, 0.0), max(hi_ab, 1.0), skip, pts3)
+    owalls = []
+    for t1, t2, f1, f2 in obst:
+        owalls += [((t1, -Y), (t1, Y), f1), ((t2, -Y), (t2, Y), f2)]
+
     def model(s):
         ua, ub = s * ya, s * yb
-        segs = walls + [((ta, ua), (tb, ub), fab), ((ta, ua), (ta, ua + sig_o * Y), ra),
-                        ((tb, ub), (tb, ub + sig_o * Y), rb)]
+        segs = walls + owalls + [((ta, ua), (tb, ub), fab), ((ta, ua), (ta, ua + sig_o * Y), ra),
+                                 ((tb, ub), (tb, ub + sig_o * Y), rb)]
 
         def yab(t):
             return ua + (t - ta) * (ub - ua) / (tb - ta)
 
         def vis(p):
             if not lit(p):
+                return False
+            if any(t1 < p[0] < t2 for t1, t2, _, _ in obst):
                 return False
             return not (lo_ab < p[0] < hi_ab and sig_o * (p[1] - yab(p[0])) > 0.0)
 

@@ -133,7 +133,7 @@ def _two_edge(c):
     return c.kind != CurveKind.D1 or sorted(g[0] for g in c.generators) in (["edge", "light-edge"], ["edge", "edge"])
 
 
-@pytest.mark.parametrize("which", ["aligned-box"])
+@pytest.mark.parametrize("which", ["aligned-box", "two-boxes"])
 def test_two_edge_d1_updates(which):
     # §4.2: an occluder edge coplanar with a light edge (the box's edges parallel to the
     # square light's) or with another occluder edge; the sliver model against brute force
