@@ -54,6 +54,54 @@ def scenes(names):
         yield "peer", name, scene
 
 
+def classify(scene, mr, prf, ev, method):
+    """Cause of every fallback of a 'full' propagation: an update that failed is re-done
+    from brute force just beside the shared edge (1e-7 and 1e-5 of the scene size, the
+    latter outside the evaluator's plane tolerance for face-plane D1 crossings): if it is
+    right there, the update rule is fine and the cell is not one region (an EEE event the
+    mesh lacks, or curves off by the snapping tolerance): 'cell not uniform'; otherwise the
+    rule itself: 'update <kind>'. 'verify': the cell passed every check but differs from
+    brute force at its centroid."""
+    from core.backprojection3d import canonical
+    from core.d1_update import UpdateError
+    from core.propagate import _Geo, _Graph, _update
+
+    geo = _Geo(scene, prf.table)
+    graphs = {}
+    out = {}
+    for mid, a, b, kind, where in prf.log:
+        name = kind.split(":")[0]
+        if where is None:
+            key = "verify (cell differs at its centroid)"
+        else:
+            if mid not in graphs:
+                graphs[mid] = _Graph(scene, mid, mr.subdivisions[mid], mr.curves.for_mesh(mid), 1e-6 * scene.scale)
+            g = graphs[mid]
+            fa, fb, e = where
+            p, q = g.pos[e[0]], g.pos[e[1]]
+            n = g.fn[int(g.origin[fb])]
+            side = np.cross(n, q - p)
+            side /= max(np.linalg.norm(side), 1e-300)
+            xs = 0.5 * (p + q)
+            if (g.centroid[fb] - xs) @ side < 0:
+                side = -side
+            good = False
+            for off in (1e-7, 1e-5):
+                X = np.array([xs - off * scene.scale * side, xs + off * scene.scale * side])
+                r = ev.evaluate(X, np.array([n, n]), backprojection=True)
+                ta, tb = r.backprojections[0].topology(), r.backprojections[1].topology()
+                try:
+                    res, _ = _update(scene, g, prf.table, geo, ta, a, b, fa, fb, e, method, 1e-9 * scene.scale)
+                except (UpdateError, ZeroDivisionError, FloatingPointError):
+                    continue
+                if isinstance(res, list) and canonical(res) == tb:
+                    good = True
+                    break
+            key = "cell not uniform" if good else f"update {name}"
+        out[key] = out.get(key, 0) + 1
+    return out
+
+
 def run_one(scene, method):
     from core.pipeline import build_mesh
     from core.propagate import _positions, propagate, shade
@@ -71,10 +119,7 @@ def run_one(scene, method):
     t_shade = time.perf_counter() - t0
     prf = propagate(scene, mr, method=method, evaluator=ev, verify="full")
     valsf = shade(scene, prf, mr.subdivisions)
-    causes = {}
-    for _, _, _, kind in prf.log:
-        k = kind.split(":")[0] if not kind.startswith("error") else "error: " + kind.split(":", 1)[1].strip()[:40]
-        causes[k] = causes.get(k, 0) + 1
+    causes = classify(scene, mr, prf, ev, method)
     t_brute = 0.0
     rows = []
     for mid, sub in mr.subdivisions.items():

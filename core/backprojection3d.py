@@ -197,8 +197,11 @@ def implied_vertices(table: FeatureTable, fid, nxt):
                 pt[hit] = A[hit]
     lt = (ka == _LIGHT) & (kb == _LIGHT)
     if np.any(lt):
-        ia = np.array([table.features[f].edge for f in fid[lt]])
-        ib = np.array([table.features[f].edge for f in fid[nxt][lt]])
+        fe = table.__dict__.get("_fedge")
+        if fe is None:
+            fe = table._fedge = np.array([f.edge for f in table.features], dtype=np.int64)
+        ia = fe[fid[lt]]
+        ib = fe[fid[nxt][lt]]
         ok = ib == (ia + 1) % table.k
         rows = np.nonzero(lt)[0][ok]
         kind[rows] = 2
@@ -270,37 +273,46 @@ def form_factors(bps, X, Nrm, table: FeatureTable | None = None) -> np.ndarray:
     return grouped_form_factors(objs, group, X, Nrm, table)
 
 
-def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable) -> np.ndarray:
+def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: float | None = None):
     """F at points ``X`` (N, 3) (unit normals ``Nrm``), point ``i`` seeing the light through
     backprojection ``objs[group[i]]`` (None or no cycles: 0). All points of all groups at
     once: each group's slot arrays (generator per slot, next, previous) are expanded to its
     points with ``np.repeat``, then the polygon vertices (intersections of consecutive
-    generator lines at each point) and Lambert's edge terms are computed in one pass."""
+    generator lines at each point) and Lambert's edge terms are computed in one pass.
+
+    With ``check_eps`` it returns ``(F, valid)``: ``valid[i]`` is False where the polygon is
+    not a valid visible region at ``X[i]`` (an edge running against its generator's visible
+    side by more than ``check_eps``, the test of :func:`consistent`): the cycles do not hold
+    there, e.g. an EEE event inside the cell, which the mesh does not contain."""
     N = len(X)
     F = np.zeros(N)
     if N == 0 or not objs:
-        return F
-    sizes = np.zeros(len(objs), dtype=np.int64)
-    fids, nxts, prvs, vks, vps = [], [], [], [], []
-    for j, bp in enumerate(objs):
-        if bp is None or not bp.cycles:
-            continue
-        fid, nxt, prv, vk, vp = bp.arrays()
-        sizes[j] = len(fid)
-        fids.append(fid)
-        nxts.append(nxt)
-        prvs.append(prv)
-        vks.append(vk)
-        vps.append(vp)
-    if not fids:
-        return F
+        return (F, np.ones(N, dtype=bool)) if check_eps is not None else F
+    # slot arrays of every group at once (one pass over the generators, numpy for the rest)
+    clen = [len(c) for bp in objs if bp is not None for c in bp.cycles]
+    sizes = np.array([sum(len(c) for c in bp.cycles) if bp is not None else 0 for bp in objs], dtype=np.int64)
+    if not clen:
+        return (F, np.ones(N, dtype=bool)) if check_eps is not None else F
+    index = table.index
+    cfid = np.fromiter((index[f] for bp in objs if bp is not None for c in bp.cycles for f in c),
+                       dtype=np.int64, count=int(sizes.sum()))
+    clen = np.array(clen, dtype=np.int64)
+    cst = np.concatenate([[0], np.cumsum(clen)[:-1]])
+    cid = np.repeat(np.arange(len(clen)), clen)
+    pos = np.arange(len(cfid))
+    st, ln = cst[cid], clen[cid]
+    gnxt = st + (pos - st + 1) % ln
+    gprv = st + (pos - st - 1) % ln
+    cvk, cvp = implied_vertices(table, cfid, gnxt)
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    cfid, cnxt, cprv = np.concatenate(fids), np.concatenate(nxts), np.concatenate(prvs)
-    cvk, cvp = np.concatenate(vks), np.concatenate(vps)
+    # per-group local next / previous
+    oid = np.repeat(np.arange(len(objs)), sizes)
+    cnxt = gnxt - starts[oid]
+    cprv = gprv - starts[oid]
     per = sizes[group]  # slots per point
     T = int(per.sum())
     if T == 0:
-        return F
+        return (F, np.ones(N, dtype=bool)) if check_eps is not None else F
     own = np.repeat(np.arange(N), per)
     pbase = np.concatenate([[0], np.cumsum(per)[:-1]])  # first slot of each point
     local = np.arange(T) - pbase[own]
@@ -309,7 +321,7 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable) -> np.ndarray
     nxt = pbase[own] + cnxt[gidx]
     prv = pbase[own] + cprv[gidx]
     Xs, Ns = X[own], Nrm[own]
-    V, _ = polygon_points(table, fid, nxt, Xs, Ns)
+    V, Ls = polygon_points(table, fid, nxt, Xs, Ns)
     # vertices known symbolically: projections of shared occluder vertices, light vertices
     vk = cvk[gidx]
     occ = np.nonzero(vk == 1)[0]
@@ -349,7 +361,16 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable) -> np.ndarray
     e = d[:, :1] * u + d[:, 1:] * v
     t = edge_terms(r0, e, Ns)
     t = np.where(np.isfinite(t), t, 0.0)
-    return np.bincount(own, weights=t, minlength=N)
+    F = np.bincount(own, weights=t, minlength=N)
+    if check_eps is None:
+        return F
+    side = table.visible_sides(fid, Xs, Ns, Ls)
+    g = Ls[:, :2] / np.maximum(np.linalg.norm(Ls[:, :2], axis=1), 1e-300)[:, None]
+    along = side * (d[:, 0] * g[:, 1] - d[:, 1] * g[:, 0])
+    # a vertex of the visible region lies in the light (before the replacement above)
+    badslot = (along < -check_eps) | ~np.all(np.isfinite(V), axis=1) | outside
+    valid = np.bincount(own, weights=badslot.astype(np.float64), minlength=N) == 0
+    return F, valid
 
 
 def consistent(cycles, table: FeatureTable, x, n, eps: float) -> bool:

@@ -79,7 +79,7 @@ class Propagation:
     table: FeatureTable
     evaluator: Evaluator
     seconds: float = 0.0
-    log: list = field(default_factory=list)
+    log: list = field(default_factory=list)  # (mesh, from cell, to cell, kind, (face a, face b, edge) | None)
 
     def stats(self) -> dict:
         """Per receiver counters (cells, seeds, updates per kind, fallbacks, seconds)."""
@@ -726,6 +726,10 @@ class _Graph:
     def curves_on(self, key, faces):
         """Curves of the faces' original faces with the edge ``key`` on one of their
         segments (both ends within the snap tolerance), vectorised per face."""
+        memo = self.__dict__.setdefault("_on", {})
+        mk = (key, frozenset(int(self.origin[ff]) for ff in faces))
+        if mk in memo:
+            return list(memo[mk])
         p, q = self.pos[key[0]], self.pos[key[1]]
         out = []
         seen = set()
@@ -748,6 +752,7 @@ class _Graph:
                 if id(c) not in seen:
                     seen.add(id(c))
                     out.append(c)
+        memo[mk] = tuple(out)
         return out
 
 
@@ -867,7 +872,7 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                     # event inside it); its corners are shaded by brute force too
                     if cells[a].source == "propagated":
                         cells[a].source = "suspect"
-                    logbook.append((mid, a, b, kind))
+                    logbook.append((mid, a, b, kind, (fa, fb, key)))
                     log.info("propagation fallback on mesh %d cell %d -> %d (%s)", mid, a, b, kind)
                     pending[b] = (xb, "fallback")
         if pending:
@@ -882,7 +887,7 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
             if cells[c].topology() != topo:
                 st["fallbacks"] += 1
                 bump(st["rejected"], "verify")
-                logbook.append((mid, -1, c, "verify: differs from brute force"))
+                logbook.append((mid, -1, c, "verify: differs from brute force", None))
                 log.info("propagation fallback on mesh %d cell %d (differs from brute force)", mid, c)
                 cells[c] = CellBackprojection(topo, table, source="fallback")
     # vertices where the evaluator's convention differs from the cell's limit: contact (D0)
@@ -1081,7 +1086,7 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
         ucell, inv = np.unique(np.asarray(cell, dtype=np.int64), return_inverse=True)
         objs = [rp.cells.get(int(c)) for c in ucell]
         Ncell = np.array([rp.cell_normal[int(c)] for c in ucell]).reshape(-1, 3)[inv]
-        F = grouped_form_factors(objs, inv, X, Ncell, propagation.table)
+        F, valid = grouped_form_factors(objs, inv, X, Ncell, propagation.table, check_eps=1e-9 * scene.scale)
         # points behind / on the light plane get 0 like the evaluator
         h = (X - propagation.table.o) @ propagation.table.nL
         F[h <= propagation.evaluator.tol] = 0.0
@@ -1093,7 +1098,7 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
         # rejected there: the cell may not be one region, e.g. an EEE event the mesh lacks)
         fbc = np.array([rp.cells[int(c)].source in ("fallback", "suspect") if int(c) in rp.cells else True
                         for c in ucell])
-        on_fb = fbc[inv]
+        on_fb = fbc[inv] | ~valid
         if rp.d0_vertices:
             on_fb |= np.isin(np.asarray(sub.face_indices), np.fromiter(rp.d0_vertices, dtype=np.int64))
         on = np.nonzero(on_fb)[0]
