@@ -13,29 +13,50 @@ adjacent where output faces of both share an output edge. The edge lies on one o
 curves of its original face (found geometrically: both ends within the snap tolerance of a
 curve segment), or on an original mesh edge (the neighbouring face), or both.
 
-Seeds. One evaluator call (brute force, with ``backprojection=True``) per connected region
-that propagation cannot reach: the first cell of every receiver component, and a cell
-behind a crossing that is re-seeded by design (below).
+Seeds. Brute force (the evaluator with ``backprojection=True``), batched: one call for the
+first cell of every connected component of the cell graph, then one call per round for the
+cells re-seeded by design or by fallback (below) met while propagating.
 
 Updates, by what the shared edge lies on:
 
 * **EV / VE curve** (D2): the port reconnection of :mod:`core.d1_update` (insert, remove
   or replace a vertex or an edge; split or merge cycles), [GM90, DF94] / §2.2's four cases.
-* **D1 curve**: §4 by ``method``: ``'chains'`` (§4.1, Gigus-Malik upper/lower chains with
-  binary search for the chain ends) or ``'symbolic'`` (§4.2 two coplanar edges: four
-  jittered EV updates in the order chosen by the sign of ``(b - a).(d - c)``, Lemma 1;
-  §4.3 triangles; §4.4 convex k-gons: k - 2 subfaces in radial order, Lemma 2). Non-convex
-  faces use §4.1 in both modes.
+* **EEV curve** (an occluder vertex's projection crossing an occluder edge's): the EV model
+  with the edge's *visible* side as the half-plane (:func:`update_eev`); **HVE** (an occluder
+  edge crossing a horizon vertex of the receiver's plane): the VE model with the corner
+  between the light edge and the horizon (:func:`update_hve`).
+* **D1 curve of a face** (§4): ``'chains'`` (§4.1, upper/lower chains at x*, binary search
+  for the chain ends) or ``'symbolic'`` (the same run replacement with the chain ends found
+  by a walk in order: the §4.3/§4.4 update; the k - 2 jittered subfaces of Lemma 2 are not
+  materialised). The face is clipped to the part between the light's plane and x*'s level;
+  a neighbour sharing a vertex with the face meets it exactly there (symbolic). Non-convex
+  faces are not handled (fall back).
+* **D1 curve of two separate coplanar edges** (§4.2; an occluder edge and a light edge, or
+  two occluder edges): :func:`update_two_edges`, the exact arrangement of the sliver next
+  to the common line (the limit of Lemma 1's jittered EV surfaces), with other occluders
+  crossing it as strips. D1 planes holding more generators (a face with a coplanar light
+  edge, three edges): re-seed (counted as ``reseeds``).
+* **D1 of the light's plane**: behind it the backprojection is empty; out of it: re-seed.
 * **D0 curve** (contact): irradiance itself jumps and occluders touch the receiver: re-seed.
 * **Mesh edge** between two original faces: if they are coplanar, nothing changes (the
-  horizon is the same plane); otherwise, if the light is wholly above both planes and
-  neither face can occlude the other (a convex fold), nothing changes either; else re-seed
-  (the receiver's own horizon and self-occlusion change: counted as ``reseeds``).
+  horizon is the same plane) except for critical surfaces containing the edge itself, which
+  split no face and so are not in the mesh: face-plane D1 surfaces through the edge are
+  applied, a light edge's plane through it holding an occluder vertex re-seeds; otherwise,
+  if the light is wholly above both planes and neither face can occlude the other (a convex
+  fold), nothing changes either; else re-seed (the receiver's own horizon and
+  self-occlusion change: counted as ``reseeds``).
 
 Every propagated result is checked cheaply at a point of the new cell
 (:func:`core.backprojection3d.consistent`). With ``verify='full'`` every cell is also
 compared with the evaluator's backprojection. A rejected update falls back to brute force
-for that cell; it is logged and counted in ``fallbacks`` (per receiver, for ``--stats``).
+for that cell; it is logged and counted in ``fallbacks`` (per receiver, for ``--stats``),
+and the cell it came from is marked *suspect* (it may not be one region: EEE events, which
+the mesh does not contain, change the topology inside cells).
+
+Shading (:func:`shade`) evaluates every cell's cycles at all its corners at once and checks
+them there (edge directions, vertices inside the light); corners of fallback or suspect
+cells, corners where the check fails, and corners on contact curves are evaluated by brute
+force (``corner_fallbacks``).
 """
 
 from __future__ import annotations
