@@ -117,6 +117,21 @@ def run_one(scene, method):
     t0 = time.perf_counter()
     vals = shade(scene, pr, mr.subdivisions)
     t_shade = time.perf_counter() - t0
+    # shading from the cycles alone (every corner, no brute-force corners): the speed of
+    # Lambert's integral over the polygons implied by the propagated backprojections
+    from core.backprojection3d import grouped_form_factors
+
+    t_cyc = 0.0
+    for mid, sub in mr.subdivisions.items():
+        rp = pr.receivers[mid]
+        X = _positions(scene.meshes[mid], sub)[sub.face_indices]
+        cell = np.asarray(sub.face_cell)[sub.corner_face()]
+        t0 = time.perf_counter()
+        uc, inv = np.unique(cell, return_inverse=True)
+        objs = [rp.cells.get(int(c)) for c in uc]
+        Nc = np.array([rp.cell_normal[int(c)] for c in uc]).reshape(-1, 3)[inv]
+        grouped_form_factors(objs, inv, X, Nc, pr.table, check_eps=1e-9 * scene.scale)
+        t_cyc += time.perf_counter() - t0
     prf = propagate(scene, mr, method=method, evaluator=ev, verify="full")
     valsf = shade(scene, prf, mr.subdivisions)
     causes = classify(scene, mr, prf, ev, method)
@@ -135,7 +150,7 @@ def run_one(scene, method):
         sf = prf.receivers[mid].stats
         rows.append((mid, scene.meshes[mid].name, s["cells"], s["seeds"], s["reseeds"], s["fallbacks"],
                      sf["fallbacks"], d0, d, len(E), s.get("corner_fallbacks", 0)))
-    return t_mesh, t_prop, t_shade, t_brute, rows, causes
+    return t_mesh, t_prop, t_shade, t_cyc, t_brute, rows, causes
 
 
 def main(argv=None):
@@ -155,24 +170,26 @@ def main(argv=None):
              "seeds by design (contact curves, folds of the receiver, D1 planes with several generators). "
              "Corner diff: max |ours - evaluator| / max value over the receiver's corners. Speed: per-corner "
              "brute force (`Evaluator.evaluate` at every output corner) over shading alone (`shade`) and over "
-             "propagation (verify='check') + shading; corner fb = corners evaluated by brute force inside `shade` "
-             "(points on contact / face-plane D1 curves, where the evaluator's own-face rule differs from the "
-             "cell's limit).", "",
+             "propagation (verify='check') + shading; 'ratio cycles' = over shading every corner from the cycles "
+             "alone (Lambert's integral over the implied polygons, no brute-force corner); corner fb = corners "
+             "`shade` evaluates by brute force (on contact / face-plane D1 curves, where the evaluator's own-face "
+             "rule differs from the cell's limit; in fallback or suspect cells; where the cycles fail the "
+             "per-corner check).", "",
              "| origin | scene | faces | mesh s | receiver | cells | seeds | reseeds | fallbacks check | fallbacks full "
-             "| corner diff check | corner diff full | corners | corner fb | brute s | prop s | shade s | ratio shade "
-             "| ratio prop+shade | peer s |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| corner diff check | corner diff full | corners | corner fb | brute s | prop s | shade s | ratio cycles "
+             "| ratio shade | ratio prop+shade | peer s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     spent = 0.0
     notes = []
     for origin, name, scene in scenes(a.names):
         if spent > a.budget:
-            lines.append(f"| {origin} | {name} | — | skipped (budget) ||||||||||||||||||")
+            lines.append(f"| {origin} | {name} | — | skipped (budget) |||||||||||||||||||")
             continue
         if not isinstance(scene, Scene):
             continue
         t0 = time.perf_counter()
         try:
-            t_mesh, t_prop, t_shade, t_brute, rows, causes = run_one(scene, a.method)
+            t_mesh, t_prop, t_shade, t_cyc, t_brute, rows, causes = run_one(scene, a.method)
         except Exception as e:  # noqa: BLE001
             lines.append(f"| {origin} | {name} | — | failed: {type(e).__name__}: {e} ||||||||||||||||||")
             print(name, "failed", e)
@@ -181,8 +198,8 @@ def main(argv=None):
         faces = sum(m.face_count for m in scene.meshes)
         for j, (mid, mname, cells, seeds, reseeds, fb, fbf, d0, d, nc, cfb) in enumerate(rows):
             lead = (f"| {origin} | {name} | {faces} | {t_mesh:.2f} |" if j == 0 else "| | | | |")
-            tail = (f" {t_brute:.3f} | {t_prop:.3f} | {t_shade:.3f} | {t_brute / t_shade:.1f} | "
-                    f"{t_brute / (t_prop + t_shade):.2f} | {PEER_TIMES.get(name, '—')} |" if j == 0 else " | | | | | |")
+            tail = (f" {t_brute:.3f} | {t_prop:.3f} | {t_shade:.3f} | {t_brute / t_cyc:.1f} | {t_brute / t_shade:.1f} | "
+                    f"{t_brute / (t_prop + t_shade):.2f} | {PEER_TIMES.get(name, '—')} |" if j == 0 else " | | | | | | |")
             lines.append(f"{lead} {mname} | {cells} | {seeds} | {reseeds} | {fb} | {fbf} | {d0:.1e} | {d:.1e} | {nc} "
                          f"| {cfb} |" + tail)
         if causes:

@@ -912,11 +912,13 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                 log.info("propagation fallback on mesh %d cell %d (differs from brute force)", mid, c)
                 cells[c] = CellBackprojection(topo, table, source="fallback")
     # vertices where the evaluator's convention differs from the cell's limit: contact (D0)
-    # curves, where irradiance itself jumps. (On a face-plane D1 trace the evaluator
-    # ignores the face, which is seen edge-on: irradiance is continuous there, so the
-    # cell's limit is the value.)
+    # curves, where irradiance itself jumps, and face-plane D1 traces (the evaluator ignores
+    # a face whose plane passes within its tolerance of x: a difference of the order of
+    # that tolerance, above the 1e-10 agreement)
     d0 = set()
-    segs = [sg for c in g.by_face.values() for cv in c if cv.kind == CurveKind.D0 for sg in cv.segments()]
+    segs = [sg for c in g.by_face.values() for cv in c
+            if cv.kind == CurveKind.D0 or (cv.kind == CurveKind.D1 and any(t[0] == "face" for t in cv.generators))
+            for sg in cv.segments()]
     if segs:
         A = np.array([sg[0] for sg in segs])
         D = np.array([sg[1] for sg in segs]) - A
