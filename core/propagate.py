@@ -71,6 +71,8 @@ import numpy as np
 
 from . import d1_update as d1u
 from .backprojection3d import CellBackprojection, FeatureTable, canonical, consistent, grouped_form_factors
+from .backprojection3d import cycle_arrays as cycle_arrays_of
+from .backprojection3d import polygon_points
 from .curves import Curve, CurveKind
 from .d1_update import UpdateError
 from .scene import Scene, SceneError
@@ -1065,7 +1067,110 @@ def _kind_name(c, method):
     return c.kind.name
 
 
+def _hidden(cycles, ctx: _Ctx, P2) -> bool:
+    """Is the light-plane point ``P2`` strictly outside the visible region of ``cycles`` at
+    x* (winding number 0 and farther than a tolerance from every boundary edge)? A D2 event
+    there is hidden by other occluders and changes nothing."""
+    if not cycles:
+        return True
+    table = ctx.table
+    fid, nxt, prv = cycle_arrays_of(cycles, table)
+    S = len(fid)
+    X = np.broadcast_to(ctx.xs, (S, 3))
+    Nn = np.broadcast_to(ctx.n, (S, 3))
+    V, _ = polygon_points(table, fid, nxt, X, Nn)
+    if not np.all(np.isfinite(V)):
+        return False
+    A, B = V[prv], V
+    d = B - A
+    w = P2 - A
+    L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    t = np.clip(np.einsum("ij,ij->i", w, d) / L2, 0.0, 1.0)
+    dist = np.min(np.linalg.norm(w - t[:, None] * d, axis=1))
+    scale = float(np.max(np.abs(ctx.geo.L2)))
+    if dist <= 1e-9 * scale:
+        return False
+    # winding number of P2 (outer boundaries CCW, holes CW)
+    a0 = np.arctan2(A[:, 1] - P2[1], A[:, 0] - P2[0])
+    a1 = np.arctan2(B[:, 1] - P2[1], B[:, 0] - P2[0])
+    da = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+    return abs(float(np.sum(da))) < np.pi
+
+
+def _covered(ctx: _Ctx, P2, skip_feats, skip_pts) -> bool:
+    """Does an occluder part other than the event's own (parts bounded by ``skip_feats`` or
+    holding a point of ``skip_pts``) cover the light-plane point ``P2`` strictly, seen from
+    x*? Then a D2 event at ``P2`` changes nothing visible."""
+    t = ctx.table
+    parts = t.parts
+    if parts.size == 0:
+        return False
+    geo = ctx.geo
+    x = ctx.xs
+    hx = geo.h(x)
+    Vt = parts.verts
+    W = Vt.shape[1]
+    hV = (Vt - t.o) @ t.nL
+    # between the light's plane and x* (parts lying in the light's plane do not occlude)
+    ok = np.all(hV < hx - t.tol, axis=1) & np.any(hV > t.tol, axis=1)
+    if not np.any(ok):
+        return False
+    idx = np.nonzero(ok)[0]
+    Vt, cnt, hV = Vt[idx], parts.count[idx], hV[idx]
+    Y = x + (Vt - x) * (hx / (hx - hV))[..., None] - t.o
+    Y2 = np.stack([Y @ t.u, Y @ t.v], axis=-1)
+    j = np.arange(W)[None, :]
+    nx = (j + 1) % cnt[:, None]
+    Yn = np.take_along_axis(Y2, nx[..., None], axis=1)
+    E = Yn - Y2
+    cr = E[..., 0] * (P2[1] - Y2[..., 1]) - E[..., 1] * (P2[0] - Y2[..., 0])
+    ln = np.hypot(E[..., 0], E[..., 1])
+    margin = 1e-9 * float(np.max(np.abs(geo.L2)))
+    valid = j < cnt[:, None]
+    pos = np.all(~valid | (cr > margin * ln), axis=1)
+    neg = np.all(~valid | (cr < -margin * ln), axis=1)
+    for r in np.nonzero(pos | neg)[0]:
+        p = int(idx[r])
+        tags = {Feature("occluder", int(parts.feat_mesh[g]), int(parts.feat_face[g]), int(parts.feat_edge[g]))
+                for g in parts.tags[p, :cnt[r]]}
+        if tags & skip_feats:
+            continue
+        if any(np.any(np.all(parts.verts[p, :cnt[r]] == q, axis=1)) for q in skip_pts):
+            continue
+        return True
+    return False
+
+
 def _apply_curve(cycles, c, ctx: _Ctx, method):
+    """One curve's update. A D2 event whose point another occluder covers (seen from x*)
+    changes nothing: the mesh keeps curves whose event is hidden, e.g. behind coplanar
+    occluders; this is checked when the update cannot be applied or its result does not
+    hold at x*."""
+    gens = c.generators
+    geo = ctx.geo
+    P2, skip_f, skip_p = None, set(), []
+    if c.kind in (CurveKind.EV, CurveKind.EEV, CurveKind.VE):
+        for gg in gens:
+            if gg[0] == "vertex":
+                V = geo.scene.meshes[gg[1]].vertices[gg[2]]
+                P2 = geo.proj(ctx.xs, V)
+                skip_p.append(V)
+            elif gg[0] == "edge":
+                skip_f.add(geo.edge_name(gg[1], gg[2], gg[3]))
+            elif gg[0] == "light-vertex" and c.kind == CurveKind.VE:
+                P2 = geo.L2[gg[1]]
+    try:
+        out = _apply_curve_inner(cycles, c, ctx, method)
+    except UpdateError:
+        if P2 is not None and _covered(ctx, P2, skip_f, skip_p):
+            return list(cycles)
+        raise
+    if P2 is not None and canonical(out) != canonical(cycles) and _covered(ctx, P2, skip_f, skip_p):
+        return list(cycles)
+    return out
+
+
+def _apply_curve_inner(cycles, c, ctx: _Ctx, method):
     gens = c.generators
     if c.kind == CurveKind.EV:
         le = [gg for gg in gens if gg[0] == "light-edge"][0]
