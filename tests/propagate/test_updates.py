@@ -27,7 +27,7 @@ from core.visibility import Evaluator
 from tests.propagate.test_propagate import _box, _grid
 
 
-def local_updates(scene, result, kinds, offset, method="symbolic", receivers=None, keep=None):
+def local_updates(scene, result, kinds, offset, method="symbolic", receivers=None, keep=None, limit=None):
     """``[(curve kinds, before, after, ours | error string)]`` for every shared edge on a
     curve whose kind is in ``kinds``; ``offset`` (relative to the scene size) is the probe
     distance from the edge."""
@@ -56,6 +56,8 @@ def local_updates(scene, result, kinds, offset, method="symbolic", receivers=Non
                 xs = 0.5 * (p + q)
                 if (g.centroid[fb] - xs) @ side < 0:
                     side = -side
+                if limit is not None and len(jobs) >= limit:
+                    continue
                 jobs.append((g, a, b, fa, fb, key, curves))
                 X += [xs - offset * scene.scale * side, xs + offset * scene.scale * side]
                 N += [n, n]
@@ -180,3 +182,26 @@ def test_hve_updates_random_scene():
     sc = random_scene(14, 3)
     rows = local_updates(sc, build_mesh(sc), {CurveKind.HVE}, 1e-7, receivers={1, 3})
     _check(rows, "HVE", 4)
+
+
+def test_hidden_ve_events_change_nothing():
+    # peer scene 'coplanar': triangles in one plane above the ground; many VE curves of an
+    # edge and a light vertex lie where another triangle covers that light vertex (seen
+    # from the point), so crossing them changes nothing; brute force beside each edge
+    import os
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.path.join(root, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh", "coplanar.obj")
+    if not os.path.exists(path):
+        pytest.skip("peer scenes not available")
+    sys.path.insert(0, os.path.join(root, "tools"))
+    from peer_scenes import load_obj
+
+    sc, _ = load_obj(path)
+    rows = local_updates(sc, build_mesh(sc), {CurveKind.VE}, 1e-7, limit=400)
+    rows = [r for r in rows if r[0] == ("VE",)]
+    assert len(rows) >= 300
+    assert sum(r[1] == r[2] for r in rows) >= 100  # hidden events are common here
+    bad = [r for r in rows if r[3] != r[2]]
+    assert not bad, bad[:2]
