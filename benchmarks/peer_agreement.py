@@ -17,6 +17,13 @@ compare backprojection topologies:
 * ``displaced``: the probe crosses one of our curves and the topology changes only there
   (:func:`changes_only_at_our_curves`): the peer's segment runs beside a discontinuity we
   have, farther than the coverage distance (the temple's column footprints);
+* ``tolerance``: the change lies within ten coplanarity tolerances of an occluder edge:
+  the generator lies within tolerance of the receiver there (the base of 'wall' lifts off the
+  floor by less than 1e-4 near its corner), where our policy treats it as touching and
+  casting stays a tolerance clear of it; or the receiving face lies within ten tolerances of
+  the wedge plane of the changing features (on 'man' a face whose vertices are all within
+  5e-4 of a VE plane: slicing counts a vertex 1.3e-4 off the plane as on it, and the trace
+  that would cross the face is lost);
 * ``missed``: a real change we did not mesh.
 
 Writes ``benchmarks/results/peer_agreement.md``.
@@ -83,9 +90,58 @@ def _face_at(scene, x, tol):
     return best
 
 
+def _near_edge(scene, x, dist) -> bool:
+    """Is ``x`` within ``dist`` of an occluder edge (the side of one occluded region is
+    empty, so the change's own features may not name it)?"""
+    from core.surfaces.edges import edge_table
+
+    for mid, mesh in scene.occluders():
+        if not mesh.face_count:
+            continue
+        t = edge_table(mesh, mid)
+        u = t.q - t.p
+        w = np.clip(np.einsum("ij,ij->i", x - t.p, u) / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300), 0, 1)
+        if np.min(np.linalg.norm(t.p + w[:, None] * u - x, axis=1)) <= dist:
+            return True
+    return False
+
+
+def _face_in_wedge_plane(scene, face_pts, x, feats, tol) -> bool:
+    """Does the receiving face lie within ``10 tol`` of a VE or EV plane through ``x`` made
+    of the changing features (a light vertex of two changing light edges and an occluder
+    edge, or a light edge and an endpoint of an occluder edge)? Then slicing by that plane
+    (vertices within ``tol`` count as on it) is ill-conditioned on this face: its trace can
+    sweep across the face for a sub-tolerance tilt."""
+    from cellcheck import _edge_of
+
+    lv = scene.light.vertices
+    k = len(lv)
+    occ = [_edge_of(scene, f) for f in feats if f.kind == "occluder"]
+    occ = [e for e in occ if e is not None]
+    light_edges = sorted({f.edge for f in feats if f.kind == "light"})
+    planes = []
+    for e in occ:
+        for i in range(k):
+            planes.append((lv[i], e[0], e[1]))
+        for i in light_edges:
+            for v in e:
+                planes.append((lv[i], lv[(i + 1) % k], v))
+    for a, b, c in planes:
+        n = np.cross(b - a, c - a)
+        ln = np.linalg.norm(n)
+        if ln <= 0:
+            continue
+        n /= ln
+        if abs((x - a) @ n) <= tol and np.all(np.abs((face_pts - a) @ n) <= 10 * tol):
+            return True
+    return False
+
+
 def judge(scenes, evaluators, x, seg_dir, delta, tol):
     """Classify a peer point not covered by our curves (module docstring)."""
-    from cellcheck import eee_explains, horizon_ve_explains
+    from cellcheck import contact_explains, eee_explains, horizon_ve_explains
+
+    from core.surfaces.d1 import coplanarity_tolerance
 
     hit = _face_at(scenes[0], x, tol)
     if hit is None:
@@ -104,6 +160,10 @@ def judge(scenes, evaluators, x, seg_dir, delta, tol):
             return "horizon"
         if eee_explains(sc, x, feats, 2 * delta):
             return "EEE"
+        ct = coplanarity_tolerance(sc)
+        if contact_explains(sc, x, feats, ct) or _near_edge(sc, x, 10 * ct) or _face_in_wedge_plane(
+                sc, sc.meshes[hit[0]].face_points(hit[1]), x, feats, 10 * ct):
+            return "tolerance"
         return "missed"
     return "no discontinuity"
 
@@ -191,7 +251,7 @@ def run_scene(name, *, samples=16, keep=False):
 
 
 def table(rows) -> str:
-    kinds = ["no discontinuity", "EEE", "horizon", "displaced", "missed", "off surface"]
+    kinds = ["no discontinuity", "EEE", "horizon", "displaced", "tolerance", "missed", "off surface"]
     head = "| scene | peer passes its test | lights | peer segs | our segs | covered | " + " | ".join(
         f"uncovered: {k}" for k in kinds) + " | our time s |"
     lines = [head, "|" + "|".join(["---"] * (7 + len(kinds))) + "|"]

@@ -39,7 +39,7 @@ def test_peer_segments_are_ours_or_not_discontinuities(name):
         pytest.xfail(KNOWN[name])
     r = agreement(name)
     unc = r["uncovered"]
-    explained = r["covered"] + sum(unc.get(k, 0) for k in ("no discontinuity", "EEE", "horizon", "displaced"))
+    explained = r["covered"] + sum(unc.get(k, 0) for k in ("no discontinuity", "EEE", "horizon", "displaced", "tolerance"))
     summary = {k: r[k] for k in ("name", "covered", "uncovered")}
     assert explained >= 0.99, summary
     assert unc.get("missed", 0) <= 0.01, summary
