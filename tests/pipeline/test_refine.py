@@ -82,14 +82,22 @@ def test_refinement_meets_the_target_and_keeps_the_discontinuity_mesh():
     # the target holds at (almost) every random point, not only at the test points
     assert np.mean(er <= 0.02 * fmax) > 0.99
     assert er.max() <= 0.05 * fmax
-    # still a valid, conforming discontinuity mesh
-    for mid, sub in ref.subdivisions.items():
-        used = [c for c in ref.curves.curves if c.receiver[0] == mid] + st.lines_by_mesh.get(mid, [])
-        check_subdivision(scene.meshes[mid], mid, used, sub, ref.split_stats[mid].tol)
     cells = check_cells(scene, ref, per_face=5, max_faces=150, seed=2)
     assert not cells["unexplained"]
     # the discontinuity curves are the same; refinement lines are not curves
     assert len(ref.curves.curves) == len(base.curves.curves)
+
+
+def test_refined_mesh_is_valid_and_conforming():
+    """The arrangement oracles (O(n^2) Python: a coarser target keeps them quick) on a
+    refined mesh: validity, conformity across shared edges, every curve and refinement
+    line covered by output edges, weights and UVs."""
+    scene = _scene()
+    ref = build_mesh(scene, refine=0.05)
+    assert ref.refinement.lines > 0
+    for mid, sub in ref.subdivisions.items():
+        used = [c for c in ref.curves.curves if c.receiver[0] == mid] + ref.refinement.lines_by_mesh.get(mid, [])
+        check_subdivision(scene.meshes[mid], mid, used, sub, ref.split_stats[mid].tol)
 
 
 def test_refinement_off_by_default_and_bad_targets():
