@@ -10,7 +10,9 @@ vertex). Seen from a point ``x`` of the face, ``H`` lies in ``P`` and so does ``
 ``x H`` lies in ``P`` and meets ``E`` only where ``E`` pierces ``P``, at ``z``. The event
 curve on the face is therefore the half-line from ``z`` away from ``H`` (in ``P``), where
 
-* ``E`` pierces ``P`` strictly (its ends more than ``tol`` on either side), ``z`` lies in
+* ``E`` pierces ``P`` (its ends more than the evaluator's tolerance ``tol / 10`` on either
+  side; the plane cuts the light by the same rule) or leaves it from one end (``z`` is then
+  that end: an edge leaving a vertex of the receiving face on a self-shadowing surface), ``z`` lies in
   front of the light's plane, and ``E`` is a silhouette for the plane through ``H`` and
   ``E`` (its faces on one side of it, the VE rule of ``wedges.py``);
 * nothing blocks the segment ``H z`` and, beyond ``z``, the part of the half-line up to
@@ -149,6 +151,9 @@ def find_horizon_curves(scene, tol: float) -> list:
     Lv = light.vertices
     k = len(Lv)
     nL, dL = light.normal, light.offset
+    # The receiver's horizon is the evaluator's: light and occluder vertices within its
+    # tolerance (1e-6 R = tol / 10) of the face plane are on it, the rest cut or pierce it.
+    htol = 0.1 * tol
     occ = None
     out = []
     for mid, mesh in scene.receivers():
@@ -158,7 +163,7 @@ def find_horizon_curves(scene, tol: float) -> list:
         first = mesh.vertices[mesh.face_indices[mesh.face_offsets[:-1]]]
         off = np.einsum("ij,ij->i", nrm, first)
         S = Lv @ nrm.T - off  # (k, F)
-        cut = np.flatnonzero((S.max(axis=0) > tol) & (S.min(axis=0) < -tol) & (np.linalg.norm(nrm, axis=1) > 0))
+        cut = np.flatnonzero((S.max(axis=0) > htol) & (S.min(axis=0) < -htol) & (np.linalg.norm(nrm, axis=1) > 0))
         if not len(cut):
             continue
         if occ is None:
@@ -170,10 +175,15 @@ def find_horizon_curves(scene, tol: float) -> list:
             s = S[:, f]
             a = occ.P @ n - c
             b = occ.Q @ n - c
-            pierce = np.flatnonzero(((a > tol) & (b < -tol)) | ((a < -tol) & (b > tol)))
+            # edges crossing the plane, and edges with one end on it (an edge leaving a vertex
+            # of the receiving face, as on a self-shadowing surface)
+            on_a, on_b = np.abs(a) <= htol, np.abs(b) <= htol
+            cross = ((a > htol) & (b < -htol)) | ((a < -htol) & (b > htol))
+            pierce = np.flatnonzero(cross | (on_a ^ on_b))
             if not len(pierce):
                 continue
-            t = a[pierce] / (a[pierce] - b[pierce])
+            t = np.where(on_a[pierce], 0.0, np.where(on_b[pierce], 1.0,
+                         a[pierce] / np.where(cross[pierce], a[pierce] - b[pierce], 1.0)))
             Z = occ.P[pierce] + t[:, None] * (occ.Q[pierce] - occ.P[pierce])
             front = Z @ nL - dL > tol
             pierce, Z = pierce[front], Z[front]
@@ -193,7 +203,7 @@ def find_horizon_curves(scene, tol: float) -> list:
             poly2 = [to2d(p) for p in pts]
             for i in range(k):
                 j = (i + 1) % k
-                if (s[i] > 0) == (s[j] > 0):
+                if abs(s[i]) <= htol or abs(s[j]) <= htol or (s[i] > 0) == (s[j] > 0):
                     continue
                 H = Lv[i] + s[i] / (s[i] - s[j]) * (Lv[j] - Lv[i])
                 for e, z in zip(pierce.tolist(), Z):
