@@ -639,7 +639,7 @@ def main(argv=None):
     ap.add_argument("--cap", type=int, default=4_000_000, help="largest uniform vertex count tried")
     ap.add_argument("--budget", type=float, default=90.0, help="seconds per scene for the uniform sweep")
     ap.add_argument("--seed", type=int, default=5)
-    ap.add_argument("--refine", type=float, nargs="*", default=[0.01, 0.003],
+    ap.add_argument("--refine", type=float, nargs="*", default=[0.01],
                     help="refinement targets measured besides the plain DM")
     ap.add_argument("scenes", nargs="*", default=list(SCENES))
     a = ap.parse_args(argv)
