@@ -90,22 +90,6 @@ def _face_at(scene, x, tol):
     return best
 
 
-def _near_edge(scene, x, dist) -> bool:
-    """Is ``x`` within ``dist`` of an occluder edge (the side of one occluded region is
-    empty, so the change's own features may not name it)?"""
-    from core.surfaces.edges import edge_table
-
-    for mid, mesh in scene.occluders():
-        if not mesh.face_count:
-            continue
-        t = edge_table(mesh, mid)
-        u = t.q - t.p
-        w = np.clip(np.einsum("ij,ij->i", x - t.p, u) / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300), 0, 1)
-        if np.min(np.linalg.norm(t.p + w[:, None] * u - x, axis=1)) <= dist:
-            return True
-    return False
-
-
 def _face_in_wedge_plane(scene, face_pts, x, feats, tol) -> bool:
     """Does the receiving face lie within ``10 tol`` of a VE or EV plane through ``x`` made
     of the changing features (a light vertex of two changing light edges and an occluder
@@ -139,7 +123,7 @@ def _face_in_wedge_plane(scene, face_pts, x, feats, tol) -> bool:
 
 def judge(scenes, evaluators, x, seg_dir, delta, tol):
     """Classify a peer point not covered by our curves (module docstring)."""
-    from cellcheck import contact_explains, eee_explains, horizon_ve_explains
+    from cellcheck import contact_explains, eee_explains, horizon_ve_explains, near_occluder_edge
 
     from core.surfaces.d1 import coplanarity_tolerance
 
@@ -161,7 +145,7 @@ def judge(scenes, evaluators, x, seg_dir, delta, tol):
         if eee_explains(sc, x, feats, 2 * delta):
             return "EEE"
         ct = coplanarity_tolerance(sc)
-        if contact_explains(sc, x, feats, ct) or _near_edge(sc, x, 10 * ct) or _face_in_wedge_plane(
+        if contact_explains(sc, x, feats, ct) or near_occluder_edge(sc, x, 10 * ct) or _face_in_wedge_plane(
                 sc, sc.meshes[hit[0]].face_points(hit[1]), x, feats, 10 * ct):
             return "tolerance"
         return "missed"

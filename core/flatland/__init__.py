@@ -66,13 +66,11 @@ are the D1 discontinuity segments. Exact positions: ``DiscontinuityPoint.t_exact
 """
 from __future__ import annotations
 
-import gc
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from fractions import Fraction
 
 from .scene import FlatlandError, FlatlandScene, Segment
-from .sweep import Sweep
+from .sweep import Sweep, _gc_paused
 from .backprojection import DirectSeeder, Geometry, WHOLE, direct_tokens, replace_local
 from ..predicates import orient2d_exact
 
@@ -133,18 +131,6 @@ class FlatlandMesh:
     propagated_seeds: int = 0     # seeds reached by segment-to-segment propagation (§2.2)
     fully_visible_seeds: int = 0  # seeds on fully visible segments (whole source)
     trace: dict = None            # per segment id: how its seed was obtained (debugging)
-
-
-@contextmanager
-def _gc_paused():
-    """Cyclic garbage collector off for the duration (restored after)."""
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
 
 
 def _exact_t(dep, a, b):

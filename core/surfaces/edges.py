@@ -18,7 +18,7 @@ import numpy as np
 
 from ..scene import Mesh
 
-__all__ = ["EdgeTable", "edge_table"]
+__all__ = ["EdgeTable", "edge_table", "incidence_reach"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,3 +86,14 @@ def edge_table(mesh: Mesh, mesh_id: int) -> EdgeTable:
         corners=cidx,
         interior=w,
     )
+
+
+def incidence_reach(mesh: Mesh, t: EdgeTable) -> np.ndarray:
+    """(I,) how far each incident face reaches from its edge along its interior direction
+    (the scale of the silhouette tests: a face tilted by a tiny angle but reaching far
+    counts as leaving the plane)."""
+    inc_edge = np.repeat(np.arange(t.count), t.valence())
+    reach = np.empty(len(t.faces))
+    for j, (f, e) in enumerate(zip(t.faces.tolist(), inc_edge.tolist())):
+        reach[j] = float(np.max((mesh.face_points(f) - t.p[e]) @ t.interior[j]))
+    return reach

@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..curves import CurveKind
-from .edges import edge_table
+from .edges import edge_table, incidence_reach
 from .silhouette import VertexStars, silhouette_ranges
 
 __all__ = ["find_eev_wedges"]
@@ -88,12 +88,7 @@ class _EdgeData:
             t = edge_table(mesh, mid)
             if not t.count:
                 continue
-            val = t.valence()
-            inc_edge = np.repeat(np.arange(t.count), val)
-            reach = np.empty(len(t.faces))
-            for j, (f, e) in enumerate(zip(t.faces.tolist(), inc_edge.tolist())):
-                pts = mesh.face_points(f)
-                reach[j] = float(np.max((pts - t.p[e]) @ t.interior[j]))
+            reach = incidence_reach(mesh, t)
             hp, hq = front_h(t.p), front_h(t.q)
             for e in np.flatnonzero((hp > tol) | (hq > tol)).tolist():
                 sl = t.incidences(e)

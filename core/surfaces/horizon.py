@@ -32,7 +32,7 @@ import numpy as np
 
 from .._mathutils import Vector, bvhtree
 from ..curves import Curve, CurveKind, edge as edge_tag
-from .edges import edge_table
+from .edges import edge_table, incidence_reach
 
 __all__ = ["find_horizon_curves", "horizon_vertex"]
 
@@ -59,10 +59,7 @@ class _Occluders:
                 self.owner.append((mid, f))
             base += len(mesh.vertices)
             t = edge_table(mesh, mid)
-            inc_edge = np.repeat(np.arange(t.count), t.valence())
-            reach = np.empty(len(t.faces))
-            for j, (f, e) in enumerate(zip(t.faces.tolist(), inc_edge.tolist())):
-                reach[j] = float(np.max((mesh.face_points(f) - t.p[e]) @ t.interior[j]))
+            reach = incidence_reach(mesh, t)
             for e in range(t.count):
                 sl = t.incidences(e)
                 P.append(t.p[e])

@@ -187,18 +187,25 @@ def contact_explains(scene, x, feats, tol):
     return False
 
 
+def near_occluder_edge(scene, x, dist, meshes=None) -> bool:
+    """Is ``x`` within ``dist`` of an edge of an occluder (of ``meshes``, default all)?"""
+    from core.surfaces.edges import edge_table
+
+    for mid, mesh in scene.occluders():
+        if (meshes is not None and mid not in meshes) or not mesh.face_count:
+            continue
+        t = edge_table(mesh, mid)
+        u = t.q - t.p
+        w = np.clip(np.einsum("ij,ij->i", x - t.p, u) / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300), 0, 1)
+        if np.min(np.linalg.norm(t.p + w[:, None] * u - x, axis=1)) <= dist:
+            return True
+    return False
+
+
 def self_contact_explains(scene, mid, x, tol):
     """Is ``x`` within ``10 tol`` of an edge of its own (occluding) receiver mesh: the
     generators of self-shadowing lie on the receiver, and casting stays ``tol`` clear?"""
-    from core.surfaces.edges import edge_table
-
-    mesh = scene.meshes[mid]
-    if not mesh.occluder:
-        return False
-    t = edge_table(mesh, mid)
-    u = t.q - t.p
-    w = np.clip(np.einsum("ij,ij->i", x - t.p, u) / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300), 0, 1)
-    return bool(np.min(np.linalg.norm(t.p + w[:, None] * u - x, axis=1)) <= 10.0 * tol)
+    return near_occluder_edge(scene, x, 10.0 * tol, meshes=(mid,))
 
 
 def on_curve(curves, mid, x, eps):
