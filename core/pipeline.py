@@ -8,7 +8,9 @@ Phases (each timed; ``progress(phase, done, total)`` is called as they go and ma
    wedges lying in a D1 plane are absorbed by it, never emitted twice);
 2. **casting**: the visible part of each surface on the receivers: D1 by flatland meshing
    (``cast.py``, §3.1), EV/VE by a 1D visibility sweep in the wedge plane
-   (``cast_wedge.py``); D0 contact curves (``surfaces/contact.py``) are found directly;
+   (``cast_wedge.py``); D0 contact curves (``surfaces/contact.py``), HVE curves
+   (``surfaces/horizon.py``) and EEE conics (``surfaces/eee.py``: lines meeting three
+   edges, traced on the receivers by ray casting) are found directly;
 3. **splitting**: every receiving face is cut along its curves (``arrangement.py``),
    conforming across shared edges; faces without curves are left alone;
 4. **shading** (by the caller, e.g. the add-on): the exact evaluator at every output corner.
@@ -36,7 +38,7 @@ from .surfaces.wedges import find_wedges
 
 __all__ = ["ALL_KINDS", "Cancelled", "CurveResult", "MeshResult", "find_curves", "build_mesh"]
 
-ALL_KINDS = ("D0", "D1", "EV", "VE", "EEV", "HVE")
+ALL_KINDS = ("D0", "D1", "EV", "VE", "EEV", "HVE", "EEE")
 
 
 class Cancelled(Exception):
@@ -52,6 +54,7 @@ class CurveResult:
     wedges_found: int = 0
     wedges_absorbed: int = 0
     faces_tested: int = 0
+    eee_stats: dict = field(default_factory=dict)  # surfaces/eee.py counters
 
     def for_mesh(self, mesh_id: int) -> list:
         return [c for c in self.curves if c.receiver[0] == mesh_id]
@@ -59,7 +62,7 @@ class CurveResult:
     def receiver_stats(self, mesh_id: int) -> dict:
         """Counts for one receiver: curves per kind, D1 surfaces with curves on it."""
         mine = self.for_mesh(mesh_id)
-        counts = {k.name: 0 for k in CurveKind if k != CurveKind.EEE}
+        counts = {k.name: 0 for k in CurveKind}
         for c in mine:
             counts[c.kind.name] += 1
         d1 = [c for c in mine if c.kind == CurveKind.D1]
@@ -70,6 +73,7 @@ class CurveResult:
             "d1_segments_cast": len(d1),
             "wedges_found": self.wedges_found,
             "wedges_absorbed_by_d1": self.wedges_absorbed,
+            "eee_surfaces_cast": len({c.surface for c in mine if c.kind == CurveKind.EEE}),
         }
 
 
@@ -139,6 +143,12 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
         from .surfaces.horizon import find_horizon_curves
 
         res.curves.extend(find_horizon_curves(scene, tol))
+    if "EEE" in kinds:
+        from .surfaces.eee import find_eee_curves
+
+        t1 = time.perf_counter()
+        res.curves.extend(find_eee_curves(scene, tol, stats=res.eee_stats))
+        res.seconds["eee"] = time.perf_counter() - t1
     if "D1" in kinds and surfaces:
         curves, st = cast_d1_surfaces(scene, surfaces, tol=tol)
         res.curves.extend(curves)

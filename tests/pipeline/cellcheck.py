@@ -6,9 +6,10 @@ we sample interior points and compare the exact evaluator's backprojection topol
 samples disagree is a *mixed cell*. Each mixed cell is then explained or not:
 
 * the topology change between two samples is located by bisection to ~1e-10 R;
-* it is *explained by EEE* when three edges among the features of the two topologies
-  (light edges or occluder edges) admit a line through the change point meeting all
-  three (the quadric EEE surfaces, out of scope for now, produce exactly these);
+* (only with ``eee=True``) it is *explained by EEE* when three edges among the features of
+  the two topologies (light edges or occluder edges) admit a line through the change point
+  meeting all three (kept for meshes made without the EEE curves of
+  ``core/surfaces/eee.py``);
 * (only with ``horizon=True``; the key test runs with ``False`` since the HVE curves of
   ``core/surfaces/horizon.py`` exist) it is a *horizon event* when the receiver's own
   horizon (its plane cutting the light) is one of the features that change (kept for
@@ -254,8 +255,9 @@ def _horizon_neighbours(topo):
     return out
 
 
-def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=True):
-    """Returns a dict of counters and the list of unexplained mixed cells."""
+def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=True, eee=True):
+    """Returns a dict of counters and the list of unexplained mixed cells. ``eee=False``
+    drops the EEE explanation (for meshes with the EEE curves of ``core/surfaces/eee.py``)."""
     rng = np.random.default_rng(seed)
     ev = Evaluator(scene)
     R = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes)))
@@ -311,7 +313,7 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=Tr
             elif horizon and changed and (any(f.kind == "horizon" for f in changed) or changed <= near_horizon
                                           or horizon_ve_explains(scene, x, nrm, feats, 1e-6 * R)):
                 stats["horizon"] += 1
-            elif eee_explains(scene, x, feats, 1e-6 * R):
+            elif eee and eee_explains(scene, x, feats, 1e-6 * R):
                 stats["eee"] += 1
             elif band_explains(scene, ev, curves, x, changed):
                 stats["band"] += 1

@@ -1,0 +1,562 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""EEE discontinuity curves: lines through the receiving point meeting three edges.
+
+Seen from ``x``, the backprojection changes topology where the apparent crossing of two
+occluder edges passes over a third edge: a light edge (a corner of the visible region is cut
+off by the light's boundary) or another occluder edge (inside the light: a tiny triangle
+appears or an edge is inserted). The critical lines meet three pairwise disjoint edges
+(paper §1: "discontinuity surfaces are subsets of planes or quadric surfaces"; [GM90,
+DF94]); they form one ruling of a ruled quadric (a regulus), so the curve on a planar
+receiving face is a conic arc. Two light edges never meet a line off the light plane in
+two points, so the triples are (light edge, occluder edge, occluder edge) and three
+occluder edges. Two edges sharing a vertex give the planar EEV/EV surfaces instead
+(``eev.py``, ``wedges.py``) and are excluded here, as are coplanar (and parallel) pairs,
+whose transversals pass through one point (a D1 plane or a virtual vertex).
+
+Geometry
+--------
+The family is parameterised by a point ``p(s) = A + s U`` on one edge (the light edge when
+there is one). The transversal through ``p`` meets line ``k`` where it crosses the plane
+``(p, line j)``: ``u_k(s) = n_j(s) . (P_j - P_k) / n_j(s) . D_k`` with ``n_j(s) = D_j x
+(P_j - p(s))`` affine in ``s``, a Möbius map. The ``s``-ranges where the transversal meets
+both other *segments* (parameters ``tol`` away from their ends: at an end the event becomes
+EV/VE/EEV, already in the mesh, and the curve ends there) are therefore exact: split
+``[0, 1]`` at the roots of ``u_k = lo, hi`` and at the poles and test midpoints.
+
+On those ranges the line conditions are sampled (``_SAMPLES`` per range) and the ends of
+every run located by bisection on the exact conditions, to the coplanarity tolerance
+``tol`` (``core.surfaces.d1.coplanarity_tolerance``) in ``x``:
+
+* the line is oriented away from the light; it meets the light's plane in ``y`` (``y = p``
+  for a light edge; for three occluder edges ``y`` lies in the light polygon, ``tol``
+  inside its boundary) and every edge lies in front of the light;
+* each occluder edge is a silhouette along the line: its faces on one side of the plane
+  through the line and the edge (the VE rule of ``wedges.py``, with ``incidence_reach``);
+* the first faces the line meets beyond ``y`` (BVH ray casts over every face) are the
+  generators' own faces at the generator points (grazed), until the last edge; an occluder
+  face there blocks the event. Beyond the last edge, the receiving faces hit before the
+  first occluder face (an occluding receiver stops the list: it is ``x``'s own face) are
+  the faces of ``x``; a receiver is one-sided: ``y`` must lie ``tol`` in front of its plane.
+
+Each maximal run of ``s`` with the same receiving face gives one curve. Its points are the
+exact hits ``x(s)`` of the lines with the face's plane, refined until the chordal
+deviation of the polyline from the conic is below ``tol / 2`` (midpoint test); its ends
+are located by bisection (a generator end, the light boundary, a silhouette change, an
+occluder starting to block, the face's boundary).
+
+Pruning ("skip what a scene doesn't need")
+------------------------------------------
+* occluder edges in front of the light (``eev._EdgeData``: clipped to the emitting side;
+  interior edges between coplanar faces dropped) that are a silhouette for *some* light
+  point (not all light vertices strictly on the same non-silhouette side);
+* pairs of edges: disjoint (no shared vertex, not within ``tol``), not coplanar, and their
+  transversals can reach the light: when one edge lies wholly nearer the light plane than
+  the other, the lines through both meet the plane inside the convex hull of the four
+  endpoint-pair lines' hits, which must meet the light polygon (separating axes); pairs
+  whose height ranges overlap are kept (conservative);
+* triples: the two pairs with the third edge pass the pair test too, and the exact
+  Möbius ranges are non-empty.
+
+Counts (``stats``): ``edges``, ``pairs``, ``light_triples``, ``occluder_triples``
+(candidates examined), ``ranges`` (non-empty s-ranges sampled), ``surfaces`` (triples with
+a curve), ``curves`` and ``seconds``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .._mathutils import Vector, bvhtree
+from ..curves import Curve, CurveKind, edge as edge_tag, light_edge
+from .eev import _EdgeData
+
+__all__ = ["find_eee_curves"]
+
+_SAMPLES = 24  # samples per exact s-range
+_PAIR_BLOCK = 400_000
+_MAX_HITS = 256
+
+
+def _unit(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.where(n > 0, n, 1.0)
+
+
+class _Faces:
+    """Every face of the scene in one BVH with its owner, planes and roles."""
+
+    def __init__(self, scene):
+        verts, polys, self.owner, occ, rec, N, C = [], [], [], [], [], [], []
+        base = 0
+        for mid, mesh in enumerate(scene.meshes):
+            if not mesh.face_count or not (mesh.occluder or mesh.receiver):
+                continue
+            verts.extend(mesh.vertices.tolist())
+            nrm = mesh.face_normals()
+            for f in range(mesh.face_count):
+                idx = mesh.face(f)
+                polys.append((idx + base).tolist())
+                self.owner.append((mid, f))
+                occ.append(bool(mesh.occluder))
+                rec.append(bool(mesh.receiver))
+                n = nrm[f]
+                ln = np.linalg.norm(n)
+                n = n / ln if ln > 0 else n
+                N.append(n)
+                C.append(float(n @ mesh.vertices[idx].mean(axis=0)))
+            base += len(mesh.vertices)
+        self.tree = bvhtree.BVHTree.FromPolygons(verts, polys) if polys else None
+        self.occ = np.array(occ, dtype=bool)
+        self.rec = np.array(rec, dtype=bool)
+        self.N = np.array(N).reshape(-1, 3)
+        self.C = np.array(C)
+
+    def hits(self, y, d, t_edges, gen_faces, tol, far):
+        """Receiving faces seen by the line ``y + t d`` beyond its last generator:
+        ``{face: t}``, or ``None`` when an occluder blocks the line before it (module
+        docstring). ``gen_faces``: per generator, (set of owners, t of its point)."""
+        if self.tree is None:
+            return {}
+        t_last = max(t_edges)
+        out = {}
+        t0 = tol
+        dv = Vector(d.tolist())
+        for _ in range(_MAX_HITS):
+            o = y + t0 * d
+            loc, _n, idx, dist = self.tree.ray_cast(Vector(o.tolist()), dv, far - t0)
+            if loc is None:
+                break
+            t = t0 + dist
+            owner = self.owner[idx]
+            grazed = any(owner in fs and abs(t - te) <= 10.0 * tol for fs, te in gen_faces)
+            if not grazed:
+                if t < t_last + tol:
+                    if self.occ[idx]:
+                        return None
+                else:
+                    if self.rec[idx] and -(self.N[idx] @ d) * t > tol and idx not in out:
+                        out[idx] = t
+                    if self.occ[idx]:
+                        break  # an occluding receiver: x's own face hides what lies beyond
+            t0 = t + tol
+        return out
+
+
+class _Triples:
+    """Triples of one kind, arrays aligned on the triple: the parameter edge ``A + s U``
+    (a light edge or occluder edge ``e0``), the other two occluder edges ``e1 < e2``."""
+
+    def __init__(self, A, U, e0, light, e1, e2):
+        self.A, self.U, self.e0, self.light, self.e1, self.e2 = A, U, e0, light, e1, e2
+
+
+def _moebius(A, U, P1, D1, P2, D2):
+    """Coefficients (alpha, beta, gamma, delta) of u1(s) and u2(s) (module docstring)."""
+    def coef(Pj, Dj, Pk, Dk):
+        a = np.cross(Dj, Pj - A)
+        b = -np.cross(Dj, U)
+        w = Pj - Pk
+        return (np.einsum("ij,ij->i", a, w), np.einsum("ij,ij->i", b, w),
+                np.einsum("ij,ij->i", a, Dk), np.einsum("ij,ij->i", b, Dk))
+    return coef(P2, D2, P1, D1), coef(P1, D1, P2, D2)
+
+
+def _ranges(A, U, P1, D1, P2, D2, e_s, e_1, e_2):
+    """Exact s-ranges where the transversal through p(s) meets both segments, parameters
+    ``e`` inside their ends: list of (triple index, s0, s1)."""
+    T = len(A)
+    if not T:
+        return []
+    c1, c2 = _moebius(A, U, P1, D1, P2, D2)
+    roots = [e_s[:, None] * np.ones((T, 1)), (1.0 - e_s)[:, None]]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for (al, be, ga, de), eps in ((c1, e_1), (c2, e_2)):
+            for c in (eps, 1.0 - eps):
+                roots.append(((c * ga - al) / (be - c * de))[:, None])
+            roots.append((-ga / de)[:, None])
+        R = np.concatenate(roots, axis=1)
+        R = np.where(np.isfinite(R), R, -1.0)
+        lo, hi = e_s[:, None], (1.0 - e_s)[:, None]
+        R = np.clip(R, lo, hi)
+        R.sort(axis=1)
+        M = 0.5 * (R[:, 1:] + R[:, :-1])
+        ok = (R[:, 1:] - R[:, :-1]) > 1e-13
+        for (al, be, ga, de), eps in ((c1, e_1), (c2, e_2)):
+            u = (al[:, None] + be[:, None] * M) / (ga[:, None] + de[:, None] * M)
+            ok &= (u >= eps[:, None]) & (u <= 1.0 - eps[:, None])
+    out = []
+    for t in np.flatnonzero(ok.any(axis=1)).tolist():
+        row = ok[t]
+        j = 0
+        n = len(row)
+        while j < n:
+            if row[j]:
+                k = j
+                while k + 1 < n and row[k + 1]:
+                    k += 1
+                out.append((t, float(R[t, j]), float(R[t, k + 1])))
+                j = k + 1
+            else:
+                j += 1
+    return out
+
+
+def _edge_filter(ed, Lv, tol):
+    """Edges that are a silhouette for some light point (conservative, module docstring)."""
+    n = len(ed.P)
+    if not n:
+        return np.zeros(0, dtype=bool)
+    D = ed.Q - ed.P
+    M = _unit(np.cross(D[:, None, :], Lv[None, :, :] - ed.P[:, None, :]))  # (n, k, 3)
+    r = np.einsum("nvj,nkj->nkv", ed.W, M)
+    pos, neg = r > tol, r < -tol
+    nonsil = pos.any(axis=2) & neg.any(axis=2)
+    same = np.all(pos == pos[:, :1], axis=(1, 2)) & np.all(neg == neg[:, :1], axis=(1, 2))
+    strict = np.all(pos | neg | (np.abs(ed.W).sum(axis=2)[:, None, :] == 0), axis=(1, 2))
+    return ~(nonsil.all(axis=1) & same & strict)
+
+
+def _pair_matrix(P, Q, mesh, verts, Lv, nL, dL, tol):
+    """(n, n) symmetric: edge pairs passing the pair test (module docstring)."""
+    n = len(P)
+    ok = np.zeros((n, n), dtype=bool)
+    if n < 2:
+        return ok
+    D = Q - P
+    hP, hQ = P @ nL - dL, Q @ nL - dL
+    hmin, hmax = np.minimum(hP, hQ), np.maximum(hP, hQ)
+    e1 = np.cross(nL, Lv[1] - Lv[0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(nL, e1)
+    L2 = np.stack([Lv @ e1, Lv @ e2], axis=1)  # (k, 2)
+    k = len(L2)
+    ledge = np.roll(L2, -1, axis=0) - L2
+    laxes = np.stack([-ledge[:, 1], ledge[:, 0]], axis=1)
+    ii, jj = np.triu_indices(n, 1)
+    for s in range(0, len(ii), _PAIR_BLOCK):
+        i, j = ii[s:s + _PAIR_BLOCK], jj[s:s + _PAIR_BLOCK]
+        share = (mesh[i] == mesh[j]) & ((verts[i, 0] == verts[j, 0]) | (verts[i, 0] == verts[j, 1])
+                                        | (verts[i, 1] == verts[j, 0]) | (verts[i, 1] == verts[j, 1]))
+        ends_i = np.stack([P[i], Q[i]], axis=1)
+        ends_j = np.stack([P[j], Q[j]], axis=1)
+        dmin = np.min(np.linalg.norm(ends_i[:, :, None, :] - ends_j[:, None, :, :], axis=3), axis=(1, 2))
+        cr = np.cross(D[i], D[j])
+        lc = np.linalg.norm(cr, axis=1)
+        par = lc <= 1e-12 * np.linalg.norm(D[i], axis=1) * np.linalg.norm(D[j], axis=1)
+        dist = np.abs(np.einsum("ij,ij->i", P[j] - P[i], cr)) / np.where(par, 1.0, lc)
+        good = ~share & (dmin > tol) & ~par & (dist > tol)
+        # the transversals' hits on the light plane (when the height ranges are disjoint)
+        sep = (hmax[i] < hmin[j] - tol) | (hmax[j] < hmin[i] - tol)
+        rows = np.flatnonzero(good & sep)
+        if len(rows):
+            a = ends_i[rows]  # (r, 2, 3)
+            b = ends_j[rows]
+            ha = a @ nL - dL
+            hb = b @ nL - dL
+            A4 = np.repeat(a, 2, axis=1)  # a0 a0 a1 a1
+            B4 = np.tile(b, (1, 2, 1))  # b0 b1 b0 b1
+            hA4 = np.repeat(ha, 2, axis=1)
+            hB4 = np.tile(hb, (1, 2))
+            Y = A4 + (hA4 / (hA4 - hB4))[:, :, None] * (B4 - A4)
+            Y2 = np.stack([Y @ e1, Y @ e2], axis=2)  # (r, 4, 2)
+            pa, pb = np.triu_indices(4, 1)
+            dif = Y2[:, pb] - Y2[:, pa]
+            axes = np.concatenate([np.stack([-dif[..., 1], dif[..., 0]], axis=2),
+                                   np.broadcast_to(laxes, (len(rows), k, 2))], axis=1)
+            py = np.einsum("rpj,raj->rpa", Y2, axes)
+            pl = np.einsum("kj,raj->rka", L2, axes)
+            al = np.linalg.norm(axes, axis=2) * tol
+            disjoint = np.any((py.max(axis=1) < pl.min(axis=1) - al) | (pl.max(axis=1) < py.min(axis=1) - al), axis=1)
+            good[rows[disjoint]] = False
+        g = np.flatnonzero(good)
+        ok[i[g], j[g]] = True
+        ok[j[g], i[g]] = True
+    return ok
+
+
+class _Finder:
+    def __init__(self, scene, tol):
+        self.scene, self.tol = scene, tol
+        light = scene.light
+        self.Lv = light.vertices
+        self.nL, self.dL = light.normal, light.offset
+        self.k = len(self.Lv)
+        nL, dL = self.nL, self.dL
+        ed = _EdgeData(scene, tol, lambda pts: pts @ nL - dL)
+        keep = _edge_filter(ed, self.Lv, tol) if len(ed.P) else np.zeros(0, dtype=bool)
+        sel = np.flatnonzero(keep)
+        self.P, self.Q = ed.P[sel], ed.Q[sel]
+        self.D = self.Q - self.P
+        self.W = ed.W[sel]
+        self.mesh = ed.mesh[sel]
+        self.verts = ed.verts[sel]
+        self.owners = [frozenset((int(ed.mesh[e]), f) for f in ed.faces[e]) for e in sel.tolist()]
+        self.faces = None
+        lo = [np.min(self.Lv, axis=0)] + [m.vertices.min(axis=0) for m in scene.meshes if len(m.vertices)]
+        hi = [np.max(self.Lv, axis=0)] + [m.vertices.max(axis=0) for m in scene.meshes if len(m.vertices)]
+        self.far = 4.0 * float(np.linalg.norm(np.max(hi, axis=0) - np.min(lo, axis=0))) + 1.0
+        # inward unit normals of the light's edges (CCW about nL)
+        ledge = np.roll(self.Lv, -1, axis=0) - self.Lv
+        self.lin = _unit(np.cross(nL, ledge))
+        self.loff = np.einsum("ij,ij->i", self.lin, self.Lv)
+
+    # -- candidates ------------------------------------------------------------------
+    def candidates(self, stats):
+        n = len(self.P)
+        stats["edges"] = n
+        tol = self.tol
+        pm = _pair_matrix(self.P, self.Q, self.mesh, self.verts, self.Lv, self.nL, self.dL, tol)
+        stats["pairs"] = int(np.count_nonzero(pm)) // 2
+        out = []
+        i, j = np.nonzero(np.triu(pm, 1))
+        lenD = np.linalg.norm(self.D, axis=1)
+        eps = tol / np.maximum(lenD, 1e-300)
+        # light edge x pair
+        nlt = 0
+        if len(i):
+            for l in range(self.k):
+                a, b = self.Lv[l], self.Lv[(l + 1) % self.k]
+                U = b - a
+                # the light edge's line must not be coplanar with either occluder edge
+                okl = np.ones(len(i), dtype=bool)
+                for e in (i, j):
+                    cr = np.cross(np.broadcast_to(U, self.D[e].shape), self.D[e])
+                    lc = np.linalg.norm(cr, axis=1)
+                    dist = np.abs(np.einsum("ij,ij->i", self.P[e] - a, cr)) / np.where(lc > 0, lc, 1.0)
+                    okl &= (lc > 1e-12 * np.linalg.norm(U) * lenD[e]) & (dist > tol)
+                ii, jj = i[okl], j[okl]
+                nlt += len(ii)
+                T = len(ii)
+                A = np.broadcast_to(a, (T, 3)).copy()
+                UU = np.broadcast_to(U, (T, 3)).copy()
+                es = np.full(T, tol / np.linalg.norm(U))
+                for t, s0, s1 in _ranges(A, UU, self.P[ii], self.D[ii], self.P[jj], self.D[jj], es,
+                                         eps[ii], eps[jj]):
+                    out.append((("L", l, int(ii[t]), int(jj[t])), a, U, s0, s1))
+        stats["light_triples"] = nlt
+        # three occluder edges: e0 < e1 < e2, all three pairs pass
+        not_ = 0
+        for e0 in range(n):
+            J = np.flatnonzero(pm[e0])
+            J = J[J > e0]
+            if len(J) < 2:
+                continue
+            sub = np.triu(pm[np.ix_(J, J)], 1)
+            a1, a2 = np.nonzero(sub)
+            if not len(a1):
+                continue
+            e1, e2 = J[a1], J[a2]
+            T = len(e1)
+            not_ += T
+            A = np.broadcast_to(self.P[e0], (T, 3)).copy()
+            UU = np.broadcast_to(self.D[e0], (T, 3)).copy()
+            es = np.full(T, eps[e0])
+            for t, s0, s1 in _ranges(A, UU, self.P[e1], self.D[e1], self.P[e2], self.D[e2], es, eps[e1], eps[e2]):
+                out.append((("O", int(e0), int(e1[t]), int(e2[t])), self.P[e0], self.D[e0], s0, s1))
+        stats["occluder_triples"] = not_
+        stats["ranges"] = len(out)
+        return out
+
+    # -- the line at s ---------------------------------------------------------------
+    def line(self, key, A, U, s):
+        """(ok, y, d, t_edges, occluder edges) of the transversal at s (module docstring)."""
+        kind, e0, e1, e2 = key
+        tol = self.tol
+        p = A + s * U
+        P1, D1, P2, D2 = self.P[e1], self.D[e1], self.P[e2], self.D[e2]
+        n2 = np.cross(D2, P2 - p)
+        n1 = np.cross(D1, P1 - p)
+        den1, den2 = n2 @ D1, n1 @ D2
+        if den1 == 0 or den2 == 0:
+            return None
+        q1 = P1 + (n2 @ (P2 - P1)) / den1 * D1
+        q2 = P2 + (n1 @ (P1 - P2)) / den2 * D2
+        pts = [p, q1, q2]
+        if kind == "L":
+            far = q1 if np.linalg.norm(q1 - p) >= np.linalg.norm(q2 - p) else q2
+            d = far - p
+            if np.linalg.norm(d) <= tol:
+                return None
+            d = d / np.linalg.norm(d)
+            if d @ self.nL <= 0:
+                return None
+            y = p
+            occ = (e1, e2)
+            gp = (q1, q2)
+        else:
+            best, d = -1.0, None
+            for a_, b_ in ((0, 1), (0, 2), (1, 2)):
+                ln = np.linalg.norm(pts[b_] - pts[a_])
+                if ln > best:
+                    best, d = ln, (pts[b_] - pts[a_]) / max(ln, 1e-300)
+            if best <= tol:
+                return None
+            dn = d @ self.nL
+            if abs(dn) < 1e-9:
+                return None
+            if dn < 0:
+                d, dn = -d, -dn
+            y = p - ((p @ self.nL - self.dL) / dn) * d
+            if np.any(self.lin @ y - self.loff <= tol):
+                return None  # not in the light polygon's interior
+            occ = (e0, e1, e2)
+            gp = (p, q1, q2)
+        # all generators in front of the light, and on the line
+        t_edges = [float((g - y) @ d) for g in gp]
+        if min(t_edges) <= tol:
+            return None
+        for g, te in zip(gp, t_edges):
+            if np.linalg.norm(y + te * d - g) > tol:
+                return None
+        # silhouettes along the line
+        for e in occ:
+            m = np.cross(self.D[e], d)
+            lm = np.linalg.norm(m)
+            if lm <= 0:
+                return None
+            r = self.W[e] @ (m / lm)
+            if np.any(r > tol) and np.any(r < -tol):
+                return None
+        gens = [(self.owners[e], te) for e, te in zip(occ, t_edges[-len(occ):])]
+        return y, d, t_edges, gens
+
+    def at(self, key, A, U, s):
+        """Receiving faces of the valid line at s: ``{face: t}`` ({} if not valid), and the line."""
+        ln = self.line(key, A, U, s)
+        if ln is None:
+            return {}, None
+        y, d, t_edges, gens = ln
+        h = self.faces.hits(y, d, t_edges, gens, self.tol, self.far)
+        return (h or {}), ln
+
+    def x_on(self, face, key, A, U, s):
+        """The hit of the transversal at s with the plane of ``face`` (None if parallel)."""
+        ln = self.line(key, A, U, s)
+        if ln is None:
+            # the line construction without validity: recompute the bare line
+            kind, e0, e1, e2 = key
+            p = A + s * U
+            P1, D1, P2, D2 = self.P[e1], self.D[e1], self.P[e2], self.D[e2]
+            n2 = np.cross(D2, P2 - p)
+            den = n2 @ D1
+            if den == 0:
+                return None
+            q1 = P1 + (n2 @ (P2 - P1)) / den * D1
+            y, d = p, q1 - p
+        else:
+            y, d = ln[0], ln[1]
+        n, c = self.faces.N[face], self.faces.C[face]
+        dn = n @ d
+        if abs(dn) <= 1e-300:
+            return None
+        return y + ((c - n @ y) / dn) * d
+
+
+def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
+    """Every EEE curve on the receivers of ``scene`` (module docstring)."""
+    t_start = time.perf_counter()
+    st = stats if stats is not None else {}
+    out: list = []
+    fd = _Finder(scene, tol)
+    cands = fd.candidates(st)
+    surfaces = 0
+    if cands:
+        fd.faces = _Faces(scene)
+    for key, A, U, s0, s1 in cands:
+        curves = _trace(fd, key, A, U, s0, s1)
+        if curves:
+            kind, e0, e1, e2 = key
+            gens = ((light_edge(e0),) if kind == "L" else (_tag(fd, e0),)) + (_tag(fd, e1), _tag(fd, e2))
+            idx = surfaces
+            surfaces += 1
+            for face, pts in curves:
+                out.append(Curve(CurveKind.EEE, pts, fd.faces.owner[face], gens, idx))
+    st["surfaces"] = surfaces
+    st["curves"] = len(out)
+    st["seconds"] = time.perf_counter() - t_start
+    return out
+
+
+def _tag(fd, e):
+    a, b = (int(v) for v in fd.verts[e])
+    return edge_tag(int(fd.mesh[e]), a, b)
+
+
+def _trace(fd, key, A, U, s0, s1):
+    """Curves (face, points) of one exact s-range (module docstring)."""
+    tol = fd.tol
+    S = np.linspace(s0, s1, _SAMPLES)
+    H = [fd.at(key, A, U, s)[0] for s in S]
+    faces = set()
+    for h in H:
+        faces.update(h)
+    out = []
+    for f in sorted(faces):
+        inside = [f in h for h in H]
+        j = 0
+        n = len(S)
+        while j < n:
+            if not inside[j]:
+                j += 1
+                continue
+            k = j
+            while k + 1 < n and inside[k + 1]:
+                k += 1
+            lo = S[j] if j == 0 else _bisect(fd, key, A, U, f, S[j], S[j - 1])
+            hi = S[k] if k == n - 1 else _bisect(fd, key, A, U, f, S[k], S[k + 1])
+            knots = [lo] + [float(s) for s in S[j + 1:k]] + [hi] if k > j else [lo, hi]
+            if hi - lo > 0:
+                pts = _polyline(fd, key, A, U, f, knots)
+                if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
+                    out.append((f, pts))
+            j = k + 1
+    return out
+
+
+def _bisect(fd, key, A, U, f, s_in, s_out):
+    """Move ``s_in`` (face f hit) towards ``s_out`` (not) until the two lines' hits on f's
+    plane are within tol / 4; returns the last valid s."""
+    tol = fd.tol
+    for _ in range(60):
+        xa, xb = fd.x_on(f, key, A, U, s_in), fd.x_on(f, key, A, U, s_out)
+        if xa is not None and xb is not None and np.linalg.norm(xa - xb) <= 0.25 * tol:
+            break
+        if abs(s_out - s_in) <= 1e-15:
+            break
+        m = 0.5 * (s_in + s_out)
+        if f in fd.at(key, A, U, m)[0]:
+            s_in = m
+        else:
+            s_out = m
+    return s_in
+
+
+def _polyline(fd, key, A, U, f, knots):
+    """Points x(s) on f's plane at the knots, refined to chordal deviation tol / 2."""
+    tol = fd.tol
+    X = [fd.x_on(f, key, A, U, s) for s in knots]
+    if any(x is None for x in X):
+        return None
+    pts = [X[0]]
+
+    def rec(sa, xa, sb, xb, depth):
+        sm = 0.5 * (sa + sb)
+        xm = fd.x_on(f, key, A, U, sm)
+        if xm is None:
+            pts.append(xb)
+            return
+        u = xb - xa
+        lu = float(u @ u)
+        w = xm - xa
+        dev = np.linalg.norm(w - (w @ u) / lu * u) if lu > 0 else np.linalg.norm(w)
+        if dev > 0.5 * tol and depth < 30:
+            rec(sa, xa, sm, xm, depth + 1)
+            rec(sm, xm, sb, xb, depth + 1)
+        else:
+            pts.append(xb)
+
+    for (sa, xa), (sb, xb) in zip(zip(knots[:-1], X[:-1]), zip(knots[1:], X[1:])):
+        rec(sa, xa, sb, xb, 0)
+    return np.array(pts)
