@@ -811,6 +811,8 @@ class Propagator:
     * :meth:`around_many` -- step 1's lines through u for a batch of endpoints, from the
       same pair table and crossers."""
 
+    use_records = True        # False: case vi from :meth:`_crossers` (tests compare)
+
     def __init__(self, sweep, geom):
         import numpy as np
         self.np = np
@@ -835,6 +837,10 @@ class Propagator:
             self.blk_inc[sg.b_id].append(k)
         self._around = {}
         self._pairs = None
+        # the sweep's per-line records (Sweep.line_recs): each line's free stretch p*..X
+        # gives case vi directly (no per-line search of the blocking segments)
+        self._recs = getattr(sweep, "line_recs", None) if self.use_records else None
+        self._rec = None
         self._emit_arr = np.array(self.emit, dtype=np.int64)
         self._hcache = {}
         self.counts = {"rotation_updates": 0, "walk_updates": 0, "w_updates": 0,
@@ -957,6 +963,10 @@ class Propagator:
         todo = [u for u in dict.fromkeys(us) if u not in self._around]
         if not todo:
             return
+        if self._recs is not None:
+            for u in todo:
+                self._around[u] = self._around_rec(u)
+            return
         np = self.np
         specs = []                   # (u, item, ps float, eps, excl pts, src, above0)
         for u in todo:
@@ -985,6 +995,150 @@ class Propagator:
                 res[u].extend(item)
         for u in todo:
             self._around[u] = res[u]
+
+    def _around_rec(self, u):
+        """:meth:`around` from the sweep's line records: every line through u is one
+        record (its endpoints nearest to p* first, its source end); p*-u is free (case vi)
+        iff u is nearer to p* than the record's X."""
+        P = self.P
+        self._rec_tables()
+        out = []
+        for rec, j in self._rec_u.get(u, ()):
+            pts, src, _, n0 = rec
+            if j >= n0:
+                continue
+            above = pts[:j]
+            if above:
+                d_up = (P[above[0]], 1)
+            elif j + 1 < len(pts):
+                d_up = (P[pts[j + 1]], -1)
+            else:
+                d_up = (self.S0 if src == "source0" else self.S1, 1)
+            if above or src:
+                out.append(((d_up[0], -d_up[1]), tuple(above) + (u,), src))
+            if len(above) >= 2 or (above and src):
+                out.append((d_up, tuple(above), src))
+        return out
+
+    def _rec_tables(self):
+        """Index the sweep's line records: per endpoint u, [(record, index of u)]; per row
+        of :meth:`_rows`, the record of its line, X's row among the blocking segments
+        (-1: none) and the float height of X's crossing with the line (error bound,
+        certified flag), as :meth:`_crossers` computes it for every crossing segment."""
+        if self._rec is not None:
+            return self._rec
+        np = self.np
+        rw = self._rows()
+        recs = self._recs
+        rec_u = {}
+        pair_key, pair_rec, src_rec = [], [], {}
+        kN = self._kN
+        for ri, rec in enumerate(recs):
+            pts, src = rec[0], rec[1]
+            for j, e in enumerate(pts):
+                rec_u.setdefault(e, []).append((rec, j))
+            if src is not None:
+                for e in pts:
+                    src_rec[(src, e)] = ri
+            m = len(pts)
+            if m == 2:
+                a, b = pts
+                pair_key.append(a * kN + b if a < b else b * kN + a)
+                pair_rec.append(ri)
+            elif m > 2:
+                for i in range(m):
+                    for j in range(i + 1, m):
+                        a, b = pts[i], pts[j]
+                        pair_key.append(a * kN + b if a < b else b * kN + a)
+                        pair_rec.append(ri)
+        self._rec_u = rec_u
+        nP, nR = rw["nP"], len(rw["RH"])
+        row_rec = np.full(nR, -1, np.int64)
+        if pair_key:
+            pk = np.array(pair_key, np.int64)
+            pos = np.searchsorted(self._pkeys, pk)
+            ok = pos < len(self._pkeys)
+            ok[ok] = self._pkeys[pos[ok]] == pk[ok]
+            row_rec[pos[ok]] = np.array(pair_rec, np.int64)[ok]
+        nE = len(self.emit)
+        for (src, e), ri in src_rec.items():
+            k = self._epos.get(e)
+            if k is not None:
+                row_rec[nP + k + (nE if src == "source1" else 0)] = ri
+        blk_row = {sid: k for k, sid in enumerate(self.blk_ids)}
+        rec_x = np.array([-1 if rec[2] is None else blk_row[rec[2]] for rec in recs]
+                         + [-1], np.int64)
+        Xk = rec_x[row_rec]                       # row_rec = -1 -> the trailing -1
+        hc = np.full(nR, np.nan)
+        ehc = np.full(nR, np.nan)
+        cert = np.zeros(nR, bool)
+        sel = np.nonzero(Xk >= 0)[0]
+        if len(sel):
+            eH = self._eH
+            dx, dy = self.geom.d
+            S0 = self.S0
+            sg = self.sc.sigma
+            k = Xk[sel]
+            Ak, Bk = self.BA[k], self.BB[k]
+            BHa = sg * (dx * (Ak[:, 1] - S0[1]) - dy * (Ak[:, 0] - S0[0]))
+            BHb = sg * (dx * (Bk[:, 1] - S0[1]) - dy * (Bk[:, 0] - S0[0]))
+            pa, pb = rw["RA"][sel], rw["RB"][sel]
+            exx, exy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
+            la = exx * (Ak[:, 1] - pa[:, 1])
+            ra = exy * (Ak[:, 0] - pa[:, 0])
+            lb = exx * (Bk[:, 1] - pa[:, 1])
+            rb = exy * (Bk[:, 0] - pa[:, 0])
+            oa, ob = la - ra, lb - rb
+            ea = _ORIENT_BOUND * (np.abs(la) + np.abs(ra))
+            eb = _ORIENT_BOUND * (np.abs(lb) + np.abs(rb))
+            c = (np.abs(oa) > ea) & (np.abs(ob) > eb) & (oa * ob < 0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tau = oa / (oa - ob)
+                et = (ea * np.abs(1 - tau) + eb * np.abs(tau)) / (np.abs(oa - ob) - ea - eb) \
+                    + 4 * _EPS
+                dHb = BHb - BHa
+                h_ = BHa + tau * dHb
+                eh_ = et * np.abs(dHb) + 3 * eH
+            c &= np.isfinite(h_) & np.isfinite(eh_) & (eh_ >= 0)
+            hc[sel] = np.where(c, h_, np.nan)
+            ehc[sel] = np.where(c, eh_, np.nan)
+            cert[sel] = c
+        with np.errstate(invalid="ignore"):
+            hmin = np.where(cert & (hc - ehc > 0), hc + ehc, np.inf)
+        self._rec = dict(row_rec=row_rec, Xk=Xk, hc=hc.tolist(), ehc=ehc.tolist(),
+                         cert=cert.tolist(), hmin=hmin, mem={})
+        return self._rec
+
+    def _rec_members(self, r):
+        """:meth:`_line_members` from the record of row r's line (None: no record)."""
+        t = self._rec
+        got = t["mem"].get(r)
+        if got is None:
+            ri = int(t["row_rec"][r])
+            if ri < 0:
+                return None
+            pts, src = self._recs[ri][0], self._recs[ri][1]
+            got = t["mem"][r] = ([(self._hex(e), e) for e in pts], src)
+        return got
+
+    def _free_rec(self, r, hz, ehz, exact_ps_z):
+        """Case vi from the record of row r's line: the closed segment p*-z (z the line's
+        point at height hz, float with error bound ehz, beyond every endpoint of the line
+        it is compared with and at none of them) meets no blocking segment iff z is
+        nearer to p* than X (the first blocking segment crossing the line)."""
+        t = self._rec
+        k = int(t["Xk"][r])
+        if k < 0:
+            return True
+        if t["cert"][r]:
+            hc, ehc = t["hc"][r], t["ehc"][r]
+            if hc + ehc < 0 or hc - ehc > hz + ehz:
+                return True
+            if hc - ehc > 0 and hc + ehc < hz - ehz:
+                return False
+        ps, z = exact_ps_z()
+        self.counts["exact_obstruction"] += 1
+        return not _crosses(tuple(self.BA[k]), tuple(self.BB[k]), ps, z)
 
     def _around_lines(self, u):
         """The lines through u (and one more emit-side endpoint or a source end) meeting
@@ -1462,46 +1616,12 @@ class Propagator:
             nq_dense = 0
         else:
             nq_dense = nq
-        for q0 in range(0, nq_dense, step):
-            q1 = min(nq, q0 + step)
-            u, w = U[q0:q1, None, :], W[q0:q1, None, :]
-            lu = ex[None] * (u[..., 1] - RA[None, :, 1])
-            ru = ey[None] * (u[..., 0] - RA[None, :, 0])
-            ou = lu - ru
-            eu = np.abs(lu)
-            eu += np.abs(ru)
-            eu *= _ORIENT_BOUND
-            lw = ex[None] * (w[..., 1] - RA[None, :, 1])
-            rw_ = ey[None] * (w[..., 0] - RA[None, :, 0])
-            ow = lw - rw_
-            # w is a rounded exact point: its rounding moves ow by <= 2 eps |w| |b - a|
-            ew = np.abs(lw)
-            ew += np.abs(rw_)
-            ew *= _ORIENT_BOUND
-            ew += (4 * _EPS) * (np.abs(w[..., 0]) + np.abs(w[..., 1])) * aex[None]
-            # drop the lines with u and w certainly on one side
-            same = (ou * ow > 0) & (np.abs(ou) > eu) & (np.abs(ow) > ew)
-            uq = UI[q0:q1, None]
-            # u is exactly on the lines through u: never a strict crossing
-            same |= (ra_all[None] == uq) | (rb_all[None] == uq)
-            qi, ri = np.nonzero(~same)
-            if not len(qi):
-                continue
-            ou, eu, ow, ew = ou[qi, ri], eu[qi, ri], ow[qi, ri], ew[qi, ri]
-            qi = qi + q0
-            cross = (np.abs(ou) > eu) & (np.abs(ow) > ew)      # opposite sides, certain
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = ou / (ou - ow)
-                et = (eu * np.abs(1 - t) + ew * np.abs(t)) / (np.abs(ou - ow) - eu - ew) \
-                    + 4 * _EPS
-                dH = HW[qi] - HU[qi]
-                hz = HU[qi] + t * dH
-                ehz = et * np.abs(dH) + 3 * eH
-            beyond = hz - RH[ri] > ehz
-            notb = RH[ri] - hz > ehz
-            sure = cross & beyond
-            keep = ~(cross & notb)
-            cand.append((qi[keep], ri[keep], t[keep], et[keep], sure[keep]))
+        if nq_dense:
+            for q0 in range(0, nq_dense, step):
+                q1 = min(nq, q0 + step)
+                qi, ri = self._walk_dense(U[q0:q1], W[q0:q1])
+                if len(qi):
+                    cand.append(self._walk_pairs(qi + q0, ri, U, W, UI, HU, HW, ex, ey, aex))
         if not cand:
             return out
         qi = np.concatenate([c[0] for c in cand])
@@ -1511,11 +1631,15 @@ class Propagator:
         sure = np.concatenate([c[4] for c in cand])
         # obstruction pre-filter: a certain proper crossing of the line by a blocking
         # segment between p* and z (per line, :meth:`_crossers`) hides z
-        self._crossers(ri)
+        if self._recs is not None:
+            hmin_r = self._rec_tables()["hmin"][ri]
+        else:
+            self._crossers(ri)
+            hmin_r = self._hmin[ri]
         with np.errstate(invalid="ignore"):
             hzq = HU[qi] + tf * (HW[qi] - HU[qi])
             ehq = etf * np.abs(HW[qi] - HU[qi]) + 3 * eH
-            blocked = sure & (self._hmin[ri] < hzq - ehq)
+            blocked = sure & (hmin_r < hzq - ehq)
         keepm = ~blocked
         qi, ri, tf, etf, sure = qi[keepm], ri[keepm], tf[keepm], etf[keepm], sure[keepm]
         S0, S1 = self.S0, self.S1
@@ -1542,6 +1666,7 @@ class Propagator:
         # keep the first row of each line
         bounds = np.searchsorted(qi, np.arange(nq + 1))
         items = []           # [q, r, pts, src, t float, et, (tt, z) exact or None]
+        degen = set()        # items decided by :meth:`_free_to` (no usable line record)
         for q in range(nq):
             i0, i1 = int(bounds[q]), int(bounds[q + 1])
             if i0 == i1:
@@ -1565,7 +1690,11 @@ class Propagator:
                     elif not self.height_exact(pb) < hz_:
                         continue
                     t_, et_ = float(ex_[0]), 2 * _EPS
-                mem, src = self._line_members(r)
+                got = self._rec_members(r) if self._recs is not None else None
+                if got is None:
+                    degen.add(len(items))
+                    got = self._line_members(r)
+                mem, src = got
                 hzf = float(HU[q]) + t_ * dH
                 ehz = et_ * abs(dH) + 4 * eH
                 pts = []
@@ -1574,7 +1703,10 @@ class Propagator:
                     if abs(d_) <= ehz:
                         if ex_ is None:
                             ex_ = exact_tz(q, r)
-                        ok = he < self.height_exact(ex_[1])
+                        hz_ = self.height_exact(ex_[1])
+                        ok = he < hz_
+                        if he == hz_:          # z is an endpoint of the line
+                            degen.add(len(items))
                     else:
                         ok = d_ > 0
                     if ok:
@@ -1589,7 +1721,7 @@ class Propagator:
         if not items:
             return out
         # the final obstruction test (case vi), certified; exact only where uncertain
-        ok = self._clear_items(items, U, W, exact_tz)
+        ok = self._clear_items(items, U, W, exact_tz, degen)
         res = {}
         for it, g in zip(items, ok):
             if g:
@@ -1611,6 +1743,74 @@ class Propagator:
         return out
 
     walk_dense_rows = 20000     # above this many lines, :meth:`walks` selects per link
+
+    def _walk_pairs(self, qi, ri, U, W, UI, HU, HW, ex, ey, aex):
+        """The certified tests of :meth:`walks` on (link qi, line ri) pairs: drop the
+        lines with u and w certainly on one side (or through u); of the others keep
+        the possible crossings beyond the line's endpoints: (qi, ri, t, et, sure) with
+        t the float crossing parameter along u->w (error bound et) and sure = certainly
+        a strict crossing beyond the endpoints."""
+        np = self.np
+        rw = self._rw
+        RA, RH = rw["RA"], rw["RH"]
+        ra, rb = rw["ra"], rw["rb"]
+        eH = self._eH
+        u, w = U[qi], W[qi]
+        A = RA[ri]
+        exr, eyr = ex[ri], ey[ri]
+        lu = exr * (u[:, 1] - A[:, 1])
+        ru = eyr * (u[:, 0] - A[:, 0])
+        ou = lu - ru
+        eu = _ORIENT_BOUND * (np.abs(lu) + np.abs(ru))
+        lw = exr * (w[:, 1] - A[:, 1])
+        rw_ = eyr * (w[:, 0] - A[:, 0])
+        ow = lw - rw_
+        # w is a rounded exact point: its rounding moves ow by <= 2 eps |w| |b - a|
+        ew = (_ORIENT_BOUND * (np.abs(lw) + np.abs(rw_))
+              + 4 * _EPS * (np.abs(w[:, 0]) + np.abs(w[:, 1])) * aex[ri])
+        same = (ou * ow > 0) & (np.abs(ou) > eu) & (np.abs(ow) > ew)
+        # u is exactly on the lines through u: never a strict crossing
+        same |= (ra[ri] == UI[qi]) | (rb[ri] == UI[qi])
+        k = np.nonzero(~same)[0]
+        qi, ri, ou, eu, ow, ew = qi[k], ri[k], ou[k], eu[k], ow[k], ew[k]
+        cross = (np.abs(ou) > eu) & (np.abs(ow) > ew)      # opposite sides, certain
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = ou / (ou - ow)
+            et = (eu * np.abs(1 - t) + ew * np.abs(t)) / (np.abs(ou - ow) - eu - ew) \
+                + 4 * _EPS
+            dH = HW[qi] - HU[qi]
+            hz = HU[qi] + t * dH
+            ehz = et * np.abs(dH) + 3 * eH
+        beyond = hz - RH[ri] > ehz
+        notb = RH[ri] - hz > ehz
+        keep = ~(cross & notb)
+        return qi[keep], ri[keep], t[keep], et[keep], (cross & beyond)[keep]
+
+    def _walk_dense(self, U, W):
+        """(link, line) pairs that may cross: all pairs except those with u and w
+        certainly strictly on one side of the line, by one matrix product per end
+        (s = n . p - c with n the line's normal; a generous bound 1e-10 (|nx| + |ny|) M,
+        M bounding every coordinate, covers the rounding of n, c, the products and of
+        the exact point w; uncertain pairs stay)."""
+        np = self.np
+        rw = self._rw
+        if getattr(self, "_dn", None) is None:
+            RA, RB = rw["RA"], rw["RB"]
+            nx, ny = RA[:, 1] - RB[:, 1], RB[:, 0] - RA[:, 0]
+            c = nx * RA[:, 0] + ny * RA[:, 1]
+            S0, S1 = self.S0, self.S1
+            M = max(float(np.abs(self.XY).max()) if len(self.XY) else 0.0,
+                    abs(S0[0]), abs(S0[1]), abs(S1[0]), abs(S1[1]))
+            nb = 1e-10 * (np.abs(nx) + np.abs(ny)) * (4 * M + 1e-300)
+            self._dn = (np.stack([nx, ny]), c, nb)
+        Nm, c, nb = self._dn
+        su = U @ Nm
+        su -= c
+        sw = W @ Nm
+        sw -= c
+        same = (su * sw > 0) & (np.abs(su) > nb) & (np.abs(sw) > nb)
+        return np.nonzero(~same)
+
 
     def _walk_sparse(self, U, W, UI, HU, HW, ex, ey, aex):
         """First stage of :meth:`walks` for many lines: per link the rows whose endpoints
@@ -1639,34 +1839,7 @@ class Propagator:
             ri = np.concatenate(rs_)
             qs_.clear()
             rs_.clear()
-            u, w = U[qi], W[qi]
-            A = RA[ri]
-            exr, eyr = ex[ri], ey[ri]
-            lu = exr * (u[:, 1] - A[:, 1])
-            ru = eyr * (u[:, 0] - A[:, 0])
-            ou = lu - ru
-            eu = _ORIENT_BOUND * (np.abs(lu) + np.abs(ru))
-            lw = exr * (w[:, 1] - A[:, 1])
-            rw_ = eyr * (w[:, 0] - A[:, 0])
-            ow = lw - rw_
-            ew = (_ORIENT_BOUND * (np.abs(lw) + np.abs(rw_))
-                  + 4 * _EPS * (np.abs(w[:, 0]) + np.abs(w[:, 1])) * aex[ri])
-            same = (ou * ow > 0) & (np.abs(ou) > eu) & (np.abs(ow) > ew)
-            same |= (ra[ri] == UI[qi]) | (rb[ri] == UI[qi])
-            k = np.nonzero(~same)[0]
-            qi, ri, ou, eu, ow, ew = qi[k], ri[k], ou[k], eu[k], ow[k], ew[k]
-            cross = (np.abs(ou) > eu) & (np.abs(ow) > ew)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = ou / (ou - ow)
-                et = (eu * np.abs(1 - t) + ew * np.abs(t)) / (np.abs(ou - ow) - eu - ew) \
-                    + 4 * _EPS
-                dH = HW[qi] - HU[qi]
-                hz = HU[qi] + t * dH
-                ehz = et * np.abs(dH) + 3 * eH
-            beyond = hz - RH[ri] > ehz
-            notb = RH[ri] - hz > ehz
-            keep = ~(cross & notb)
-            out.append((qi[keep], ri[keep], t[keep], et[keep], (cross & beyond)[keep]))
+            out.append(self._walk_pairs(qi, ri, U, W, UI, HU, HW, ex, ey, aex))
         # lines through a source end S and e: e lies on S-z, so its angle around S lies
         # between those of u and w (float angles, 1e-9 rad margin): a slice of the
         # endpoints sorted by angle around S
@@ -1709,7 +1882,7 @@ class Propagator:
         flush()
         return out
 
-    def _clear_items(self, items, U, W, exact_tz):
+    def _clear_items(self, items, U, W, exact_tz, degen=None):
         """:meth:`clear` for walk items [q, r, pts, src, t, et, exact (tt, z) or None]:
         z = u + t (w - u) in floats with its height's error bound, against the line's
         crossers (:meth:`_crossers`): a certain proper crossing certainly between p*
@@ -1717,16 +1890,27 @@ class Propagator:
         too close to call) are decided exactly (p* and z as rationals)."""
         if not len(self.blk_ids):
             return [True] * len(items)
-        self._crossers([it[1] for it in items])
+        recs = self._recs is not None
+        if recs:
+            self._rec_tables()
+            old = [it[1] for i, it in enumerate(items) if i in degen]
+            if old:
+                self._crossers(old)
+        else:
+            self._crossers([it[1] for it in items])
         H, eH = self.H, self._eH
         out = []
-        for it in items:
+        for i, it in enumerate(items):
             q, r, pts, src, t_, et_, ex_ = it
             u = self._wq[q][0]
             hu, hw = float(H[u]), self._wq[q][1]
             hz = hu + t_ * (hw - hu)
             ehz = et_ * abs(hw - hu) + 3 * eH
-            good = self._free_to(r, hz, ehz, pts, lambda it=it: self._item_exact(it, exact_tz))
+            ex = lambda it=it: self._item_exact(it, exact_tz)
+            if recs and i not in degen:
+                good = self._free_rec(r, hz, ehz, ex)
+            else:
+                good = self._free_to(r, hz, ehz, pts, ex)
             out.append(good)
         return out
 

@@ -253,6 +253,11 @@ class Sweep:
             self.not_fv[sid] = True
         self.events = 0
         self.swaps = 0
+        # per processed block (every line swept over, Steps 2-4): (pts nearest to p*
+        # first, src = None / "source0" / "source1", X = the first blocking segment
+        # crossing the line beyond p* not incident to pts (None if none), n0 = how many
+        # of pts are nearer to p* than X): the line's free stretch p*..X (§2.2 case vi)
+        self.line_recs = []
         self._last_blocks = []
         # flat per-segment / per-endpoint data for the fast paths (_swap2, _src1)
         self._inc_set = [frozenset(seg for seg, _ in lst) for lst in self.inc]
@@ -447,6 +452,8 @@ class Sweep:
         pts = B["pts"]
         L0, L1 = B["L0"], B["L1"]
         src = {"all": None, "gt": "source0", "lt": "source1"}[domain]
+        self.line_recs.append((tuple(pts), src, C[0] if C else None,
+                               B["ins"].count(0) if C else len(pts)))
         receivers = []
         if C:
             X = C[0]
@@ -741,6 +748,8 @@ class Sweep:
             ins = lo
             if ins == 0:
                 self._src1_deposit(C[0], e, S, domain, pl, mi, p2sign)
+        self.line_recs.append(((e,), "source0" if domain == "gt" else "source1",
+                               C[0] if C else None, 0 if ins else 1))
         if self.graz:
             B = {"L0": S, "L1": L1, "pstar": ("src", S)}
             for g, nb in self._graz_receivers(B, C, (e,)):
@@ -1226,6 +1235,7 @@ class Sweep:
         segq = self._seg_q
         graz = bool(self.graz)
         graz_receivers = self._graz_receivers
+        recs = self.line_recs
 
         def tokens2(key):
             tt = tok2.get(key)
@@ -1358,6 +1368,7 @@ class Sweep:
                     except ValueError:        # not as expected: filter by incidence
                         C = [x for x in st if x not in inc_set[u] and x not in inc_set[v]]
             if not C:
+                recs.append(((u, v), None, None, 2))
                 new = pu + mv
                 if graz:
                     graz2(C, u, v, L0, L1, p2sign, (hpu, mu_n > 0, marker[u], pv_n > 0, hmv,
@@ -1428,6 +1439,7 @@ class Sweep:
                     else:
                         hi = mid
                 i_v = lo
+                recs.append(((u, v), None, C[0], 2 if i_v == 0 else (1 if i_u == 0 else 0)))
                 # deposit on X = C[0] only when both points are nearer than X (n = 2;
                 # n = 1 gives equal local structures on both sides, n = 0 none)
                 key = None
