@@ -134,9 +134,33 @@ class FlatlandMesh:
 
 
 def _exact_t(dep, a, b):
-    A = orient2d_exact(dep.L0, dep.L1, a)
-    B = orient2d_exact(dep.L0, dep.L1, b)
+    """Exact parameter along a->b of the deposit's line (scaled-integer arithmetic)."""
+    L0, L1 = dep.L0, dep.L1
+    xs = (L0[0], L0[1], L1[0], L1[1], a[0], a[1], b[0], b[1])
+    if all(type(x) is float for x in xs):
+        r = [x.as_integer_ratio() for x in xs]
+        D = max(d for _, d in r)          # denominators are powers of two
+        l0x, l0y, l1x, l1y, ax, ay, bx, by = [n * (D // d) for n, d in r]
+        ex, ey = l1x - l0x, l1y - l0y
+        A = ex * (ay - l0y) - ey * (ax - l0x)
+        B = ex * (by - l0y) - ey * (bx - l0x)
+        return Fraction(A, A - B)
+    A = orient2d_exact(L0, L1, a)
+    B = orient2d_exact(L0, L1, b)
     return A / (A - B)
+
+
+def _point_at(a, b, te):
+    """Exact point a + te (b - a) (Fractions; te a Fraction, a and b floats)."""
+    if type(a[0]) is float and type(a[1]) is float and type(b[0]) is float \
+            and type(b[1]) is float:
+        r = [x.as_integer_ratio() for x in (a[0], a[1], b[0], b[1])]
+        M = max(d for _, d in r)
+        ax, ay, bx, by = [n * (M // d) for n, d in r]
+        N, D = te.numerator, te.denominator
+        return (Fraction(ax * D + N * (bx - ax), D * M), Fraction(ay * D + N * (by - ay), D * M))
+    F = Fraction
+    return (F(a[0]) + te * (F(b[0]) - F(a[0])), F(a[1]) + te * (F(b[1]) - F(a[1])))
 
 
 def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = False,
@@ -316,8 +340,7 @@ def _cross_group(geom, scene, sg, group, toks, forward):
 
     def pos_at_w(tk, dp):
         if not w:
-            w.append((Fraction(sg.a[0]) + te * (Fraction(sg.b[0]) - Fraction(sg.a[0])),
-                      Fraction(sg.a[1]) + te * (Fraction(sg.b[1]) - Fraction(sg.a[1]))))
+            w.append(_point_at(sg.a, sg.b, te))
         return _insert_pos(geom, scene, w[0], tk, dp)
     for d in ds:
         if d.horizon:
@@ -427,10 +450,7 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
                 return -rot * dr[1] * _dot(L0, L1, up, dr[0])
             toks, ch = prop.apply(pts, src, toks, side_of, up)
             tr["rotation"].append((pts, src, ch))
-        te = groups[k][1]
-        F = Fraction
-        w = (F(sg.a[0]) + te * (F(sg.b[0]) - F(sg.a[0])),
-             F(sg.a[1]) + te * (F(sg.b[1]) - F(sg.a[1])))
+        w = w_exact(link)
         for h in walk_of(link, w):
             toks, ch = prop.apply(h.pts, h.src, toks, lambda L0, L1: orient2d(L0, L1, up),
                                   lambda h=h: h.z)
@@ -453,12 +473,15 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
 
     walk_cache: dict = {}
 
+    w_cache: dict = {}
+
     def w_exact(link):
         sid, k = link[1], link[3]
-        sg, te = plan[sid][0], plan[sid][1][k][1]
-        F = Fraction
-        return (F(sg.a[0]) + te * (F(sg.b[0]) - F(sg.a[0])),
-                F(sg.a[1]) + te * (F(sg.b[1]) - F(sg.a[1])))
+        got = w_cache.get((sid, k))
+        if got is None:
+            sg, te = plan[sid][0], plan[sid][1][k][1]
+            got = w_cache[(sid, k)] = _point_at(sg.a, sg.b, te)
+        return got
 
     def walk_of(link, w):
         """The walk of ``link`` (Propagator.walks, batched: on a miss, the walks of the
@@ -544,19 +567,8 @@ def strip_markers(tokens):
 
 def _insert_pos(geom, scene, w, toks, dep):
     """Index at which a run appearing at the line's source point s* is inserted."""
-    s_star = dep.s_star
-    P = scene.endpoints
-    k = 0
-    for i, (kind, lab) in enumerate(toks):
-        if lab == "source0":
-            v = 0
-        elif lab == "source1":
-            v = 1
-        else:
-            v = geom.proj(w, P[lab], exact=True)
-        if v < s_star:
-            k = i + 1
-    return k
+    from .backprojection import insert_index
+    return insert_index(geom, scene.endpoints, w, toks, dep.s_star)
 
 
 def _pieces(geom, scene, sg, t0, t1, toks):

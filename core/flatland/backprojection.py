@@ -62,6 +62,51 @@ class Geometry:
         return gx + (gp - gx) * hx / (hx - hp)
 
 
+def insert_index(geom, P, w, toks, s_star):
+    """Index at which a run appearing at the line's source point ``s_star`` is inserted
+    into ``toks`` seen from the exact point w: one past the last token whose source
+    parameter proj(w, .) is < s_star. Each comparison is a float filter on
+    proj(w, p) = ((p - S0) x (w - S0)) / (d x (w - p)) with a forward error bound (w
+    rounded to floats included), exact rationals only when too close to call."""
+    if not toks:
+        return 0
+    S0 = geom.S0
+    dx, dy = geom.d
+    wx, wy = float(w[0]), float(w[1])
+    ux, uy = wx - S0[0], wy - S0[1]
+    ew = 2 * _EPS * (abs(wx) + abs(wy)) + 1e-300
+    sf = float(s_star)
+    esf = 2 * _EPS * abs(sf) + 1e-300
+    k = 0
+    for i, (kind, lab) in enumerate(toks):
+        if lab == "source0":
+            lt = 0 < s_star
+        elif lab == "source1":
+            lt = 1 < s_star
+        else:
+            p = P[lab]
+            vx, vy = p[0] - S0[0], p[1] - S0[1]
+            l_, r_ = vx * uy, vy * ux
+            N = l_ - r_
+            eN = _ORIENT_BOUND * (abs(l_) + abs(r_)) + 2 * ew * (abs(vx) + abs(vy))
+            l2, r2 = dx * (wy - p[1]), dy * (wx - p[0])
+            D = l2 - r2
+            eD = _ORIENT_BOUND * (abs(l2) + abs(r2)) + 2 * ew * (abs(dx) + abs(dy))
+            lt = None
+            if abs(D) > 2 * eD:
+                v = N / D
+                ev = (eN + abs(v) * eD) / (abs(D) - eD) + 4 * _EPS * abs(v) + 1e-300
+                if v + ev < sf - esf:
+                    lt = True
+                elif v - ev > sf + esf:
+                    lt = False
+            if lt is None:
+                lt = geom.proj(w, p, exact=True) < s_star
+        if lt:
+            k = i + 1
+    return k
+
+
 def replace_local(tokens, dep, before_side, pos_at_w):
     """Apply the update of deposit ``dep`` to ``tokens`` (crossing from ``before_side``)."""
     lb = dep.tokens_p1 if before_side == "p1" else dep.tokens_p2
@@ -836,6 +881,7 @@ class Propagator:
             self.blk_inc[sg.a_id].append(k)
             self.blk_inc[sg.b_id].append(k)
         self._around = {}
+        self._local = {}         # (pts, src) -> the line's local structures (apply)
         self._pairs = None
         # the sweep's per-line records (Sweep.line_recs): each line's free stretch p*..X
         # gives case vi directly (no per-line search of the blocking segments)
@@ -910,26 +956,35 @@ class Propagator:
         when the line passes through that source end) for a viewpoint near ``view``
         beyond them, coming from the side ``side_of(L0, L1)`` (orientation sign)."""
         from .sweep import Deposit, local_tokens
-        sw, P = self.sw, self.P
+        P = self.P
+        key = (pts, src)
+        got = self._local.get(key)
+        if got is None:
+            # the line's local structures (cached per line: links share lines)
+            sw = self.sw
+            if src is None:
+                L0, L1 = P[pts[0]], P[pts[-1]]
+                pstar = ("event", pts[0], pts[-1])
+                domain = "all"
+            else:
+                S = self.S0 if src == "source0" else self.S1
+                L0, L1 = (S, P[pts[0]]) if len(pts) == 1 else (P[pts[0]], P[pts[-1]])
+                pstar = ("src", S)
+                domain = "gt" if src == "source0" else "lt"
+            B = sw._block(list(pts), [], pstar, L0, L1)
+            info, coll = sw._point_info(B, len(pts))
+            t1 = local_tokens(info, coll, "p1", domain, src)
+            t2 = local_tokens(info, coll, "p2", domain, src)
+            got = self._local[key] = (L0, L1, t1, t2, B["p2sign"]) if t1 != t2 else False
+        if not got:
+            return tuple(tokens), False
+        L0, L1, t1, t2, p2sign = got
         if src is None:
-            L0, L1 = P[pts[0]], P[pts[-1]]
-            pstar = ("event", pts[0], pts[-1])
-            domain = "all"
             from ..predicates import line_source_param_exact
             s_star = line_source_param_exact(L0, L1, self.S0, self.S1)
         else:
-            S = self.S0 if src == "source0" else self.S1
-            L0, L1 = (S, P[pts[0]]) if len(pts) == 1 else (P[pts[0]], P[pts[-1]])
-            pstar = ("src", S)
-            domain = "gt" if src == "source0" else "lt"
             s_star = 0 if src == "source0" else 1
-        B = sw._block(list(pts), [], pstar, L0, L1)
-        info, coll = sw._point_info(B, len(pts))
-        t1 = local_tokens(info, coll, "p1", domain, src)
-        t2 = local_tokens(info, coll, "p2", domain, src)
-        if t1 == t2:
-            return tuple(tokens), False
-        side = "p2" if side_of(L0, L1) == B["p2sign"] else "p1"
+        side = "p2" if side_of(L0, L1) == p2sign else "p1"
         tag = (src, pts[-1]) if src else (pts[0], pts[-1])
         dep = Deposit(-1, 0.0, tag, tuple(pts), t1, t2, side, s_star, L0=L0, L1=L1)
         geom = self.geom
@@ -937,13 +992,7 @@ class Propagator:
         def pos(tk, dp):
             vw = view() if callable(view) else view
             w = (Fraction(vw[0]), Fraction(vw[1]))
-            k = 0
-            for i, (kind, lab) in enumerate(tk):
-                v = 0 if lab == "source0" else (1 if lab == "source1" else
-                                                 geom.proj(w, P[lab], True))
-                if v < dp.s_star:
-                    k = i + 1
-            return k
+            return insert_index(geom, P, w, tk, dp.s_star)
         new = tuple(replace_local(list(tokens), dep, side, pos))
         return new, new != tuple(tokens)
 
@@ -1001,10 +1050,23 @@ class Propagator:
         record (its endpoints nearest to p* first, its source end); p*-u is free (case vi)
         iff u is nearer to p* than the record's X."""
         P = self.P
-        self._rec_tables()
+        t = self._rec_tables()
+        recs, row_rec = self._recs, t["row_rec"]
+        self._partners(u)
+        rows = self._prow[self._poff[u]:self._poff[u + 1]]
+        k = self._epos.get(u)
+        if k is not None:
+            nP, nE = self._rw["nP"], len(self.emit)
+            rows = rows + [nP + k, nP + nE + k]
         out = []
-        for rec, j in self._rec_u.get(u, ()):
-            pts, src, _, n0 = rec
+        seen = set()
+        for r in rows:
+            ri = int(row_rec[r])
+            if ri < 0 or ri in seen:
+                continue
+            seen.add(ri)
+            pts, src, _, n0 = recs[ri]
+            j = pts.index(u)
             if j >= n0:
                 continue
             above = pts[:j]
@@ -1021,53 +1083,62 @@ class Propagator:
         return out
 
     def _rec_tables(self):
-        """Index the sweep's line records: per endpoint u, [(record, index of u)]; per row
-        of :meth:`_rows`, the record of its line, X's row among the blocking segments
-        (-1: none) and the float height of X's crossing with the line (error bound,
-        certified flag), as :meth:`_crossers` computes it for every crossing segment."""
+        """Index the sweep's line records: per row of :meth:`_rows`, the record of its
+        line, X's row among the blocking segments (-1: none) and the float height of
+        X's crossing with the line (error bound, certified flag), as :meth:`_crossers`
+        computes it for every crossing segment; ``live``: the rows a walk can cross."""
         if self._rec is not None:
             return self._rec
+        import itertools
         np = self.np
         rw = self._rows()
         recs = self._recs
-        rec_u = {}
-        pair_key, pair_rec, src_rec = [], [], {}
-        kN = self._kN
-        for ri, rec in enumerate(recs):
-            pts, src = rec[0], rec[1]
-            for j, e in enumerate(pts):
-                rec_u.setdefault(e, []).append((rec, j))
-            if src is not None:
-                for e in pts:
-                    src_rec[(src, e)] = ri
-            m = len(pts)
-            if m == 2:
-                a, b = pts
-                pair_key.append(a * kN + b if a < b else b * kN + a)
-                pair_rec.append(ri)
-            elif m > 2:
-                for i in range(m):
-                    for j in range(i + 1, m):
-                        a, b = pts[i], pts[j]
-                        pair_key.append(a * kN + b if a < b else b * kN + a)
-                        pair_rec.append(ri)
-        self._rec_u = rec_u
         nP, nR = rw["nP"], len(rw["RH"])
+        nE = len(self.emit)
+        kN = self._kN
         row_rec = np.full(nR, -1, np.int64)
-        if pair_key:
-            pk = np.array(pair_key, np.int64)
+        if recs:
+            pts_t, src_t, x_t, n0_t = zip(*recs)
+            lens = np.fromiter(map(len, pts_t), np.int64, count=len(recs))
+            flat = np.fromiter(itertools.chain.from_iterable(pts_t), np.int64,
+                               count=int(lens.sum()))
+            off = np.concatenate([[0], np.cumsum(lens)[:-1]])
+            srcc = np.array(src_t, dtype=object)
+            s0m, s1m = srcc == "source0", srcc == "source1"
+            # pair rows: every two endpoints of a record (m = 2 vectorised)
+            two = np.nonzero(lens == 2)[0]
+            a, b = flat[off[two]], flat[off[two] + 1]
+            keys = [np.minimum(a, b) * kN + np.maximum(a, b)]
+            kr = [two]
+            for ri in np.nonzero(lens > 2)[0].tolist():
+                pts = pts_t[ri]
+                for i in range(len(pts)):
+                    for j in range(i + 1, len(pts)):
+                        keys.append(np.array([min(pts[i], pts[j]) * kN + max(pts[i], pts[j])]))
+                        kr.append(np.array([ri]))
+            pk, pr = np.concatenate(keys), np.concatenate(kr)
             pos = np.searchsorted(self._pkeys, pk)
             ok = pos < len(self._pkeys)
             ok[ok] = self._pkeys[pos[ok]] == pk[ok]
-            row_rec[pos[ok]] = np.array(pair_rec, np.int64)[ok]
-        nE = len(self.emit)
-        for (src, e), ri in src_rec.items():
-            k = self._epos.get(e)
-            if k is not None:
-                row_rec[nP + k + (nE if src == "source1" else 0)] = ri
-        blk_row = {sid: k for k, sid in enumerate(self.blk_ids)}
-        rec_x = np.array([-1 if rec[2] is None else blk_row[rec[2]] for rec in recs]
-                         + [-1], np.int64)
+            row_rec[pos[ok]] = pr[ok]
+            # source rows: every endpoint of a record through a source end
+            epos = np.full(len(self.P), -1, np.int64)
+            epos[self._emit_arr] = np.arange(nE)
+            rid = np.repeat(np.arange(len(recs)), lens)
+            for m_, base in ((s0m, nP), (s1m, nP + nE)):
+                sel = m_[rid]
+                e_pos = epos[flat[sel]]
+                g = e_pos >= 0
+                row_rec[base + e_pos[g]] = rid[sel][g]
+            seg2blk = np.full(len(self.sc.segments) + 1, -1, np.int64)
+            seg2blk[np.array(self.blk_ids, np.int64)] = np.arange(len(self.blk_ids))
+            rec_x = np.append(seg2blk[np.array(x_t, np.int64)], -1)   # -1 -> last = -1
+            n0 = np.append(np.array(n0_t, np.int64), 0)
+            srcr = np.append(s0m | s1m, False)
+        else:
+            rec_x = np.array([-1], np.int64)
+            n0 = np.array([0], np.int64)
+            srcr = np.array([False])
         Xk = rec_x[row_rec]                       # row_rec = -1 -> the trailing -1
         hc = np.full(nR, np.nan)
         ehc = np.full(nR, np.nan)
@@ -1105,8 +1176,11 @@ class Propagator:
             cert[sel] = c
         with np.errstate(invalid="ignore"):
             hmin = np.where(cert & (hc - ehc > 0), hc + ehc, np.inf)
-        self._rec = dict(row_rec=row_rec, Xk=Xk, hc=hc.tolist(), ehc=ehc.tolist(),
-                         cert=cert.tolist(), hmin=hmin, mem={})
+        # rows a walk can cross at all: beyond two endpoints (one and a source end)
+        # and nearer than X, i.e. with that many endpoints nearer than X
+        live = (n0[row_rec] >= np.where(srcr[row_rec], 1, 2)) | (row_rec < 0)
+        self._rec = dict(row_rec=row_rec, Xk=Xk, hc=hc, ehc=ehc, cert=cert, hmin=hmin,
+                         mem={}, live=live, live_idx=np.nonzero(live)[0])
         return self._rec
 
     def _rec_members(self, r):
@@ -1131,7 +1205,7 @@ class Propagator:
         if k < 0:
             return True
         if t["cert"][r]:
-            hc, ehc = t["hc"][r], t["ehc"][r]
+            hc, ehc = float(t["hc"][r]), float(t["ehc"][r])
             if hc + ehc < 0 or hc - ehc > hz + ehz:
                 return True
             if hc - ehc > 0 and hc + ehc < hz - ehz:
@@ -1524,6 +1598,7 @@ class Propagator:
             oth = np.concatenate([J, I])
             o = np.lexsort((oth, ends))
             self._poth = oth[o].tolist()
+            self._prow = np.concatenate([np.arange(len(I)), np.arange(len(I))])[o].tolist()
             self._poff = np.searchsorted(ends[o], np.arange(len(self.P) + 1)).tolist()
         return self._poth[self._poff[u]:self._poff[u + 1]]
 
@@ -1804,12 +1879,22 @@ class Propagator:
             nb = 1e-10 * (np.abs(nx) + np.abs(ny)) * (4 * M + 1e-300)
             self._dn = (np.stack([nx, ny]), c, nb)
         Nm, c, nb = self._dn
+        live = None
+        if self._recs is not None:
+            # only the lines a walk can cross unobstructed (see _rec_tables)
+            t = self._rec_tables()
+            if "dn_live" not in t:
+                li = t["live_idx"]
+                t["dn_live"] = (Nm[:, li], c[li], nb[li])
+            Nm, c, nb = t["dn_live"]
+            live = t["live_idx"]
         su = U @ Nm
         su -= c
         sw = W @ Nm
         sw -= c
         same = (su * sw > 0) & (np.abs(su) > nb) & (np.abs(sw) > nb)
-        return np.nonzero(~same)
+        qi, ri = np.nonzero(~same)
+        return (qi, ri) if live is None else (qi, live[ri])
 
 
     def _walk_sparse(self, U, W, UI, HU, HW, ex, ey, aex):
@@ -1831,6 +1916,7 @@ class Propagator:
         out = []
         qs_, rs_ = [], []
         tot = 0
+        live = self._rec_tables()["live"] if self._recs is not None else None
 
         def flush():
             if not qs_:
@@ -1872,6 +1958,8 @@ class Propagator:
                 i1 = int(np.searchsorted(a_s, hi, side="right"))
                 sel.append(base + np.sort(o[i0:i1]))
             r = np.concatenate(sel)
+            if live is not None:
+                r = r[live[r]]
             if len(r):
                 qs_.append(np.full(len(r), q, np.int64))
                 rs_.append(r)

@@ -255,7 +255,7 @@ class Sweep:
         self.swaps = 0
         # per processed block (every line swept over, Steps 2-4): (pts nearest to p*
         # first, src = None / "source0" / "source1", X = the first blocking segment
-        # crossing the line beyond p* not incident to pts (None if none), n0 = how many
+        # crossing the line beyond p* not incident to pts (-1 if none), n0 = how many
         # of pts are nearer to p* than X): the line's free stretch p*..X (§2.2 case vi)
         self.line_recs = []
         self._last_blocks = []
@@ -452,7 +452,7 @@ class Sweep:
         pts = B["pts"]
         L0, L1 = B["L0"], B["L1"]
         src = {"all": None, "gt": "source0", "lt": "source1"}[domain]
-        self.line_recs.append((tuple(pts), src, C[0] if C else None,
+        self.line_recs.append((tuple(pts), src, C[0] if C else -1,
                                B["ins"].count(0) if C else len(pts)))
         receivers = []
         if C:
@@ -749,7 +749,7 @@ class Sweep:
             if ins == 0:
                 self._src1_deposit(C[0], e, S, domain, pl, mi, p2sign)
         self.line_recs.append(((e,), "source0" if domain == "gt" else "source1",
-                               C[0] if C else None, 0 if ins else 1))
+                               C[0] if C else -1, 0 if ins else 1))
         if self.graz:
             B = {"L0": S, "L1": L1, "pstar": ("src", S)}
             for g, nb in self._graz_receivers(B, C, (e,)):
@@ -1368,7 +1368,7 @@ class Sweep:
                     except ValueError:        # not as expected: filter by incidence
                         C = [x for x in st if x not in inc_set[u] and x not in inc_set[v]]
             if not C:
-                recs.append(((u, v), None, None, 2))
+                recs.append(((u, v), None, -1, 2))
                 new = pu + mv
                 if graz:
                     graz2(C, u, v, L0, L1, p2sign, (hpu, mu_n > 0, marker[u], pv_n > 0, hmv,
