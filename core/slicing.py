@@ -27,7 +27,7 @@ import numpy as np
 
 from .scene import Scene
 
-__all__ = ["SliceSegment", "PlaneSlice", "FaceGrid", "slice_scene"]
+__all__ = ["SliceSegment", "PlaneSlice", "PlaneSegments", "FaceGrid", "slice_scene", "slice_planes"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,6 +79,12 @@ class FaceGrid:
         lo = np.minimum.reduceat(self.pos, starts, axis=0)
         hi = np.maximum.reduceat(self.pos, starts, axis=0)
         self.convex = self._convexity()
+        self.face_centre = 0.5 * (lo + hi)  # per-face bounding boxes (slice_planes' prefilter)
+        self.face_half = 0.5 * (hi - lo)
+        self.face_of = np.repeat(np.arange(n), self.sizes)  # face of each corner
+        nxt = np.arange(len(self.pos)) + 1
+        nxt[self.offsets[1:] - 1] = self.offsets[:-1]
+        self.next_corner = nxt  # the next corner of the same face
         res = cells_per_axis or max(1, min(64, int(round(n ** (1 / 3)))))
         self.lo = lo.min(axis=0)
         extent = np.maximum(hi.max(axis=0) - self.lo, 1e-12)
@@ -253,3 +259,145 @@ def _crossing_pieces(pts, s, sign, n):
     order = np.argsort((c - c[0]) @ axis)
     c = c[order]
     return [(c[i], c[i + 1]) for i in range(0, len(c) - 1, 2)]
+
+
+@dataclass(eq=False)
+class PlaneSegments:
+    """The blocking segments of many plane slices, as flat arrays sorted by plane."""
+
+    plane: np.ndarray  # (S,) index of the plane
+    p: np.ndarray  # (S, 3)
+    q: np.ndarray  # (S, 3)
+    mesh: np.ndarray  # (S,)
+    face: np.ndarray  # (S,) -1 for a mesh edge lying in the plane with the solid through it
+
+
+def slice_planes(grid: FaceGrid, N: np.ndarray, D: np.ndarray, tol: float,
+                 budget: int = 4_000_000) -> PlaneSegments:
+    """The ``segments`` of :func:`slice_scene` for every plane ``N[i] . x = D[i]`` at once,
+    in the same order within each plane (so casting sees exactly the same slice), vectorised
+    over (plane, face) pairs. Faces are prefiltered by their bounding boxes (a face whose
+    corners are all farther than ``tol`` from the plane contributes nothing); ``budget``
+    bounds the size of the plane-by-face test of one chunk."""
+    N = np.asarray(N, dtype=np.float64).reshape(-1, 3)
+    D = np.asarray(D, dtype=np.float64).reshape(-1)
+    W = len(N)
+    parts = []
+    F = len(grid.ids)
+    if W and F:
+        step = max(1, budget // F)
+        for w0 in range(0, W, step):
+            parts.append(_slice_chunk(grid, N[w0:w0 + step], D[w0:w0 + step], tol, w0))
+    if not parts:
+        z = np.zeros(0, dtype=np.int64)
+        return PlaneSegments(z, np.zeros((0, 3)), np.zeros((0, 3)), z, z)
+    return PlaneSegments(*(np.concatenate([p[k] for p in parts]) for k in range(5)))
+
+
+def _slice_chunk(grid, N, D, tol, w0):
+    z = np.zeros(0, dtype=np.int64)
+    empty = (z, np.zeros((0, 3)), np.zeros((0, 3)), z, z)
+    dist = np.abs(N @ grid.face_centre.T - D[:, None])
+    reach = np.abs(N) @ grid.face_half.T + 2.0 * tol
+    pw, pf = np.nonzero(dist <= reach)  # (plane, face) pairs, sorted by plane then face
+    if not len(pw):
+        return empty
+    sizes = grid.sizes[pf]
+    local_off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    K = int(local_off[-1])
+    pair_of = np.repeat(np.arange(len(pf)), sizes)
+    ci = grid.offsets[pf][pair_of] + (np.arange(K) - local_off[pair_of])
+    nxt = np.arange(K) + 1
+    nxt[local_off[1:] - 1] = local_off[:-1]
+    P = grid.pos[ci]
+    wc = pw[pair_of]
+    sd = np.einsum("ij,ij->i", P, N[wc]) - D[wc]
+    sg = np.where(sd > tol, 1, np.where(sd < -tol, -1, 0))
+    has_pos = np.add.reduceat((sg > 0).astype(np.int64), local_off[:-1]) > 0
+    has_neg = np.add.reduceat((sg < 0).astype(np.int64), local_off[:-1]) > 0
+    coplanar = ~has_pos & ~has_neg
+    crossing = has_pos & has_neg
+    side = np.where(crossing, 0, np.where(has_pos, 1, -1))
+    mids = grid.ids[pf]
+    # (plane, category, rank) of every output segment: in-plane edges first (in the order of
+    # their (mesh, a, b) keys), then convex crossing faces, then the others (by face).
+    out_w, out_cat, out_rank, out_p, out_q, out_m, out_f = [], [], [], [], [], [], []
+
+    in_plane = (sg == 0) & (sg[nxt] == 0) & ~coplanar[pair_of]
+    if np.any(in_plane):
+        e = np.flatnonzero(in_plane)
+        va, vb = grid.vid[ci[e]], grid.vid[ci[nxt[e]]]
+        mesh_e = mids[pair_of[e], 0]
+        key = np.stack([pw[pair_of[e]], mesh_e, np.minimum(va, vb), np.maximum(va, vb)], axis=1)
+        uk, inv = np.unique(key, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        sides = side[pair_of[e]]
+        plus = np.zeros(len(uk), dtype=bool)
+        minus = np.zeros(len(uk), dtype=bool)
+        zero = np.zeros(len(uk), dtype=bool)
+        np.logical_or.at(plus, inv, sides > 0)
+        np.logical_or.at(minus, inv, sides < 0)
+        np.logical_or.at(zero, inv, sides == 0)
+        first = np.zeros(len(uk), dtype=np.int64)
+        first[inv[::-1]] = e[::-1]
+        blk = np.flatnonzero((plus & minus) | zero)
+        if len(blk):
+            j = first[blk]
+            out_w.append(uk[blk, 0])
+            out_cat.append(np.zeros(len(blk), dtype=np.int64))
+            out_rank.append(np.arange(len(blk)))
+            out_p.append(P[j])
+            out_q.append(P[nxt[j]])
+            out_m.append(uk[blk, 1])
+            out_f.append(np.full(len(blk), -1, dtype=np.int64))
+
+    convex = grid.convex[pf]
+    cross_convex = crossing & convex
+    if np.any(cross_convex):
+        sel = cross_convex[pair_of]
+        strict = sel & (sg * sg[nxt] < 0)
+        zero_v = sel & (sg == 0)
+        i = np.flatnonzero(strict)
+        t = sd[i] / (sd[i] - sd[nxt[i]])
+        pts = np.concatenate([P[i] + t[:, None] * (P[nxt[i]] - P[i]), P[zero_v]])
+        fid = np.concatenate([pair_of[i], pair_of[zero_v]])
+        line = np.cross(N[pw[fid]], grid.normals[pf[fid]])
+        par = np.einsum("ij,ij->i", pts, line)
+        order = np.lexsort((par, fid))
+        fid, pts = fid[order], pts[order]
+        firsts = np.flatnonzero(np.r_[True, fid[1:] != fid[:-1]])
+        lasts = np.r_[firsts[1:] - 1, len(fid) - 1]
+        two = firsts != lasts
+        a, b = firsts[two], lasts[two]
+        f = fid[a]
+        out_w.append(pw[f])
+        out_cat.append(np.ones(len(f), dtype=np.int64))
+        out_rank.append(f)
+        out_p.append(pts[a])
+        out_q.append(pts[b])
+        out_m.append(mids[f, 0])
+        out_f.append(mids[f, 1])
+    other = np.flatnonzero(crossing & ~convex)
+    if len(other):
+        rows = []
+        for f in other.tolist():
+            a, b = local_off[f], local_off[f + 1]
+            for p, q in _crossing_pieces(P[a:b], sd[a:b], sg[a:b], N[pw[f]]):
+                rows.append((f, p, q))
+        if rows:
+            f = np.array([r[0] for r in rows], dtype=np.int64)
+            out_w.append(pw[f])
+            out_cat.append(np.full(len(f), 2, dtype=np.int64))
+            out_rank.append(np.arange(len(f)))
+            out_p.append(np.array([r[1] for r in rows]))
+            out_q.append(np.array([r[2] for r in rows]))
+            out_m.append(mids[f, 0])
+            out_f.append(mids[f, 1])
+    if not out_w:
+        return empty
+    w = np.concatenate(out_w)
+    cat = np.concatenate(out_cat)
+    rank = np.concatenate(out_rank)
+    order = np.lexsort((rank, cat, w))
+    return (w[order] + w0, np.concatenate(out_p)[order], np.concatenate(out_q)[order],
+            np.concatenate(out_m)[order], np.concatenate(out_f)[order])
