@@ -576,9 +576,16 @@ def _pieces(geom, scene, sg, t0, t1, toks):
     x = (sg.a[0] + tm * (sg.b[0] - sg.a[0]), sg.a[1] + tm * (sg.b[1] - sg.a[1]))
     P = scene.endpoints
     out = []
+    if not toks:
+        return out
+    gx, hx = geom.gh(x)
+
+    def proj(p):            # = geom.proj(x, p), with x's (g, h) computed once
+        gp, hp = geom.gh(p)
+        return gx + (gp - gx) * hx / (hx - hp)
     for i in range(0, len(toks), 2):
         d0, d1 = toks[i][1], toks[i + 1][1]
-        s0 = 0.0 if d0 == "source0" else (1.0 if d0 == "source1" else geom.proj(x, P[d0]))
-        s1 = 0.0 if d1 == "source0" else (1.0 if d1 == "source1" else geom.proj(x, P[d1]))
+        s0 = 0.0 if d0 == "source0" else (1.0 if d0 == "source1" else proj(P[d0]))
+        s1 = 0.0 if d1 == "source0" else (1.0 if d1 == "source1" else proj(P[d1]))
         out.append(Piece(float(s0), float(s1), d0, d1))
     return out

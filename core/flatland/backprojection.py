@@ -758,6 +758,18 @@ def _dot_sign(a0, a1, b0, b1) -> int:
     return (v > 0) - (v < 0)
 
 
+_LOCAL = {}       # local-structure templates (labels = indices into pts, "S" = src)
+
+
+class _Dep:
+    """The fields of a sweep Deposit that :func:`replace_local` reads."""
+    __slots__ = ("tag", "line", "tokens_p1", "tokens_p2", "s_star")
+
+    def __init__(self, tag, line, t1, t2, s_star):
+        self.tag, self.line, self.tokens_p1, self.tokens_p2, self.s_star = \
+            tag, tuple(line), t1, t2, s_star
+
+
 class _WalkHit:
     """One crossing of the walk u->w (:meth:`Propagator.walks`): ``pts``, ``src`` of the
     line, float parameter ``tf`` (error bound ``et``) along u->w; the exact parameter
@@ -955,38 +967,17 @@ class Propagator:
         and the viewpoint, nearest to the source first; ``src`` = "source0"/"source1"
         when the line passes through that source end) for a viewpoint near ``view``
         beyond them, coming from the side ``side_of(L0, L1)`` (orientation sign)."""
-        from .sweep import Deposit, local_tokens
         P = self.P
         key = (pts, src)
         got = self._local.get(key)
         if got is None:
-            # the line's local structures (cached per line: links share lines)
-            sw = self.sw
-            if src is None:
-                L0, L1 = P[pts[0]], P[pts[-1]]
-                pstar = ("event", pts[0], pts[-1])
-                domain = "all"
-            else:
-                S = self.S0 if src == "source0" else self.S1
-                L0, L1 = (S, P[pts[0]]) if len(pts) == 1 else (P[pts[0]], P[pts[-1]])
-                pstar = ("src", S)
-                domain = "gt" if src == "source0" else "lt"
-            B = sw._block(list(pts), [], pstar, L0, L1)
-            info, coll = sw._point_info(B, len(pts))
-            t1 = local_tokens(info, coll, "p1", domain, src)
-            t2 = local_tokens(info, coll, "p2", domain, src)
-            got = self._local[key] = (L0, L1, t1, t2, B["p2sign"]) if t1 != t2 else False
+            got = self._local[key] = self._local_of(pts, src)
         if not got:
             return tuple(tokens), False
-        L0, L1, t1, t2, p2sign = got
-        if src is None:
-            from ..predicates import line_source_param_exact
-            s_star = line_source_param_exact(L0, L1, self.S0, self.S1)
-        else:
-            s_star = 0 if src == "source0" else 1
+        L0, L1, t1, t2, p2sign, s_star = got
         side = "p2" if side_of(L0, L1) == p2sign else "p1"
         tag = (src, pts[-1]) if src else (pts[0], pts[-1])
-        dep = Deposit(-1, 0.0, tag, tuple(pts), t1, t2, side, s_star, L0=L0, L1=L1)
+        dep = _Dep(tag, pts, t1, t2, s_star)
         geom = self.geom
 
         def pos(tk, dp):
@@ -995,6 +986,63 @@ class Propagator:
             return insert_index(geom, P, w, tk, dp.s_star)
         new = tuple(replace_local(list(tokens), dep, side, pos))
         return new, new != tuple(tokens)
+
+    def _local_of(self, pts, src):
+        """(L0, L1, tokens_p1, tokens_p2, p2sign, s*) of the line through ``pts`` (and
+        the source end ``src``), or False when both sides' local structures are equal:
+        :meth:`Sweep._block` + :func:`sweep.local_tokens` for a viewpoint beyond all of
+        pts (same exact edge classification), with the token templates memoised per
+        pattern of (edges above, edges below, marker) flags."""
+        from .sweep import local_tokens
+        P, sw = self.P, self.sw
+        S0, S1 = self.S0, self.S1
+        if src is None:
+            L0, L1 = P[pts[0]], P[pts[-1]]
+            domain = "all"
+        else:
+            S = S0 if src == "source0" else S1
+            L0, L1 = (S, P[pts[0]]) if len(pts) == 1 else (P[pts[0]], P[pts[-1]])
+            domain = "gt" if src == "source0" else "lt"
+        o1 = orient2d(L0, L1, S1)
+        p2sign = o1 if o1 != 0 else -orient2d(L0, L1, S0)
+        rank = {e: i for i, e in enumerate(pts)}
+        flags, coll = [], []
+        marker, inc_xy = sw.marker, sw.inc_xy
+        for i, e in enumerate(pts):
+            hp = hm = False
+            for seg, other, oxy in inc_xy[e]:
+                lr = orient2d(L0, L1, oxy)
+                if lr == 0:
+                    j = rank.get(other)
+                    if j is not None and abs(j - i) == 1:
+                        coll.append(min(i, j))
+                    continue
+                if lr == p2sign:
+                    hp = True
+                else:
+                    hm = True
+            flags.append((hp, hm, marker[e]))
+        tkey = (tuple(flags), frozenset(coll), domain)
+        tt = _LOCAL.get(tkey)
+        if tt is None:
+            info = [(j, f[0], f[1], f[2]) for j, f in enumerate(flags)]
+            cl = set(coll)
+            t1 = local_tokens(info, cl, "p1", domain, "S" if src else None)
+            t2 = local_tokens(info, cl, "p2", domain, "S" if src else None)
+            tt = _LOCAL[tkey] = (t1, t2) if t1 != t2 else False
+        if not tt:
+            return False
+
+        def lab(x):
+            return None if x is None else (src if x == "S" else pts[x])
+        t1 = tuple((k_, lab(x)) for k_, x in tt[0])
+        t2 = tuple((k_, lab(x)) for k_, x in tt[1])
+        if src is None:
+            from ..predicates import line_source_param_exact
+            s_star = line_source_param_exact(L0, L1, S0, S1)
+        else:
+            s_star = 0 if src == "source0" else 1
+        return L0, L1, t1, t2, p2sign, s_star
 
     # --------------------------------------------------------- lines through u
     def around(self, u):
@@ -1089,38 +1137,18 @@ class Propagator:
         computes it for every crossing segment; ``live``: the rows a walk can cross."""
         if self._rec is not None:
             return self._rec
-        import itertools
         np = self.np
         rw = self._rows()
         recs = self._recs
         nP, nR = rw["nP"], len(rw["RH"])
         nE = len(self.emit)
-        kN = self._kN
         row_rec = np.full(nR, -1, np.int64)
         if recs:
-            pts_t, src_t, x_t, n0_t = zip(*recs)
-            lens = np.fromiter(map(len, pts_t), np.int64, count=len(recs))
-            flat = np.fromiter(itertools.chain.from_iterable(pts_t), np.int64,
-                               count=int(lens.sum()))
-            off = np.concatenate([[0], np.cumsum(lens)[:-1]])
+            lens, flat, off, pts_t, src_t, x_t, n0_t = self._rec_flat()
             srcc = np.array(src_t, dtype=object)
             s0m, s1m = srcc == "source0", srcc == "source1"
-            # pair rows: every two endpoints of a record (m = 2 vectorised)
-            two = np.nonzero(lens == 2)[0]
-            a, b = flat[off[two]], flat[off[two] + 1]
-            keys = [np.minimum(a, b) * kN + np.maximum(a, b)]
-            kr = [two]
-            for ri in np.nonzero(lens > 2)[0].tolist():
-                pts = pts_t[ri]
-                for i in range(len(pts)):
-                    for j in range(i + 1, len(pts)):
-                        keys.append(np.array([min(pts[i], pts[j]) * kN + max(pts[i], pts[j])]))
-                        kr.append(np.array([ri]))
-            pk, pr = np.concatenate(keys), np.concatenate(kr)
-            pos = np.searchsorted(self._pkeys, pk)
-            ok = pos < len(self._pkeys)
-            ok[ok] = self._pkeys[pos[ok]] == pk[ok]
-            row_rec[pos[ok]] = pr[ok]
+            # pair rows: their records (pairs() built from the records)
+            row_rec[:nP] = self._pair_rid
             # source rows: every endpoint of a record through a source end
             epos = np.full(len(self.P), -1, np.int64)
             epos[self._emit_arr] = np.arange(nE)
@@ -1307,6 +1335,8 @@ class Propagator:
         if self._pairs is not None:
             return self._pairs
         np = self.np
+        if self._recs is not None:
+            return self._pairs_from_records()
         E = np.array(self.emit, dtype=np.int64)
         n = len(E)
         X = self.XY[E].reshape(-1, 2)
@@ -1373,6 +1403,47 @@ class Propagator:
         I, J = I[keep], J[keep]
         srt = np.lexsort((J, I))
         self._pairs = (E[I[srt]], E[J[srt]])
+        return self._pairs
+
+    def _rec_flat(self):
+        """The sweep's records as arrays: lengths, flat endpoint ids, offsets, and the
+        per-record tuples (pts, src, X, n0)."""
+        got = getattr(self, "_rflat", None)
+        if got is None:
+            import itertools
+            np = self.np
+            recs = self._recs
+            pts_t, src_t, x_t, n0_t = zip(*recs) if recs else ((), (), (), ())
+            lens = np.fromiter(map(len, pts_t), np.int64, count=len(recs))
+            flat = np.fromiter(itertools.chain.from_iterable(pts_t), np.int64,
+                               count=int(lens.sum()))
+            off = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+            got = self._rflat = (lens, flat, off, pts_t, src_t, x_t, n0_t)
+        return got
+
+    def _pairs_from_records(self):
+        """:meth:`pairs` from the sweep's line records: the sweep swept over every line
+        through two emit-side endpoints that meets the closed source (swap events
+        inside it, Steps 2 / 4 at its ends), each once, as one record listing all the
+        line's endpoints: its pairs are the line's pairs (tests compare with the test of
+        all n (n - 1) / 2 pairs). Also keeps each pair's record (``_pair_rid``)."""
+        np = self.np
+        lens, flat, off, pts_t = self._rec_flat()[:4]
+        two = np.nonzero(lens == 2)[0]
+        Is, Js, Rs = [flat[off[two]]], [flat[off[two] + 1]], [two]
+        for ri in np.nonzero(lens > 2)[0].tolist():
+            pts = pts_t[ri]
+            m = len(pts)
+            a = [pts[i] for i in range(m) for j in range(i + 1, m)]
+            b = [pts[j] for i in range(m) for j in range(i + 1, m)]
+            Is.append(np.array(a, np.int64))
+            Js.append(np.array(b, np.int64))
+            Rs.append(np.full(len(a), ri, np.int64))
+        I, J, R = np.concatenate(Is), np.concatenate(Js), np.concatenate(Rs)
+        I, J = np.minimum(I, J), np.maximum(I, J)
+        srt = np.lexsort((J, I))
+        self._pairs = (I[srt], J[srt])
+        self._pair_rid = R[srt]
         return self._pairs
 
     def _pairs_bruteforce(self):
