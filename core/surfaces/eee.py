@@ -85,10 +85,10 @@ def _unit(v):
 
 
 class _Faces:
-    """Every face of the scene in one BVH with its owner, planes and roles."""
+    """Every face of the scene in one BVH with its owner, planes, points and roles."""
 
     def __init__(self, scene):
-        verts, polys, self.owner, occ, rec, N, C = [], [], [], [], [], [], []
+        verts, polys, self.owner, occ, rec, N, C, self.points = [], [], [], [], [], [], [], []
         base = 0
         for mid, mesh in enumerate(scene.meshes):
             if not mesh.face_count or not (mesh.occluder or mesh.receiver):
@@ -105,18 +105,56 @@ class _Faces:
                 ln = np.linalg.norm(n)
                 n = n / ln if ln > 0 else n
                 N.append(n)
-                C.append(float(n @ mesh.vertices[idx].mean(axis=0)))
+                pts = mesh.vertices[idx]
+                self.points.append(pts)
+                C.append(float(n @ pts.mean(axis=0)))
             base += len(mesh.vertices)
+        self.index = {o: i for i, o in enumerate(self.owner)}
         self.tree = bvhtree.BVHTree.FromPolygons(verts, polys) if polys else None
         self.occ = np.array(occ, dtype=bool)
         self.rec = np.array(rec, dtype=bool)
         self.N = np.array(N).reshape(-1, 3)
         self.C = np.array(C)
 
+    def near(self, g, r):
+        """Faces within ``r`` of point ``g``."""
+        return {j for _l, _n, j, _d in self.tree.find_nearest_range(Vector(g.tolist()), r)}
+
+    def generator_faces(self, G, D, d, own, tol):
+        """The faces at each generator point ``G[i]`` (edge direction ``D[i]``, own faces
+        ``own[i]``), or ``None`` when one of them is not a silhouette along ``d``: every face
+        touching the point (its own faces, and any coincident face: an unwelded seam) must lie
+        on one side of the plane through the line and the edge; a face with points on both
+        sides (one the line enters at the point) blocks it. Faces of other generators
+        through the same point (crossing edges) are exempt."""
+        out = []
+        for i in range(len(G)):
+            m = np.cross(D[i], d)
+            lm = np.linalg.norm(m)
+            if lm <= 0:
+                return None
+            m = m / lm
+            exempt = set()
+            for k in range(len(G)):
+                if k != i and np.linalg.norm(G[k] - G[i]) <= tol:
+                    exempt |= own[k]
+            here = self.near(G[i], 0.5 * tol) | own[i]
+            pos = neg = False
+            for j in here - exempt:
+                r = (self.points[j] - G[i]) @ m
+                if r.max() > tol:
+                    pos = True
+                if r.min() < -tol:
+                    neg = True
+            if pos and neg:
+                return None
+            out.append(here)
+        return out
+
     def hits(self, y, d, t_edges, gen_faces, tol, far):
         """Receiving faces seen by the line ``y + t d`` beyond its last generator:
         ``{face: t}``, or ``None`` when an occluder blocks the line before it (module
-        docstring). ``gen_faces``: per generator, (set of owners, t of its point)."""
+        docstring). ``gen_faces``: per generator, (set of faces at it, t of its point)."""
         if self.tree is None:
             return {}
         t_last = max(t_edges)
@@ -129,27 +167,31 @@ class _Faces:
             if loc is None:
                 break
             t = t0 + dist
-            owner = self.owner[idx]
-            grazed = any(owner in fs and abs(t - te) <= 10.0 * tol for fs, te in gen_faces)
-            if not grazed:
+            # every face through the hit point (coplanar overlapping faces, a face meeting
+            # a generator's face along an edge): the cast returns only one of them
+            here = {idx}
+            z = np.array(loc[:])
+            for j in self.near(z, 0.5 * tol):
+                if j != idx and abs(self.N[j] @ d) > 1e-9 and abs(self.N[j] @ z - self.C[j]) <= tol:
+                    here.add(j)
+            stop = False
+            for j in sorted(here):
+                if any(j in fs for fs, _te in gen_faces):
+                    # a face at a generator, grazed there (generator_faces checked it); met
+                    # again only when the line nearly lies in its plane: it is not x's face
+                    # (a line in a receiver's plane meets the light on its horizon)
+                    continue
                 if t < t_last + tol:
-                    if self.occ[idx]:
+                    if self.occ[j]:
                         return None
                 else:
-                    if self.rec[idx] and -(self.N[idx] @ d) * t > tol and idx not in out:
-                        out[idx] = t
-                    if self.occ[idx]:
-                        break  # an occluding receiver: x's own face hides what lies beyond
+                    if self.rec[j] and -(self.N[j] @ d) * t > tol and j not in out:
+                        out[j] = t
+                    stop |= bool(self.occ[j])  # an occluding receiver hides what lies beyond
+            if stop:
+                break
             t0 = t + tol
         return out
-
-
-class _Triples:
-    """Triples of one kind, arrays aligned on the triple: the parameter edge ``A + s U``
-    (a light edge or occluder edge ``e0``), the other two occluder edges ``e1 < e2``."""
-
-    def __init__(self, A, U, e0, light, e1, e2):
-        self.A, self.U, self.e0, self.light, self.e1, self.e2 = A, U, e0, light, e1, e2
 
 
 def _moebius(A, U, P1, D1, P2, D2):
@@ -356,102 +398,163 @@ class _Finder:
             for t, s0, s1 in _ranges(A, UU, self.P[e1], self.D[e1], self.P[e2], self.D[e2], es, eps[e1], eps[e2]):
                 out.append((("O", int(e0), int(e1[t]), int(e2[t])), self.P[e0], self.D[e0], s0, s1))
         stats["occluder_triples"] = not_
+        out.extend(self._crossing_candidates(pm, stats))
         stats["ranges"] = len(out)
         return out
 
-    # -- the line at s ---------------------------------------------------------------
-    def line(self, key, A, U, s):
-        """(ok, y, d, t_edges, occluder edges) of the transversal at s (module docstring)."""
-        kind, e0, e1, e2 = key
+    def _crossing_candidates(self, pm, stats):
+        """Coplanar edges crossing at an interior point ``X`` (overlapping coplanar faces,
+        interpenetrating objects): the lines through ``X`` meeting a third edge (module
+        docstring, "crossing edges")."""
         tol = self.tol
-        p = A + s * U
+        n = len(self.P)
+        out = []
+        ncross = 0
+        if n < 2:
+            stats["crossings"] = 0
+            return out
+        lenD = np.linalg.norm(self.D, axis=1)
+        eps = tol / np.maximum(lenD, 1e-300)
+        ii, jj = np.triu_indices(n, 1)
+        for b in range(0, len(ii), _PAIR_BLOCK):
+            i, j = ii[b:b + _PAIR_BLOCK], jj[b:b + _PAIR_BLOCK]
+            share = (self.mesh[i] == self.mesh[j]) & (
+                (self.verts[i, 0] == self.verts[j, 0]) | (self.verts[i, 0] == self.verts[j, 1])
+                | (self.verts[i, 1] == self.verts[j, 0]) | (self.verts[i, 1] == self.verts[j, 1]))
+            Di, Dj = self.D[i], self.D[j]
+            cr = np.cross(Di, Dj)
+            lc = np.linalg.norm(cr, axis=1)
+            par = lc <= 1e-9 * lenD[i] * lenD[j]
+            w = self.P[j] - self.P[i]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                dist = np.abs(np.einsum("ij,ij->i", w, cr)) / lc
+                # closest points: P_i + a D_i, P_j + c D_j
+                a = np.einsum("ij,ij->i", np.cross(w, Dj), cr) / lc ** 2
+                c = np.einsum("ij,ij->i", np.cross(w, Di), cr) / lc ** 2
+            good = (~share & ~par & (dist <= tol) & (a > eps[i]) & (a < 1 - eps[i])
+                    & (c > eps[j]) & (c < 1 - eps[j]))
+            for r in np.flatnonzero(good).tolist():
+                e1, e2 = int(i[r]), int(j[r])
+                X = self.P[e1] + a[r] * self.D[e1]
+                if X @ self.nL - self.dL <= tol:
+                    continue
+                ncross += 1
+                for l in range(self.k):
+                    La, Lb = self.Lv[l], self.Lv[(l + 1) % self.k]
+                    if np.linalg.norm(np.cross(Lb - La, X - La)) <= tol * np.linalg.norm(Lb - La):
+                        continue
+                    out.append((("XL", l, e1, e2, tuple(X.tolist())), La, Lb - La, tol / np.linalg.norm(Lb - La),
+                                1.0 - tol / np.linalg.norm(Lb - La)))
+                ks = np.flatnonzero(pm[e1] & pm[e2])
+                for e3 in ks.tolist():
+                    P3, D3 = self.P[e3], self.D[e3]
+                    if np.linalg.norm(np.cross(D3, X - P3)) <= tol * lenD[e3]:
+                        continue  # the third edge's line passes through X
+                    out.append((("XO", e3, e1, e2, tuple(X.tolist())), P3, D3, eps[e3], 1.0 - eps[e3]))
+        stats["crossings"] = ncross
+        return out
+
+    # -- the lines at s (batched) --------------------------------------------------------
+    def lines(self, rows, S):
+        """The transversals of ranges ``rows`` at parameters ``S`` (arrays, one per line):
+        ``ok`` (the line conditions of the module docstring), ``y``, ``d``, ``T`` (t of the
+        three generator slots; slot 0 is unused, nan, for a light edge), ``G`` (their points)
+        and ``E`` (their occluder edges, -1 for none)."""
+        tol = self.tol
+        R = self.R
+        code, A, U = R["code"][rows], R["A"][rows], R["U"][rows]
+        e0, e1, e2, X = R["e0"][rows], R["e1"][rows], R["e2"][rows], R["X"][rows]
+        n = len(rows)
+        p = A + S[:, None] * U
         P1, D1, P2, D2 = self.P[e1], self.D[e1], self.P[e2], self.D[e2]
-        n2 = np.cross(D2, P2 - p)
-        n1 = np.cross(D1, P1 - p)
-        den1, den2 = n2 @ D1, n1 @ D2
-        if den1 == 0 or den2 == 0:
-            return None
-        q1 = P1 + (n2 @ (P2 - P1)) / den1 * D1
-        q2 = P2 + (n1 @ (P1 - P2)) / den2 * D2
-        pts = [p, q1, q2]
-        if kind == "L":
-            far = q1 if np.linalg.norm(q1 - p) >= np.linalg.norm(q2 - p) else q2
-            d = far - p
-            if np.linalg.norm(d) <= tol:
-                return None
-            d = d / np.linalg.norm(d)
-            if d @ self.nL <= 0:
-                return None
-            y = p
-            occ = (e1, e2)
-            gp = (q1, q2)
-        else:
-            best, d = -1.0, None
-            for a_, b_ in ((0, 1), (0, 2), (1, 2)):
-                ln = np.linalg.norm(pts[b_] - pts[a_])
-                if ln > best:
-                    best, d = ln, (pts[b_] - pts[a_]) / max(ln, 1e-300)
-            if best <= tol:
-                return None
-            dn = d @ self.nL
-            if abs(dn) < 1e-9:
-                return None
-            if dn < 0:
-                d, dn = -d, -dn
-            y = p - ((p @ self.nL - self.dL) / dn) * d
-            if np.any(self.lin @ y - self.loff <= tol):
-                return None  # not in the light polygon's interior
-            occ = (e0, e1, e2)
-            gp = (p, q1, q2)
-        # all generators in front of the light, and on the line
-        t_edges = [float((g - y) @ d) for g in gp]
-        if min(t_edges) <= tol:
-            return None
-        for g, te in zip(gp, t_edges):
-            if np.linalg.norm(y + te * d - g) > tol:
-                return None
-        # silhouettes along the line
-        for e in occ:
-            m = np.cross(self.D[e], d)
-            lm = np.linalg.norm(m)
-            if lm <= 0:
-                return None
-            r = self.W[e] @ (m / lm)
-            if np.any(r > tol) and np.any(r < -tol):
-                return None
-        gens = [(self.owners[e], te) for e, te in zip(occ, t_edges[-len(occ):])]
-        return y, d, t_edges, gens
-
-    def at(self, key, A, U, s):
-        """Receiving faces of the valid line at s: ``{face: t}`` ({} if not valid), and the line."""
-        ln = self.line(key, A, U, s)
-        if ln is None:
-            return {}, None
-        y, d, t_edges, gens = ln
-        h = self.faces.hits(y, d, t_edges, gens, self.tol, self.far)
-        return (h or {}), ln
-
-    def x_on(self, face, key, A, U, s):
-        """The hit of the transversal at s with the plane of ``face`` (None if parallel)."""
-        ln = self.line(key, A, U, s)
-        if ln is None:
-            # the line construction without validity: recompute the bare line
-            kind, e0, e1, e2 = key
-            p = A + s * U
-            P1, D1, P2, D2 = self.P[e1], self.D[e1], self.P[e2], self.D[e2]
+        cross = code >= 2
+        with np.errstate(divide="ignore", invalid="ignore"):
             n2 = np.cross(D2, P2 - p)
-            den = n2 @ D1
-            if den == 0:
-                return None
-            q1 = P1 + (n2 @ (P2 - P1)) / den * D1
-            y, d = p, q1 - p
-        else:
-            y, d = ln[0], ln[1]
+            n1 = np.cross(D1, P1 - p)
+            q1 = P1 + (np.einsum("ij,ij->i", n2, P2 - P1) / np.einsum("ij,ij->i", n2, D1))[:, None] * D1
+            q2 = P2 + (np.einsum("ij,ij->i", n1, P1 - P2) / np.einsum("ij,ij->i", n1, D2))[:, None] * D2
+        q1 = np.where(cross[:, None], X, q1)
+        q2 = np.where(cross[:, None], X, q2)
+        ok = np.all(np.isfinite(q1), axis=1) & np.all(np.isfinite(q2), axis=1)
+        light = (code == 0) | (code == 2)
+        # light kinds: from p on the light edge towards the farther generator point
+        d1, d2 = q1 - p, q2 - p
+        l1, l2 = np.linalg.norm(d1, axis=1), np.linalg.norm(d2, axis=1)
+        dl = np.where((l1 >= l2)[:, None], d1, d2)
+        # occluder kinds: the longest of the three point pairs
+        pts = np.stack([p, q1, q2], axis=1)
+        pairs = ((0, 1), (0, 2), (1, 2))
+        diffs = np.stack([pts[:, b] - pts[:, a] for a, b in pairs], axis=1)
+        dn_ = np.linalg.norm(diffs, axis=2)
+        best = np.argmax(np.where(np.isfinite(dn_), dn_, -1.0), axis=1)
+        do = diffs[np.arange(n), best]
+        d = np.where(light[:, None], dl, do)
+        ld = np.linalg.norm(d, axis=1)
+        ok &= ld > tol
+        d = d / np.where(ld > 0, ld, 1.0)[:, None]
+        dn = d @ self.nL
+        flip = ~light & (dn < 0)
+        d[flip] *= -1.0
+        dn = np.where(flip, -dn, dn)
+        ok &= np.where(light, dn > 0, np.abs(dn) >= 1e-9)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = np.where(light[:, None], p, p - ((p @ self.nL - self.dL) / dn)[:, None] * d)
+        inside = np.all(y @ self.lin.T - self.loff > tol, axis=1)
+        ok &= light | inside
+        G = pts.copy()
+        E = np.stack([np.where(light, -1, e0), e1, e2], axis=1)
+        T = np.einsum("nkj,nj->nk", G - y[:, None, :], d)
+        T[:, 0] = np.where(light, np.nan, T[:, 0])
+        has = E >= 0
+        with np.errstate(invalid="ignore"):
+            ok &= np.all(~has | (T > tol), axis=1)
+            off = np.linalg.norm(y[:, None, :] + T[:, :, None] * d[:, None, :] - G, axis=2)
+            ok &= np.all(~has | (off <= tol), axis=1)
+        # silhouettes along the line (vectorised pre-filter; generator_faces is exact)
+        for k in range(3):
+            e = np.where(has[:, k], E[:, k], 0)
+            m = np.cross(self.D[e], d)
+            lm = np.linalg.norm(m, axis=1)
+            m = m / np.where(lm > 0, lm, 1.0)[:, None]
+            r = np.einsum("nvj,nj->nv", self.W[e], m)
+            bad = (np.any(r > tol, axis=1) & np.any(r < -tol, axis=1)) | (lm <= 0)
+            ok &= ~has[:, k] | ~bad
+        return ok, y, d, T, G, E
+
+    def faces_at(self, ok, y, d, T, G, E):
+        """Receiving faces ``{face: t}`` of each line ({} where not valid)."""
+        out = []
+        for i in range(len(ok)):
+            if not ok[i]:
+                out.append({})
+                continue
+            has = E[i] >= 0
+            es = E[i][has].tolist()
+            own = [{self.faces.index[o] for o in self.owners[e] if o in self.faces.index} for e in es]
+            gf = self.faces.generator_faces(G[i][has], self.D[es], d[i], own, self.tol)
+            if gf is None:
+                out.append({})
+                continue
+            h = self.faces.hits(y[i], d[i], T[i][has].tolist(), list(zip(gf, T[i][has].tolist())),
+                                self.tol, self.far)
+            out.append(h or {})
+        return out
+
+    def at(self, row, s):
+        ok, y, d, T, G, E = self.lines(np.array([row]), np.array([float(s)]))
+        return self.faces_at(ok, y, d, T, G, E)[0]
+
+    def x_on(self, face, row, S):
+        """(len(S), 3) hits of the transversals with the plane of ``face`` (nan if parallel)."""
+        S = np.atleast_1d(np.asarray(S, dtype=np.float64))
+        ok, y, d, *_ = self.lines(np.full(len(S), row), S)
         n, c = self.faces.N[face], self.faces.C[face]
-        dn = n @ d
-        if abs(dn) <= 1e-300:
-            return None
-        return y + ((c - n @ y) / dn) * d
+        dn = d @ n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return y + ((c - y @ n) / dn)[:, None] * d
+
+
+_CODES = {"L": 0, "O": 1, "XL": 2, "XO": 3}
 
 
 def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
@@ -464,15 +567,41 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
     surfaces = 0
     if cands:
         fd.faces = _Faces(scene)
-    for key, A, U, s0, s1 in cands:
-        curves = _trace(fd, key, A, U, s0, s1)
-        if curves:
-            kind, e0, e1, e2 = key
-            gens = ((light_edge(e0),) if kind == "L" else (_tag(fd, e0),)) + (_tag(fd, e1), _tag(fd, e2))
-            idx = surfaces
-            surfaces += 1
-            for face, pts in curves:
-                out.append(Curve(CurveKind.EEE, pts, fd.faces.owner[face], gens, idx))
+        nr = len(cands)
+        fd.R = {
+            "code": np.array([_CODES[c[0][0]] for c in cands]),
+            "A": np.array([c[1] for c in cands], dtype=np.float64).reshape(-1, 3),
+            "U": np.array([c[2] for c in cands], dtype=np.float64).reshape(-1, 3),
+            "e0": np.array([c[0][1] for c in cands]),
+            "e1": np.array([c[0][2] for c in cands]),
+            "e2": np.array([c[0][3] for c in cands]),
+            "X": np.array([c[0][4] if len(c[0]) > 4 else (np.nan,) * 3 for c in cands]),
+            "s0": np.array([c[3] for c in cands]),
+            "s1": np.array([c[4] for c in cands]),
+        }
+        rows = np.repeat(np.arange(nr), _SAMPLES)
+        frac = np.tile(np.linspace(0.0, 1.0, _SAMPLES), nr)
+        S = fd.R["s0"][rows] + frac * (fd.R["s1"][rows] - fd.R["s0"][rows])
+        ok, *line = fd.lines(rows, S)
+        st["lines_valid"] = int(np.count_nonzero(ok))
+        H = [{}] * len(rows)
+        live = np.flatnonzero(ok)
+        if len(live):
+            sub = fd.faces_at(ok[live], *(a[live] for a in line))
+            for i, h in zip(live.tolist(), sub):
+                H[i] = h
+        for r in range(nr):
+            Sr = S[r * _SAMPLES:(r + 1) * _SAMPLES]
+            Hr = H[r * _SAMPLES:(r + 1) * _SAMPLES]
+            curves = _trace(fd, r, Sr, Hr)
+            if curves:
+                key = cands[r][0]
+                kind, e0, e1, e2 = key[:4]
+                gens = ((light_edge(e0),) if kind in ("L", "XL") else (_tag(fd, e0),)) + (_tag(fd, e1), _tag(fd, e2))
+                idx = surfaces
+                surfaces += 1
+                for face, pts in curves:
+                    out.append(Curve(CurveKind.EEE, pts, fd.faces.owner[face], gens, idx))
     st["surfaces"] = surfaces
     st["curves"] = len(out)
     st["seconds"] = time.perf_counter() - t_start
@@ -484,19 +613,17 @@ def _tag(fd, e):
     return edge_tag(int(fd.mesh[e]), a, b)
 
 
-def _trace(fd, key, A, U, s0, s1):
-    """Curves (face, points) of one exact s-range (module docstring)."""
+def _trace(fd, row, S, H):
+    """Curves (face, points) of one exact s-range sampled at ``S`` (faces ``H``)."""
     tol = fd.tol
-    S = np.linspace(s0, s1, _SAMPLES)
-    H = [fd.at(key, A, U, s)[0] for s in S]
     faces = set()
     for h in H:
         faces.update(h)
     out = []
+    n = len(S)
     for f in sorted(faces):
         inside = [f in h for h in H]
         j = 0
-        n = len(S)
         while j < n:
             if not inside[j]:
                 j += 1
@@ -504,59 +631,62 @@ def _trace(fd, key, A, U, s0, s1):
             k = j
             while k + 1 < n and inside[k + 1]:
                 k += 1
-            lo = S[j] if j == 0 else _bisect(fd, key, A, U, f, S[j], S[j - 1])
-            hi = S[k] if k == n - 1 else _bisect(fd, key, A, U, f, S[k], S[k + 1])
+            lo = S[j] if j == 0 else _bisect(fd, row, f, S[j], S[j - 1])
+            hi = S[k] if k == n - 1 else _bisect(fd, row, f, S[k], S[k + 1])
             knots = [lo] + [float(s) for s in S[j + 1:k]] + [hi] if k > j else [lo, hi]
             if hi - lo > 0:
-                pts = _polyline(fd, key, A, U, f, knots)
+                pts = _polyline(fd, row, f, knots)
                 if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
                     out.append((f, pts))
             j = k + 1
     return out
 
 
-def _bisect(fd, key, A, U, f, s_in, s_out):
+def _bisect(fd, row, f, s_in, s_out):
     """Move ``s_in`` (face f hit) towards ``s_out`` (not) until the two lines' hits on f's
     plane are within tol / 4; returns the last valid s."""
     tol = fd.tol
     for _ in range(60):
-        xa, xb = fd.x_on(f, key, A, U, s_in), fd.x_on(f, key, A, U, s_out)
-        if xa is not None and xb is not None and np.linalg.norm(xa - xb) <= 0.25 * tol:
+        xa, xb = fd.x_on(f, row, [s_in, s_out])
+        if np.all(np.isfinite(xa)) and np.all(np.isfinite(xb)) and np.linalg.norm(xa - xb) <= 0.25 * tol:
             break
         if abs(s_out - s_in) <= 1e-15:
             break
         m = 0.5 * (s_in + s_out)
-        if f in fd.at(key, A, U, m)[0]:
+        if f in fd.at(row, m):
             s_in = m
         else:
             s_out = m
     return s_in
 
 
-def _polyline(fd, key, A, U, f, knots):
-    """Points x(s) on f's plane at the knots, refined to chordal deviation tol / 2."""
+def _polyline(fd, row, f, knots):
+    """Points x(s) on f's plane at the knots, refined to chordal deviation tol / 2 (each
+    level of refinement evaluated in one batch)."""
     tol = fd.tol
-    X = [fd.x_on(f, key, A, U, s) for s in knots]
-    if any(x is None for x in X):
+    segs = [(float(a), float(b)) for a, b in zip(knots[:-1], knots[1:])]
+    X = dict(zip(knots, fd.x_on(f, row, knots)))
+    if not all(np.all(np.isfinite(x)) for x in X.values()):
         return None
-    pts = [X[0]]
-
-    def rec(sa, xa, sb, xb, depth):
-        sm = 0.5 * (sa + sb)
-        xm = fd.x_on(f, key, A, U, sm)
-        if xm is None:
-            pts.append(xb)
-            return
-        u = xb - xa
-        lu = float(u @ u)
-        w = xm - xa
-        dev = np.linalg.norm(w - (w @ u) / lu * u) if lu > 0 else np.linalg.norm(w)
-        if dev > 0.5 * tol and depth < 30:
-            rec(sa, xa, sm, xm, depth + 1)
-            rec(sm, xm, sb, xb, depth + 1)
-        else:
-            pts.append(xb)
-
-    for (sa, xa), (sb, xb) in zip(zip(knots[:-1], X[:-1]), zip(knots[1:], X[1:])):
-        rec(sa, xa, sb, xb, 0)
-    return np.array(pts)
+    done = []
+    for _depth in range(30):
+        if not segs:
+            break
+        mids = np.array([0.5 * (a + b) for a, b in segs])
+        XM = fd.x_on(f, row, mids)
+        nxt = []
+        for (a, b), sm, xm in zip(segs, mids.tolist(), XM):
+            xa, xb = X[a], X[b]
+            u = xb - xa
+            lu = float(u @ u)
+            w = xm - xa
+            dev = np.linalg.norm(w - (w @ u) / lu * u) if lu > 0 else np.linalg.norm(w)
+            if np.isfinite(dev) and dev > 0.5 * tol:
+                X[sm] = xm
+                nxt.extend([(a, sm), (sm, b)])
+            else:
+                done.append((a, b))
+        segs = nxt
+    done.extend(segs)
+    ss = sorted({a for a, _ in done} | {b for _, b in done})
+    return np.array([X[s] for s in ss])
