@@ -187,6 +187,7 @@ class _Occluders:
         self.n_light = light.normal
         self.d_light = light.offset
         self.tables: list[EdgeTable] = []
+        self._extents: dict = {}
         for mid, mesh in scene.occluders():
             if mesh.face_count:
                 self.tables.append(edge_table(mesh, mid))
@@ -194,24 +195,45 @@ class _Occluders:
     def front(self, pts) -> np.ndarray:
         return pts @ self.n_light - self.d_light > self.tol
 
+    def extents(self, table: EdgeTable) -> list:
+        """Per incidence: how far its face reaches from the edge along its interior
+        direction (cached per table; vectorised over the incidences)."""
+        key = id(table)
+        got = self._extents.get(key)
+        if got is None:
+            mesh = self.scene.meshes[table.mesh]
+            inc_edge = np.repeat(np.arange(table.count), table.valence())
+            sizes = np.diff(mesh.face_offsets)[table.faces]
+            off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+            row = np.repeat(np.arange(len(table.faces)), sizes)
+            corner = mesh.face_offsets[table.faces][row] + (np.arange(int(off[-1])) - off[row])
+            rel = mesh.vertices[mesh.face_indices[corner]] - table.p[inc_edge[row]]
+            val = np.einsum("ij,ij->i", rel, table.interior[row])
+            ext = np.maximum.reduceat(val, off[:-1]) if len(val) else np.zeros(0)
+            got = (ext.tolist(), table.interior.tolist(), table.face_offsets.tolist())
+            self._extents[key] = got
+        return got
+
     def face_extent(self, table: EdgeTable, inc: int) -> float:
         """How far face ``inc`` reaches from its edge, measured along its interior direction."""
-        mesh = self.scene.meshes[table.mesh]
-        pts = mesh.face_points(int(table.faces[inc]))
-        e = int(np.searchsorted(table.face_offsets, inc, side="right") - 1)
-        return float(np.max((pts - table.p[e]) @ table.interior[inc]))
+        return self.extents(table)[0][inc]
 
-    def grazes(self, table: EdgeTable, e: int, n: np.ndarray) -> bool:
+    def grazes(self, table: EdgeTable, e: int, n) -> bool:
         """True when no face incident to edge ``e`` crosses the plane with normal ``n``
-        through the edge (faces in the plane are allowed)."""
-        sides = set()
-        for inc in range(*table.incidences(e).indices(len(table.faces))):
-            reach = float(table.interior[inc] @ n) * self.face_extent(table, inc)
-            if reach > self.tol:
-                sides.add(1)
-            elif reach < -self.tol:
-                sides.add(-1)
-        return len(sides) <= 1
+        through the edge (faces in the plane are allowed). Plain float math: called once
+        per candidate pair."""
+        ext, interior, off = self.extents(table)
+        n0, n1, n2 = float(n[0]), float(n[1]), float(n[2])
+        tol = self.tol
+        pos = neg = False
+        for inc in range(off[e], off[e + 1]):
+            w = interior[inc]
+            reach = (w[0] * n0 + w[1] * n1 + w[2] * n2) * ext[inc]
+            if reach > tol:
+                pos = True
+            elif reach < -tol:
+                neg = True
+        return not (pos and neg)
 
     def flat(self, table: EdgeTable) -> np.ndarray:
         """Edges between two faces whose interior directions are opposite (a planar fold)."""
@@ -335,33 +357,39 @@ def find_d1_surfaces(scene: Scene, *, tol: float | None = None, stats: dict | No
 
 
 def _pair_parallel(occ, index, items, group, seen, add):
-    """Test the parallel edges of one direction class in pairs (vectorised per edge)."""
+    """Test the parallel edges of one direction class in pairs, all pairs at once (in
+    blocks); the survivors are checked in the order (a, b), a < b."""
     tol = occ.tol
     tabs = occ.tables
     P = np.array([tabs[items[g][0]].p[items[g][1]] for g in group])
     Q = np.array([tabs[items[g][0]].q[items[g][1]] for g in group])
-    for a in range(len(group) - 1):
-        ti, e = items[group[a]]
-        ta = tabs[ti]
-        u = Q[a] - P[a]
-        u = u / np.linalg.norm(u)
-        rest = np.arange(a + 1, len(group))
+    k = len(group)
+    U = Q - P
+    U = U / np.linalg.norm(U, axis=1)[:, None]
+    ia_all, ib_all = np.triu_indices(k, 1)
+    block = 1_000_000
+    for b0 in range(0, len(ia_all), block):
+        ia, ib = ia_all[b0:b0 + block], ib_all[b0:b0 + block]
         # Plane through edge a and the far endpoint of b; the other endpoint must lie on it.
-        m = np.cross(u, P[rest] - P[a])
-        m2 = np.cross(u, Q[rest] - P[a])
+        u = U[ia]
+        dp = P[ib] - P[ia]
+        dq = Q[ib] - P[ia]
+        m = np.cross(u, dp)
+        m2 = np.cross(u, dq)
         use2 = np.linalg.norm(m2, axis=1) > np.linalg.norm(m, axis=1)
         m = np.where(use2[:, None], m2, m)
         ml = np.linalg.norm(m, axis=1)
         ok = ml > tol  # collinear pairs span no single plane: skipped (module docstring)
         m[ok] /= ml[ok, None]
-        dist = np.maximum(np.abs(np.einsum("ij,ij->i", m, P[rest] - P[a])),
-                          np.abs(np.einsum("ij,ij->i", m, Q[rest] - P[a])))
-        for j in np.flatnonzero(ok & (dist <= tol)):
-            b = int(rest[j])
+        dist = np.maximum(np.abs(np.einsum("ij,ij->i", m, dp)), np.abs(np.einsum("ij,ij->i", m, dq)))
+        for j in np.flatnonzero(ok & (dist <= tol)).tolist():
+            a, b = int(ia[j]), int(ib[j])
             pair = (group[a], group[b]) if group[a] < group[b] else (group[b], group[a])
             if pair in seen:
                 continue
             seen.add(pair)
+            ti, e = items[group[a]]
+            ta = tabs[ti]
             tj, f = items[group[b]]
             tb = tabs[tj]
             if ti == tj and set(ta.faces[ta.incidences(e)]) & set(tb.faces[tb.incidences(f)]):
