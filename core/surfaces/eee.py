@@ -120,20 +120,16 @@ class _Faces:
         """Faces within ``r`` of point ``g``."""
         return {j for _l, _n, j, _d in self.tree.find_nearest_range(Vector(g.tolist()), r)}
 
-    def generator_faces(self, G, D, d, own, tol):
-        """The faces at each generator point ``G[i]`` (edge direction ``D[i]``, own faces
-        ``own[i]``), or ``None`` when one of them is not a silhouette along ``d``: every face
+    def generator_faces(self, G, M, own, tol):
+        """The faces at each generator point ``G[i]`` (``M[i]``: unit normal of the plane
+        through the line and the edge; own faces ``own[i]``), or ``None`` when one of them is not a silhouette along ``d``: every face
         touching the point (its own faces, and any coincident face: an unwelded seam) must lie
         on one side of the plane through the line and the edge; a face with points on both
         sides (one the line enters at the point) blocks it. Faces of other generators
         through the same point (crossing edges) are exempt."""
         out = []
         for i in range(len(G)):
-            m = np.cross(D[i], d)
-            lm = np.linalg.norm(m)
-            if lm <= 0:
-                return None
-            m = m / lm
+            m = M[i]
             exempt = set()
             for k in range(len(G)):
                 if k != i and np.linalg.norm(G[k] - G[i]) <= tol:
@@ -511,17 +507,19 @@ class _Finder:
             off = np.linalg.norm(y[:, None, :] + T[:, :, None] * d[:, None, :] - G, axis=2)
             ok &= np.all(~has | (off <= tol), axis=1)
         # silhouettes along the line (vectorised pre-filter; generator_faces is exact)
+        Mn = np.zeros((n, 3, 3))
         for k in range(3):
             e = np.where(has[:, k], E[:, k], 0)
             m = np.cross(self.D[e], d)
             lm = np.linalg.norm(m, axis=1)
             m = m / np.where(lm > 0, lm, 1.0)[:, None]
+            Mn[:, k] = m
             r = np.einsum("nvj,nj->nv", self.W[e], m)
             bad = (np.any(r > tol, axis=1) & np.any(r < -tol, axis=1)) | (lm <= 0)
             ok &= ~has[:, k] | ~bad
-        return ok, y, d, T, G, E
+        return ok, y, d, T, G, E, Mn
 
-    def faces_at(self, ok, y, d, T, G, E):
+    def faces_at(self, ok, y, d, T, G, E, Mn):
         """Receiving faces ``{face: t}`` of each line ({} where not valid)."""
         out = []
         for i in range(len(ok)):
@@ -531,7 +529,7 @@ class _Finder:
             has = E[i] >= 0
             es = E[i][has].tolist()
             own = [{self.faces.index[o] for o in self.owners[e] if o in self.faces.index} for e in es]
-            gf = self.faces.generator_faces(G[i][has], self.D[es], d[i], own, self.tol)
+            gf = self.faces.generator_faces(G[i][has], Mn[i][has], own, self.tol)
             if gf is None:
                 out.append({})
                 continue
@@ -541,8 +539,7 @@ class _Finder:
         return out
 
     def at(self, row, s):
-        ok, y, d, T, G, E = self.lines(np.array([row]), np.array([float(s)]))
-        return self.faces_at(ok, y, d, T, G, E)[0]
+        return self.faces_at(*self.lines(np.array([row]), np.array([float(s)])))[0]
 
     def x_on(self, face, row, S):
         """(len(S), 3) hits of the transversals with the plane of ``face`` (nan if parallel)."""

@@ -1,11 +1,11 @@
 """The key test of the complete discontinuity mesh (issue: complete mesh): every output cell
 has one backprojection topology at random interior points (tests/pipeline/cellcheck.py).
 
-Mixed cells are allowed only where the exact evaluator's topology change is explained by an
-EEE event (three pairwise disjoint edges on one line through the point: quadric surfaces,
-out of scope), by the receiver's own horizon vertices, by the evaluator's plane-tolerance
-band next to a face-plane D1 curve, or by the tolerance zone where a generator touches the
-receiver (cellcheck.py); anything else is a missing discontinuity and fails.
+Mixed cells are allowed only where the exact evaluator's topology change is explained by the
+evaluator's plane-tolerance band next to a face-plane D1 curve, by the tolerance zone where a
+generator touches the receiver, or by endpoint snapping (cellcheck.py); anything else is a
+missing discontinuity and fails. The EEE and horizon excuses are off (``eee=False``,
+``horizon=False``): the mesh has those curves (core/surfaces/eee.py, core/surfaces/horizon.py).
 """
 
 import glob
@@ -27,7 +27,7 @@ SAMPLES = sorted(os.path.basename(p)[:-6] for p in glob.glob(os.path.join(ROOT, 
 # Peer scenes that fit the time budget (the rest: benchmarks/peer_agreement.py).
 # "adjacent": the occluder shares an edge with the light; its D1 curves run right up to the
 # light-plane curve (core/cast.py keeps generators that reach the source whole in the D1 test).
-# "temple" (~20 s): column footprints (D0) on one floor triangle, EEE events under the roof.
+# "temple" (~20 s): column footprints (D0) on one floor triangle, EEE curves under the roof.
 PEER_FAST = ["adjacent", "backface-light", "circle-light", "contact-shadow", "contact-shadow-d0-coincident",
              "coplanar", "cube", "eee-test", "eight-cubes", "four-boxes", "penetrating-cube", "pile-of-boxes",
              "polygon-plane-intersects-light", "shadow-creep-bug", "three-spheres", "triangle-four-square",
@@ -48,7 +48,7 @@ def _sample_scene(name):
 
 def _assert_complete(scene, max_faces):
     result = build_mesh(scene)
-    st = check_cells(scene, result, per_face=5, max_faces=max_faces, seed=1, horizon=False)
+    st = check_cells(scene, result, per_face=5, max_faces=max_faces, seed=1, horizon=False, eee=False)
     assert st["faces"] > 0
     assert not st["unexplained"], (st["mixed"], st["eee"], st["horizon"],
                                    [(m, f, x.tolist()) for m, f, x, *_ in st["unexplained"][:3]])
@@ -79,5 +79,6 @@ def test_peer_multi_light_scene_cells_are_complete(name):
     base, lights = load_obj_lights(os.path.join(PEER, name + ".obj"))
     for light in lights:
         result = build_mesh(Scene(light, base.meshes))
-        st = check_cells(Scene(light, base.meshes), result, per_face=5, max_faces=300, seed=1, horizon=False)
+        st = check_cells(Scene(light, base.meshes), result, per_face=5, max_faces=300, seed=1, horizon=False,
+                         eee=False)
         assert not st["unexplained"], [(m, f, x.tolist()) for m, f, x, *_ in st["unexplained"][:3]]
