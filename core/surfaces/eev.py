@@ -37,7 +37,7 @@ import numpy as np
 
 from ..curves import CurveKind
 from .edges import edge_table, incidence_reach
-from .silhouette import VertexStars, silhouette_ranges
+from .silhouette import VertexStars, silhouette_ranges_many
 
 __all__ = ["find_eev_wedges"]
 
@@ -215,10 +215,18 @@ def find_eev_wedges(scene, tol, front_h, counts) -> list:
             lo, hi = _s_range(z0, z1, V, A, B, n, pole0, pole1)
             lo, hi = np.maximum(lo, 0.0), np.minimum(hi, 1.0)
             good = has & (hi - lo > 1e-12) & (np.linalg.norm(z1 - z0, axis=1) > tol)
-            for j in np.flatnonzero(good).tolist():
+            goods = np.flatnonzero(good)
+            gm = vd.mesh[vi[goods]]
+            ranges = {}
+            for mid in np.unique(gm).tolist():
+                js = goods[gm == mid]
+                for j, rng in zip(js.tolist(), silhouette_ranges_many(vd.stars[mid], vd.vid[vi[js]], V[js],
+                                                                      A[js], B[js])):
+                    ranges[j] = rng
+            lo_l, hi_l = lo.tolist(), hi.tolist()
+            for j in goods.tolist():
                 k = int(vi[j])
-                rng = silhouette_ranges(vd.stars[int(vd.mesh[k])], int(vd.vid[k]), V[j], A[j], B[j])
-                rng = [(max(a, lo[j]), min(b, hi[j])) for a, b in rng]
+                rng = [(max(a, lo_l[j]), min(b, hi_l[j])) for a, b in ranges[j]]
                 rng = [x for x in rng if x[1] - x[0] > 1e-12]
                 if not rng:
                     continue

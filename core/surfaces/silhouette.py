@@ -29,7 +29,7 @@ import numpy as np
 
 from .edges import edge_table
 
-__all__ = ["VertexStars", "silhouette_ranges"]
+__all__ = ["VertexStars", "silhouette_ranges", "silhouette_ranges_many"]
 
 _SHRINK = 1e-9
 
@@ -54,6 +54,15 @@ class VertexStars:
             star[a].append((b, w1, w2))
             star[b].append((a, w1, w2))
         X = mesh.vertices
+        # CSR form of the stars (for silhouette_ranges_many).
+        counts = np.array([len(s) for s in star], dtype=np.int64)
+        self.star_offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        flat = [t for s in star for t in s]
+        self.star_other = np.array([o for o, _, _ in flat], dtype=np.int64)
+        self.star_vertex = np.repeat(np.arange(n), counts)
+        self.star_w1 = np.array([w for _, w, _ in flat]).reshape(-1, 3)
+        self.star_w2 = np.array([w for _, _, w in flat]).reshape(-1, 3)
+        self.star_edge = (X[self.star_other] - X[self.star_vertex]) if len(flat) else np.zeros((0, 3))
         self.other = []
         self.w1 = []
         self.w2 = []
@@ -71,37 +80,67 @@ class VertexStars:
 def silhouette_ranges(stars: VertexStars, v: int, V, a, b) -> list:
     """Sorted disjoint s-ranges of [0, 1] where vertex ``v`` (at ``V``) is a silhouette
     vertex along ``d(s) = V - (a + s (b - a))`` (module docstring)."""
-    if stars.boundary[v] or not len(stars.other[v]):
-        return [(0.0, 1.0)]
-    E = stars.other[v]
-    m0 = np.cross(E, V - a)
-    m1 = np.cross(E, b - a)
-    al1 = np.einsum("ij,ij->i", stars.w1[v], m0)
-    be1 = np.einsum("ij,ij->i", stars.w1[v], m1)
-    al2 = np.einsum("ij,ij->i", stars.w2[v], m0)
-    be2 = np.einsum("ij,ij->i", stars.w2[v], m1)
-    roots = [0.0, 1.0]
-    for al, be in ((al1, be1), (al2, be2)):
-        nz = be != 0
-        r = al[nz] / be[nz]
-        roots.extend(r[(r > 0) & (r < 1)].tolist())
-    roots = sorted(set(roots))
-    sil = []
-    for lo, hi in zip(roots[:-1], roots[1:]):
-        if hi - lo <= 2 * _SHRINK:
-            continue
-        s = 0.5 * (lo + hi)
-        f1 = al1 - s * be1
-        f2 = al2 - s * be2
-        blocked = bool(np.all(f1 * f2 < 0))  # no incident edge is a silhouette
-        if not blocked:
-            sil.append([lo, hi])
-    # grow the silhouette ranges into the neighbouring non-silhouette ones by _SHRINK
-    out = []
-    for lo, hi in sil:
-        lo, hi = max(0.0, lo - _SHRINK), min(1.0, hi + _SHRINK)
-        if out and lo <= out[-1][1]:
-            out[-1] = (out[-1][0], max(out[-1][1], hi))
-        else:
-            out.append((lo, hi))
+    return silhouette_ranges_many(stars, [v], np.reshape(V, (1, 3)), np.reshape(a, (1, 3)),
+                                  np.reshape(b, (1, 3)))[0]
+
+
+def silhouette_ranges_many(stars: VertexStars, vs, V, a, b) -> list:
+    """:func:`silhouette_ranges` for many rows at once: vertex ``vs[i]`` at ``V[i]`` along
+    the fan of ``a[i] b[i]`` (``a``, ``b``: (n, 3), or (3,) for all rows). The affine side
+    functions of every star edge are computed with numpy in one pass; the interval logic
+    runs per row on Python floats."""
+    vs = np.asarray(vs, dtype=np.int64)
+    n = len(vs)
+    V = np.asarray(V, dtype=np.float64).reshape(n, 3)
+    a = np.broadcast_to(np.asarray(a, dtype=np.float64), (n, 3))
+    b = np.broadcast_to(np.asarray(b, dtype=np.float64), (n, 3))
+    out = [[(0.0, 1.0)] for _ in range(n)]
+    if not n:
+        return out
+    lo_i, hi_i = stars.star_offsets[vs], stars.star_offsets[vs + 1]
+    todo = np.flatnonzero(~stars.boundary[vs] & (hi_i > lo_i))
+    if not len(todo):
+        return out
+    cnt = (hi_i - lo_i)[todo]
+    off = np.concatenate([[0], np.cumsum(cnt)]).astype(np.int64)
+    row = np.repeat(np.arange(len(todo)), cnt)
+    idx = lo_i[todo][row] + (np.arange(int(off[-1])) - off[row])
+    E = stars.star_edge[idx]
+    r = todo[row]
+    m0 = np.cross(E, V[r] - a[r])
+    m1 = np.cross(E, b[r] - a[r])
+    w1, w2 = stars.star_w1[idx], stars.star_w2[idx]
+    al1 = np.einsum("ij,ij->i", w1, m0).tolist()
+    be1 = np.einsum("ij,ij->i", w1, m1).tolist()
+    al2 = np.einsum("ij,ij->i", w2, m0).tolist()
+    be2 = np.einsum("ij,ij->i", w2, m1).tolist()
+    off = off.tolist()
+    for t, i in enumerate(todo.tolist()):
+        k0, k1 = off[t], off[t + 1]
+        A1, B1, A2, B2 = al1[k0:k1], be1[k0:k1], al2[k0:k1], be2[k0:k1]
+        roots = {0.0, 1.0}
+        for al, be in ((A1, B1), (A2, B2)):
+            for x, y in zip(al, be):
+                if y != 0:
+                    q = x / y
+                    if 0 < q < 1:
+                        roots.add(q)
+        roots = sorted(roots)
+        sil = []
+        for lo, hi in zip(roots[:-1], roots[1:]):
+            if hi - lo <= 2 * _SHRINK:
+                continue
+            s = 0.5 * (lo + hi)
+            # blocked: no incident edge is a silhouette
+            if not all((x1 - s * y1) * (x2 - s * y2) < 0 for x1, y1, x2, y2 in zip(A1, B1, A2, B2)):
+                sil.append((lo, hi))
+        # grow the silhouette ranges into the neighbouring non-silhouette ones by _SHRINK
+        res = []
+        for lo, hi in sil:
+            lo, hi = max(0.0, lo - _SHRINK), min(1.0, hi + _SHRINK)
+            if res and lo <= res[-1][1]:
+                res[-1] = (res[-1][0], max(res[-1][1], hi))
+            else:
+                res.append((lo, hi))
+        out[i] = res
     return out

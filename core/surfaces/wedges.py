@@ -110,7 +110,7 @@ class Wedge:
 def _find_ev(scene, mid, mesh, tol, front_h, out, counts):
     """EV wedges of one occluder mesh: every vertex in front of the light, every light edge,
     restricted to the s-ranges where the vertex is a silhouette (``silhouette.py``)."""
-    from .silhouette import VertexStars, silhouette_ranges
+    from .silhouette import VertexStars, silhouette_ranges_many
 
     lv = scene.light.vertices
     k = len(lv)
@@ -130,9 +130,10 @@ def _find_ev(scene, mid, mesh, tol, front_h, out, counts):
         counts["ev_candidates"] += len(cand_v)
         nrm = np.cross(b - a, X[cand_v] - a)
         ln = np.linalg.norm(nrm, axis=1)
-        for j in np.flatnonzero(ln > 0).tolist():
+        js = np.flatnonzero(ln > 0)
+        all_ranges = silhouette_ranges_many(stars, cand_v[js], X[cand_v[js]], a, b)
+        for j, ranges in zip(js.tolist(), all_ranges):
             v = int(cand_v[j])
-            ranges = silhouette_ranges(stars, v, X[v], a, b)
             if not ranges:
                 continue
             n = nrm[j] / ln[j]
