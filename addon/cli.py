@@ -3,7 +3,7 @@
 
     python addon/cli.py INPUT.blend --out OUTPUT.blend [--light NAME]
         [--receivers A,B,...] [--png PREVIEW.png] [--stats STATS.json] [--curves]
-        [--disk-segments N]
+        [--disk-segments N] [--refine EPS] [--shading evaluate|propagate]
 
     blender -b INPUT.blend --python addon/cli.py -- --out OUTPUT.blend ...
 
@@ -12,7 +12,8 @@ outputs of an earlier run (or the ``--receivers``); every visible mesh occludes 
 excluded; "<name> DM" copies with the ``DirectLight`` attribute are added and the file is
 saved to ``--out``. ``--stats``
 writes ``{"receivers": {name: {"input_faces", "output_vertices", "output_triangles",
-"seconds": {phase: s}}}, "seconds": total}``; ``--png`` renders a Workbench preview.
+"seconds": {phase: s}, "shading", and with ``--shading propagate`` "fallbacks" and
+"propagation"}}, "seconds": total}``; ``--png`` renders a Workbench preview.
 Errors print one line to stderr and exit with status 2.
 
 Run as a script, this file first loads the repository root as the package
@@ -41,6 +42,10 @@ def _parser():
     p.add_argument("--disk-segments", type=int, default=None, help="polygon sides for disk/ellipse lights")
     p.add_argument("--refine", type=float, default=None, metavar="EPS",
                    help="also refine inside cells until interpolation is within EPS of the brightest value")
+    p.add_argument("--shading", choices=("evaluate", "propagate"), default="evaluate",
+                   help="evaluate: the exact evaluator at every corner; propagate: backprojections "
+                        "propagated from cell to cell (paper §2.2, §4), same values; --stats then "
+                        "reports each receiver's fallbacks")
     return p
 
 
@@ -118,7 +123,7 @@ def run(args) -> int:
         if args.refine is not None and not (0.0 < args.refine < 1.0):
             raise DMError(f"--refine must be between 0 and 1 (exclusive), got {args.refine}")
         job = jobmod.start(scene, view_layer, bpy.context.evaluated_depsgraph_get(), light, receivers, segments,
-                           write_curves=args.curves, refine=args.refine)
+                           write_curves=args.curves, refine=args.refine, shading=args.shading)
         job.run()
         objects, stats, warnings = job.finish(scene)
     except DMError as e:

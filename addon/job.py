@@ -1,6 +1,18 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """One run of the add-on as a resumable job: prepare -> evaluate in chunks -> write.
 
+Two ways to shade the output corners (``shading``), with the same values:
+
+* ``"evaluate"``: the exact evaluator (``core/visibility.py``) at every corner, in chunks;
+* ``"propagate"``: the paper's way (§2.2, §4): every cell's backprojection is propagated
+  from its neighbour's (``core/propagate.py``) and Lambert's integral is taken over it at
+  the cell's corners; corners that need the evaluator's conventions (one-sided values
+  beside contact curves, smooth normals, cells whose update was rejected) are evaluated
+  exactly. One receiver per step. ``--stats`` then reports, per receiver,
+  ``"fallbacks"`` (cells whose propagated backprojection was rejected and recomputed by
+  brute force) and a ``"propagation"`` block (cells, seeds, re-seeds, updates per kind,
+  corners evaluated exactly).
+
 The modal operator calls :meth:`BakeJob.step` from a timer, the command line and
 background mode call :meth:`BakeJob.run`; both end with :meth:`BakeJob.finish`, the only
 step that changes Blender data. Until then the scene is untouched, so cancelling is just
@@ -23,15 +35,19 @@ from .read_scene import Prepared, prepare
 from .write_mesh import build_mesh, output_corner_normals, output_world_positions
 
 OUTPUT_SUFFIX = " DM"
+SHADING = ("evaluate", "propagate")
 
 
 class BakeJob:
     """Evaluate direct light at every output corner of every receiver."""
 
     def __init__(self, prepared: Prepared, *, chunk_size: int = 1024, write_curves: bool = False,
-                 refine: float | None = None):
+                 refine: float | None = None, shading: str = "evaluate"):
         from ..core import pipeline, visibility  # curves, and the exact evaluator
 
+        if shading not in SHADING:
+            raise DMError(f"shading must be one of {', '.join(SHADING)}, not {shading!r}")
+        self.shading = shading
         self.prepared = prepared
         self.chunk_size = int(chunk_size)
         self.write_curves = bool(write_curves)
@@ -62,6 +78,7 @@ class BakeJob:
                     "normals": normals,
                     "values": np.zeros((len(corners), 3)),
                     "evaluate": 0.0,
+                    "propagation": None,
                 }
             )
         self.total = sum(len(it["points"]) for it in self.items)
@@ -86,6 +103,8 @@ class BakeJob:
         if self.finished:
             return True
         it = self.items[self._item]
+        if self.shading == "propagate" and it["input"].mesh_id in self.mesh.subdivisions:
+            return self._step_propagate(it)
         a, b = self._pos, min(self._pos + self.chunk_size, len(it["points"]))
         t0 = time.perf_counter()
         ev = self.evaluator.evaluate(it["points"][a:b], it["normals"][a:b])
@@ -93,6 +112,37 @@ class BakeJob:
         it["evaluate"] += time.perf_counter() - t0
         self._pos = b
         self.done += b - a
+        self._skip_done_items()
+        return self.finished
+
+    def _step_propagate(self, it) -> bool:
+        """Shade one whole receiver from propagated backprojections (module docstring)."""
+        from ..core import propagate as prop
+
+        t0 = time.perf_counter()
+        mid, sub = it["input"].mesh_id, it["sub"]
+        scene = self.prepared.scene
+        pr = prop.propagate(scene, self.mesh, evaluator=self.evaluator, receivers={mid},
+                            table=getattr(self, "_feature_table", None))
+        self._feature_table = pr.table
+        # at the same shading points as "evaluate" (corners beside contact curves moved into
+        # their own face, core/shading.py), with the output's own normals
+        it["values"][:] = prop.shade(scene, pr, {mid: sub}, normals={mid: it["normals"]},
+                                     points={mid: it["points"]},
+                                     curve_ends=self.curves.snapped)[mid]
+        st = pr.receivers[mid].stats
+        it["propagation"] = {
+            "fallbacks": int(st.get("fallbacks", 0)),
+            "cells": int(st.get("cells", 0)),
+            "seeds": int(st.get("seeds", 0)),
+            "reseeds": int(st.get("reseeds", 0)),
+            "updates": {str(k): int(v) for k, v in st.get("updates", {}).items()},
+            "corners_evaluated": int(st.get("corner_fallbacks", 0)),
+        }
+        it["evaluate"] += time.perf_counter() - t0
+        n = len(it["points"]) - self._pos
+        self._pos = len(it["points"])
+        self.done += n
         self._skip_done_items()
         return self.finished
 
@@ -150,8 +200,9 @@ class BakeJob:
                             coll.objects.link(cobj)
                     if not cobj.users_collection:
                         bpy_scene.collection.objects.link(cobj)
-                stats["receivers"][r.obj_name] = {
+                entry = stats["receivers"][r.obj_name] = {
                     **self.curves.receiver_stats(r.mesh_id),
+                    "shading": self.shading,
                     "output_object": obj.name,
                     "input_faces": r.snapshot.face_count,
                     "output_faces": sub.face_count,
@@ -164,6 +215,9 @@ class BakeJob:
                         "write": time.perf_counter() - t0,
                     },
                 }
+                if it["propagation"] is not None:
+                    entry["fallbacks"] = it["propagation"]["fallbacks"]
+                    entry["propagation"] = it["propagation"]
         except BaseException as e:
             for obj in made_objects + curve_objects:
                 bpy.data.objects.remove(obj)
@@ -202,11 +256,11 @@ def place(obj, snap) -> None:
 
 
 def start(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments: int, *, chunk_size: int = 1024,
-          write_curves: bool = False, refine: float | None = None) -> BakeJob:
+          write_curves: bool = False, refine: float | None = None, shading: str = "evaluate") -> BakeJob:
     """Read everything and build the evaluator (may raise DMError)."""
     t0 = time.perf_counter()
     prepared = prepare(bpy_scene, view_layer, depsgraph, light_obj, receivers, segments)
-    job = BakeJob(prepared, chunk_size=chunk_size, write_curves=write_curves, refine=refine)
+    job = BakeJob(prepared, chunk_size=chunk_size, write_curves=write_curves, refine=refine, shading=shading)
     job.prepare_seconds = job.started - t0
     return job
 

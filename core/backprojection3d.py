@@ -369,8 +369,44 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     along = side * (d[:, 0] * g[:, 1] - d[:, 1] * g[:, 0])
     # a vertex of the visible region lies in the light (before the replacement above)
     badslot = (along < -check_eps) | ~np.all(np.isfinite(V), axis=1) | outside
+    badslot |= _beyond_segment(table, fid, Xs, a, V, check_eps)
     valid = np.bincount(own, weights=badslot.astype(np.float64), minlength=N) == 0
     return F, valid
+
+
+def _beyond_segment(table: FeatureTable, fid, X, a, b, eps: float) -> np.ndarray:
+    """(S,) True where the polygon edge ``a -> b`` (2D, light frame) of an occluder-edge slot
+    runs past the projection of that edge's own segment (by more than ``eps``): the cycles
+    then do not hold at ``X`` (e.g. a vertex moved across a curve by endpoint snapping, or
+    an event inside the cell). Edges with an end at or below the point's level (projection
+    at infinity) are not judged."""
+    out = np.zeros(len(fid), dtype=bool)
+    seg = np.nonzero(table.kind[fid] == _SEG)[0]
+    if not len(seg):
+        return out
+    x = X[seg]
+    P, Q = table.P[fid[seg]], table.Q[fid[seg]]
+    hx = (x - table.o) @ table.nL
+    ends = []
+    ok = np.ones(len(seg), dtype=bool)
+    for E in (P, Q):
+        he = (E - table.o) @ table.nL
+        den = hx - he
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = hx / den
+        ok &= np.isfinite(t) & (np.abs(den) > 1e-12 * np.maximum(np.abs(hx), 1e-300)) & (t > 0)
+        y = x + (E - x) * np.where(np.isfinite(t), t, 0.0)[:, None] - table.o
+        ends.append(np.stack([y @ table.u, y @ table.v], axis=1))
+    d = ends[1] - ends[0]
+    dd = np.einsum("ij,ij->i", d, d)
+    ok &= dd > 0
+    ln = np.sqrt(np.where(ok, dd, 1.0))
+    for W in (a[seg], b[seg]):
+        s = np.einsum("ij,ij->i", W - ends[0], d) / ln  # distance along the projected segment
+        with np.errstate(invalid="ignore"):
+            past = (s < -eps) | (s > ln + eps)
+        out[seg] |= ok & np.all(np.isfinite(W), axis=1) & past
+    return out
 
 
 def consistent(cycles, table: FeatureTable, x, n, eps: float) -> bool:

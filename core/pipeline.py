@@ -54,6 +54,7 @@ class CurveResult:
     wedges_found: int = 0
     wedges_absorbed: int = 0
     faces_tested: int = 0
+    snapped: dict = field(default_factory=dict)  # mesh id -> (k, 3) points endpoints were snapped onto
     eee_stats: dict = field(default_factory=dict)  # surfaces/eee.py counters
 
     def for_mesh(self, mesh_id: int) -> list:
@@ -166,20 +167,25 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
     return res
 
 
-def snap_endpoints(curves: list, tol: float) -> list:
+def snap_endpoints(curves: list, tol: float, moved: dict | None = None) -> list:
     """Merge curve endpoints closer than ``tol`` (a few coplanarity tolerances), per receiving
-    mesh, onto one representative: a D0 endpoint if the cluster has one, else the first.
+    mesh, onto one representative: a D0 endpoint if the cluster has one, else the first in
+    kind order (EEE last: their ends are found numerically).
     Moving an endpoint turns its segment by up to ``tol`` at that end: the stated price of
     a conforming mesh without slivers (keeping both points makes triangles a few 1e-7 R
     thin, which Blender cannot even give a normal). The cell oracle allows topology
-    changes within ``tol`` of a mesh curve for this reason.
+    changes within ``tol`` of a mesh curve for this reason. ``moved`` (optional dict)
+    collects, per receiving mesh, the points an endpoint was moved onto (shading from
+    propagated backprojections evaluates the corners there exactly, core/propagate.py).
 
     Casting keeps clear of generators by ``tol`` (a VE curve from a box's vertical edge
     starts ``tol`` from the box's corner on the floor, where the D0 footprint has its
     corner); without this, the arrangement would keep both points and make slivers."""
     from .curves import Curve
 
-    order = sorted(range(len(curves)), key=lambda i: int(curves[i].kind))  # D0 first
+    # D0 first; EEE last: their ends are located numerically along a traced conic, while
+    # the other kinds' ends are exact intersections, so an EEE end moves onto them
+    order = sorted(range(len(curves)), key=lambda i: (curves[i].kind == CurveKind.EEE, int(curves[i].kind)))
     reps: dict = {}
     h = 2.0 * tol
     out = list(curves)
@@ -203,6 +209,8 @@ def snap_endpoints(curves: list, tol: float) -> list:
             elif bestd > 0:
                 pts[k] = best
                 changed = True
+                if moved is not None:
+                    moved.setdefault(c.receiver[0], []).append(best.copy())
         if changed and np.linalg.norm(pts[-1] - pts[0]) > tol:
             out[i] = Curve(c.kind, pts, c.receiver, c.generators, c.surface)
     return [c for c in out if c.length > tol]
@@ -220,7 +228,9 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     curves = find_curves(scene, kinds=kinds, progress=progress)
     # Casting stays ``tol`` clear of generators along two directions at once, so an endpoint
     # can sit up to ~1.5 tol from the point it stands for: merge within 4 tol.
-    curves.curves = snap_endpoints(curves.curves, 4.0 * coplanarity_tolerance(scene))
+    moved: dict = {}
+    curves.curves = snap_endpoints(curves.curves, 4.0 * coplanarity_tolerance(scene), moved)
+    curves.snapped = {m: np.array(v) for m, v in moved.items()}
     report = progress or _noop
     t0 = time.perf_counter()
     subs, stats = {}, {}

@@ -25,6 +25,9 @@ Updates, by what the shared edge lies on:
   with the edge's *visible* side as the half-plane (:func:`update_eev`); **HVE** (an occluder
   edge crossing a horizon vertex of the receiver's plane): the VE model with the corner
   between the light edge and the horizon (:func:`update_hve`).
+* **EEE curve** (the apparent crossing of two edges passing over a third, a light edge
+  or an occluder edge): the three visible half-planes' local chain on either side,
+  swapped (:func:`update_eee`).
 * **D1 curve of a face** (§4): ``'chains'`` (§4.1, upper/lower chains at x*, binary search
   for the chain ends) or ``'symbolic'`` (the same run replacement with the chain ends found
   by a walk in order: the §4.3/§4.4 update; the k - 2 jittered subfaces of Lemma 2 are not
@@ -83,6 +86,7 @@ __all__ = ["Propagation", "ReceiverPropagation", "propagate", "shade", "METHODS"
 log = logging.getLogger(__name__)
 
 METHODS = ("symbolic", "chains")
+_NORMAL_CLOSE = 5e-9  # 1 - cos(1e-4 rad): corner normals this close to the cell's use its cycles
 _HVE = getattr(CurveKind, "HVE", None)  # horizon-vertex VE curves (core/surfaces/horizon.py)
 
 
@@ -406,6 +410,124 @@ def update_eev(cycles, ctx: _Ctx, mv: int, v: int, me: int, a: int, b: int, meet
     old, new = _two_models(arcs, feat, sB, "EV", meets)
     P2 = geo.proj(ctx.xs, V)
     return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
+
+
+def _line_visible(ctx: _Ctx, x, feat: Feature):
+    """(homogeneous 2D line of ``feat`` seen from ``x``, sign of the line on its visible side)."""
+    if feat.kind == "light":
+        t = ctx.table
+        fid = np.array([t.index[feat]])
+        Ls = t.lines(fid, np.asarray(x, dtype=np.float64)[None, :], np.asarray(ctx.n, dtype=np.float64)[None, :])
+        side = t.visible_sides(fid, np.asarray(x, dtype=np.float64)[None, :],
+                               np.asarray(ctx.n, dtype=np.float64)[None, :], Ls)[0]
+        if side == 0:
+            raise UpdateError("light edge side unknown")
+        return Ls[0], side
+    ln, occ = _edge_line(ctx, x, feat)
+    return ln, -occ
+
+
+def _three_lines_chain(lines, feats):
+    """The boundary, near the lines' (near-)concurrency point, of the intersection of three
+    visible half-planes ``s_i l_i > 0`` (``lines``: three ``(l, s)``): ``('loop', (f, g, h))``
+    for a small triangle, ``('chain', feats)`` for an unbounded convex chain of 2 or 3 edges
+    (in boundary order, region on the left), or ``('empty', ())``."""
+    L = [np.asarray(l, dtype=np.float64) * s for l, s in lines]
+    verts = {}
+    for i in range(3):
+        for j in range(i + 1, 3):
+            k = 3 - i - j
+            H = np.cross(L[i], L[j])
+            if abs(H[2]) <= 1e-300:
+                raise UpdateError("EEE: parallel generator lines")
+            v = np.array([H[0] / H[2], H[1] / H[2], 1.0])
+            if L[k] @ v > 0:
+                verts[(i, j)] = v
+    # boundary direction of line i with its visible side on the left
+    t = [np.array([l[1], -l[0]]) for l in L]
+
+    def before(i, j):  # at their common vertex the boundary turns left from i onto j
+        return t[i][0] * t[j][1] - t[i][1] * t[j][0] > 0
+
+    if len(verts) == 3:
+        i, j, k = 0, 1, 2
+        if not before(i, j):
+            i, j = j, i
+        return "loop", (feats[i], feats[j], feats[k])
+    if len(verts) == 2:
+        (a, b), (c, d) = verts
+        mid = ({a, b} & {c, d}).pop()
+        ends = sorted(({a, b} | {c, d}) - {mid})
+        first = ends[0] if before(ends[0], mid) else ends[1]
+        last = ends[1] if first == ends[0] else ends[0]
+        return "chain", (feats[first], feats[mid], feats[last])
+    if len(verts) == 1:
+        (a, b), = verts
+        return "chain", ((feats[a], feats[b]) if before(a, b) else (feats[b], feats[a]))
+    return "empty", ()
+
+
+def _beside(ctx: _Ctx):
+    """Points on either side of the shared edge of ``ctx`` (see :func:`update_eee`)."""
+    from .surfaces.d1 import coplanarity_tolerance
+
+    e = ctx.edge_dir
+    side = np.cross(ctx.n, e)
+    side /= np.linalg.norm(side)
+    if (ctx.xb - ctx.xs) @ side < 0:
+        side = -side
+    d = min(2.0 * coplanarity_tolerance(ctx.geo.scene), 0.25 * float(np.linalg.norm(ctx.xa - ctx.xs)),
+            0.25 * float(np.linalg.norm(ctx.xb - ctx.xs)))
+    return ctx.xs - d * side, ctx.xs + d * side
+
+
+def update_eee(cycles, ctx: _Ctx, gens):
+    """EEE: the apparent crossing of two generator edges passes over a third (light edges
+    or occluder edges, pairwise disjoint; ``core/surfaces/eee.py``). Locally the visible
+    region is the intersection of the three edges' visible half-planes (each edge is a
+    silhouette through the concurrency point and nothing else is there): a convex region
+    whose boundary near the point is a chain ``(a, c)`` (a wedge), ``(a, b, c)`` (its
+    corner cut by ``b``), a small triangle, or nothing. The configuration is found on
+    either side of the shared edge (:func:`_beside`: farther than the polyline's deviation
+    from the exact conic) and the one chain replaced by the other -- the same port
+    reconnection as the EV/VE updates. A chain the cycles do not contain is an event
+    hidden by other occluders (checked): nothing changes."""
+    geo = ctx.geo
+    feats = []
+    for gtag in gens:
+        if gtag[0] == "light-edge":
+            feats.append(Feature("light", -1, -1, int(gtag[1])))
+        elif gtag[0] == "edge":
+            feats.append(geo.edge_name(int(gtag[1]), int(gtag[2]), int(gtag[3])))
+        else:
+            raise UpdateError(f"EEE generator {gtag!r}")
+    if len(feats) != 3 or len(set(feats)) != 3:
+        raise UpdateError("EEE needs three distinct generators")
+    xa, xb = _beside(ctx)
+    ka, ca = _three_lines_chain([_line_visible(ctx, xa, f) for f in feats], feats)
+    kb, cb = _three_lines_chain([_line_visible(ctx, xb, f) for f in feats], feats)
+    if (ka, ca) == (kb, cb):
+        return list(cycles)  # no change of the local configuration here
+    if (ka == "chain") != (kb == "chain") or (ka == "chain" and (ca[0], ca[-1]) != (cb[0], cb[-1])):
+        raise UpdateError(f"EEE: {ka} {ca} -> {kb} {cb}")
+    l0, _ = _line_visible(ctx, ctx.xs, feats[0])
+    l1, _ = _line_visible(ctx, ctx.xs, feats[1])
+    H = np.cross(l0, l1)
+    P2 = H[:2] / H[2] if abs(H[2]) > 1e-300 else np.zeros(2)
+
+    def model(kind, chain):
+        if kind == "loop":
+            return {}, [chain]
+        if kind == "chain":
+            return {(chain[0], "in"): (chain, (chain[-1], "out"))}, []
+        return {}, []
+
+    try:
+        return d1u.apply_chains(cycles, model(ka, ca), model(kb, cb), ctx.locator(cycles, P2))
+    except UpdateError:
+        if _hidden(cycles, ctx, P2):
+            return list(cycles)
+        raise
 
 
 def _update_corner(cycles, ctx: _Ctx, feat: Feature, Pt, out_dir, out_feat, back_dir, back_feat, meets=None):
@@ -781,7 +903,7 @@ class _Graph:
 
 # ---------------------------------------------------------------------------- propagation
 def propagate(scene: Scene, mesh_result, *, method: str = "symbolic", evaluator: Evaluator | None = None,
-              verify: str = "check", receivers=None) -> Propagation:
+              verify: str = "check", receivers=None, table: FeatureTable | None = None) -> Propagation:
     """Every cell's backprojection by propagation (module docstring).
 
     ``verify``: ``'check'`` (cheap consistency check of every update, default);
@@ -789,6 +911,8 @@ def propagate(scene: Scene, mesh_result, *, method: str = "symbolic", evaluator:
     propagation: catches cells the mesh does not separate, e.g. a missing curve);
     ``'strict'`` (compare every update with the evaluator as it is made, so every update
     starts from a correct backprojection: the diagnostic mode of the tests); ``'none'``.
+    ``receivers``: the mesh ids to do (default all); ``table``: the scene's
+    :class:`FeatureTable` from an earlier call with the same evaluator (reused).
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose from {METHODS}")
@@ -799,7 +923,8 @@ def propagate(scene: Scene, mesh_result, *, method: str = "symbolic", evaluator:
     t_all = time.perf_counter()
     ev = evaluator if evaluator is not None else Evaluator(scene)
     tol_plane = ev.tol
-    table = FeatureTable(scene, tol_plane)
+    if table is None:
+        table = FeatureTable(scene, tol_plane)
     geo = _Geo(scene, table)
     snap = 1e-6 * scene.scale
     out = Propagation(method, {}, table, ev)
@@ -989,6 +1114,8 @@ def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps
     if not curves:
         return res, "+".join(kinds) or "mesh-edge"
     ctx = _Ctx(geo, table, xs, xb, n, tol, eps)
+    ctx.xa = g.centroid[fa]
+    ctx.edge_dir = g.pos[key[1]] - g.pos[key[0]]
     # several curves on one edge: try the orders until one is consistent
     import itertools
 
@@ -1188,6 +1315,8 @@ def _apply_curve_inner(cycles, c, ctx: _Ctx, method):
         vx = [gg for gg in gens if gg[0] == "vertex"][0]
         ed = [gg for gg in gens if gg[0] == "edge"][0]
         return update_eev(cycles, ctx, vx[1], vx[2], ed[1], ed[2], ed[3])
+    if c.kind == CurveKind.EEE:
+        return update_eee(cycles, ctx, gens)
     if c.kind == CurveKind.D1:
         if not any(gg[0] == "face" for gg in gens):
             return update_two_edges(cycles, ctx, gens)
@@ -1196,12 +1325,42 @@ def _apply_curve_inner(cycles, c, ctx: _Ctx, method):
 
 
 # ---------------------------------------------------------------------------- shading
-def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals: dict | None = None) -> dict:
+def _at_points(pos, pts, tol):
+    """(V,) True for the rows of ``pos`` within ``tol`` of one of ``pts``: candidates from a
+    mathutils kd-tree (single precision, so queried with a generous radius), then the exact
+    float64 distance."""
+    from ._mathutils import kdtree
+
+    out = np.zeros(len(pos), dtype=bool)
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+    if not len(pts) or not len(pos):
+        return out
+    tree = kdtree.KDTree(len(pos))
+    for i, p in enumerate(pos):
+        tree.insert(p, i)
+    tree.balance()
+    r = tol + 1e-6 * float(np.max(np.abs(pos))) + 1e-30
+    for p in pts:
+        for _co, i, _d in tree.find_range(p, r):
+            if np.linalg.norm(pos[i] - p) <= tol:
+                out[i] = True
+    return out
+
+
+def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals: dict | None = None,
+          points: dict | None = None, curve_ends: dict | None = None) -> dict:
     """Per receiver ``mid -> (C, 3)`` bake values (``L F``) at every output corner, from the
     propagated backprojections. ``normals`` (optional ``mid -> (C, 3)`` world corner
-    normals): corners whose normal differs from their cell's are evaluated by brute force
-    (their horizon differs from the cell's); their count is added to the receiver's
-    ``corner_fallbacks`` stat."""
+    normals): the value is for that normal; a corner whose normal is more than ~1e-4 rad off
+    its cell's is evaluated by brute force (its horizon may differ from the cell's); the
+    count of brute-force corners is the receiver's ``corner_fallbacks`` stat. ``points``
+    (optional ``mid -> (C, 3)``): the corners' shading points when they are not exactly the
+    output vertices (e.g. positions from float32 data, or moved off a contact curve).
+    ``curve_ends`` (optional ``mid -> (k, 3)``, e.g. ``CurveResult.snapped``): corners at
+    these points are evaluated by brute force. Endpoint snapping
+    (``core.pipeline.snap_endpoints``) moves a curve's end by up to its stated distance,
+    so the vertex it was moved onto can lie just beyond the exact curve, where the cell's
+    backprojection is not the exact one (a second-order difference in the value)."""
     out = {}
     L = scene.light.radiance
     for mid, rp in propagation.receivers.items():
@@ -1209,11 +1368,25 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
         mesh = scene.meshes[mid]
         pos = _positions(mesh, sub)
         X = pos[np.asarray(sub.face_indices)]
+        if points is not None and mid in points:
+            X = np.asarray(points[mid], dtype=np.float64).reshape(X.shape)
         cf = sub.corner_face()
         cell = np.asarray(sub.face_cell)[cf] if sub.face_cell is not None else cf
         ucell, inv = np.unique(np.asarray(cell, dtype=np.int64), return_inverse=True)
         objs = [rp.cells.get(int(c)) for c in ucell]
         Ncell = np.array([rp.cell_normal[int(c)] for c in ucell]).reshape(-1, 3)[inv]
+        diff = np.zeros(len(X), dtype=bool)
+        Nshade = Ncell  # the normal the value is for: the corner's own when given
+        if normals is not None and mid in normals:
+            # The corner's own normal (e.g. Blender's float32 one) in Lambert's integral when
+            # it is within ~1e-4 rad of the cell's: the cycles (and the horizon they imply)
+            # are the cell's; farther off, the horizon may differ: brute force below.
+            Nc = np.asarray(normals[mid], dtype=np.float64)
+            Nc = Nc / np.linalg.norm(Nc, axis=1)[:, None]
+            close = np.einsum("ij,ij->i", Nc, Ncell) >= 1.0 - _NORMAL_CLOSE
+            diff = ~close
+            Nshade = Nc
+            Ncell = np.where(close[:, None], Nc, Ncell)
         F, valid = grouped_form_factors(objs, inv, X, Ncell, propagation.table, check_eps=1e-9 * scene.scale)
         # points behind / on the light plane get 0 like the evaluator
         h = (X - propagation.table.o) @ propagation.table.nL
@@ -1229,17 +1402,12 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
         on_fb = fbc[inv] | ~valid
         if rp.d0_vertices:
             on_fb |= np.isin(np.asarray(sub.face_indices), np.fromiter(rp.d0_vertices, dtype=np.int64))
-        on = np.nonzero(on_fb)[0]
+        if curve_ends is not None and mid in curve_ends:
+            on_fb |= _at_points(pos, curve_ends[mid], 1e-9 * scene.scale)[np.asarray(sub.face_indices)]
+        on = np.nonzero(on_fb | diff)[0]
         if len(on):
-            F[on] = propagation.evaluator.evaluate(X[on], Ncell[on]).form_factor
+            F[on] = propagation.evaluator.evaluate(X[on], Nshade[on]).form_factor
             nfb += len(on)
-        if normals is not None and mid in normals:
-            Nc = np.asarray(normals[mid], dtype=np.float64)
-            Nc = Nc / np.linalg.norm(Nc, axis=1)[:, None]
-            diff = np.nonzero(np.einsum("ij,ij->i", Nc, Ncell) < 1 - 1e-12)[0]
-            if len(diff):
-                F[diff] = propagation.evaluator.evaluate(X[diff], Nc[diff]).form_factor
-                nfb += len(diff)
         rp.stats["corner_fallbacks"] = nfb
         out[mid] = F[:, None] * L[None, :]
     return out

@@ -50,6 +50,10 @@ def local_updates(scene, result, kinds, offset, method="symbolic", receivers=Non
                 if any(c.kind == CurveKind.D0 for c in curves) or g.origin[fa] != g.origin[fb]:
                     continue
                 p, q = g.pos[key[0]], g.pos[key[1]]
+                if np.linalg.norm(q - p) < 100 * offset * scene.scale:
+                    # too short for the probes: beside a crossing of another curve (e.g. an EEE
+                    # curve at a shallow angle), they could straddle that curve too
+                    continue
                 n = g.fn[int(g.origin[fb])]
                 side = np.cross(n, q - p)
                 side /= np.linalg.norm(side)
@@ -102,6 +106,18 @@ def _check(rows, want_kind, min_rows):
 def test_eev_updates_two_boxes():
     sc = _two_boxes()
     _check(local_updates(sc, build_mesh(sc), {CurveKind.EEV}, 1e-7), "EEV", 10)
+
+
+@pytest.mark.parametrize("scene", ["two_boxes", "random13", "random11"])
+def test_eee_updates(scene):
+    """EEE updates (core.propagate.update_eee) against brute force beside every shared edge
+    on an EEE curve. The curve is a polyline within half the coplanarity tolerance
+    (1e-5 of the scene) of the exact conic, so the probes stand 2e-5 of the scene off the
+    edge, outside that band (nearer, the side of a probe is not known)."""
+    from tests.surfaces.test_wedges import random_scene
+
+    sc = _two_boxes() if scene == "two_boxes" else random_scene(int(scene[6:]), 3)
+    _check(local_updates(sc, build_mesh(sc), {CurveKind.EEE}, 2e-5), "EEE", 10)
 
 
 @pytest.mark.parametrize("seed", [11, 13])
