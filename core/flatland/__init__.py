@@ -139,7 +139,7 @@ def _exact_t(dep, a, b):
     xs = (L0[0], L0[1], L1[0], L1[1], a[0], a[1], b[0], b[1])
     if all(type(x) is float for x in xs):
         r = [x.as_integer_ratio() for x in xs]
-        D = max(d for _, d in r)          # denominators are powers of two
+        D = max([d for _, d in r])        # denominators are powers of two
         l0x, l0y, l1x, l1y, ax, ay, bx, by = [n * (D // d) for n, d in r]
         ex, ey = l1x - l0x, l1y - l0y
         A = ex * (ay - l0y) - ey * (ax - l0x)
@@ -155,7 +155,7 @@ def _point_at(a, b, te):
     if type(a[0]) is float and type(a[1]) is float and type(b[0]) is float \
             and type(b[1]) is float:
         r = [x.as_integer_ratio() for x in (a[0], a[1], b[0], b[1])]
-        M = max(d for _, d in r)
+        M = max([d for _, d in r])
         ax, ay, bx, by = [n * (M // d) for n, d in r]
         N, D = te.numerator, te.denominator
         return (Fraction(ax * D + N * (bx - ax), D * M), Fraction(ay * D + N * (by - ay), D * M))
@@ -368,14 +368,20 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
             inc.setdefault(sg.a_id, []).append(sg)
             inc.setdefault(sg.b_id, []).append(sg)
 
+    misses = {}
+
     def misses_source(sg):
-        return orient2d(sg.a, sg.b, S0) * orient2d(sg.a, sg.b, S1) > 0
+        m = misses.get(sg.id)
+        if m is None:
+            m = misses[sg.id] = orient2d(sg.a, sg.b, S0) * orient2d(sg.a, sg.b, S1) > 0
+        return m
 
     # candidate links, indexed by the segment T they start from
     links_by_T: dict = {}
     has_link = set()
     for sid in need:
-        sg, groups, _, _, emit, fv = plan[sid]
+        sg, groups, pts_, _, emit, fv = plan[sid]
+        pts_f = [p.t for p in pts_]
         if fv or not misses_source(sg) and sg.blocking:
             continue
         if not sg.blocking and not misses_source(sg):
@@ -408,12 +414,48 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
                         c = k if orient2d(vpt, up, sg.a) == sigma else k + 1
                         if not emit[c]:
                             continue
-                        wx = float(sg.a[0] + float(te) * (sg.b[0] - sg.a[0]))
-                        wy = float(sg.a[1] + float(te) * (sg.b[1] - sg.a[1]))
+                        tf = pts_f[k]
+                        wx = float(sg.a[0] + tf * (sg.b[0] - sg.a[0]))
+                        wy = float(sg.a[1] + tf * (sg.b[1] - sg.a[1]))
                         cost = (wx - up[0]) ** 2 + (wy - up[1]) ** 2
                         links_by_T.setdefault(T.id, []).append(
                             (cost, sid, c, k, d, u, vpt, T, rot, sigma))
                         has_link.add(sid)
+    # vertex links: S and T share the endpoint u; turning around u from T (into T's lit
+    # side) across the lines through u until S's direction, arriving on S's lit side,
+    # gives S's cell next to u (Figure 7's rotation ending on S at u: no walk, no turn
+    # at w). Cost 0: tried before the links that walk.
+    for sid in need:
+        sg, emit, fv = plan[sid][0], plan[sid][4], plan[sid][5]
+        if fv or not misses_source(sg):
+            continue
+        for u, s_oth, c in ((sg.a_id, sg.b, 0), (sg.b_id, sg.a, len(emit) - 1)):
+            if not emit[c]:
+                continue
+            Ts = inc.get(u, [])
+            if len(Ts) < 2:
+                continue
+            up = P[u]
+            lit = orient2d(up, s_oth, S0)          # side of S's line holding the source
+            d_end = (s_oth, 1)
+            for T in Ts:
+                if T.id == sid or not misses_source(T):
+                    continue
+                if link_filter is not None and not link_filter(sid, u, T.id, None):
+                    continue
+                o = T.b if T.a_id == u else T.a
+                rots = ([1 if orient2d(up, o, S0) > 0 else -1] if T.blocking else [1, -1])
+                for rot in rots:
+                    if lit != -rot:                # arriving on S's side -rot
+                        continue
+                    arc = _Arc(up, (o, 1), rot)
+                    if any(E.blocking and E.id != T.id and E.id != sid and
+                           arc.strictly_inside((E.b if E.a_id == u else E.a, 1), d_end)
+                           for E in Ts):
+                        continue
+                    links_by_T.setdefault(T.id, []).append(
+                        (0.0, sid, c, None, None, u, s_oth, T, rot, None))
+                    has_link.add(sid)
     for lst in links_by_T.values():
         lst.sort(key=lambda x: x[0])
 
@@ -429,10 +471,12 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
         if start is None:
             return None
         toks = tuple(start)
-        tr = {"seed": "link", "cell": c, "u": u, "T": T.id, "line": d.tag, "point": k,
+        tr = {"seed": "link", "cell": c, "u": u, "T": T.id,
+              "line": d.tag if d is not None else None, "point": k,
               "rot": rot, "rotation": [], "walk": [], "at_w": []}
         arc = _Arc(up, ((T.b if T.a_id == u else T.a), 1), rot)
-        d_w = (vpt, -1)
+        # the turn ends at the ray u->w (deposit link) or at S's direction (vertex link)
+        d_w = (vpt, -1) if k is not None else (vpt, 1)
         if u not in prop._around:
             us, targets = [u], {(sid, c)}
             for ln in itertools.islice(queue, 0, 256):
@@ -450,6 +494,9 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
                 return -rot * dr[1] * _dot(L0, L1, up, dr[0])
             toks, ch = prop.apply(pts, src, toks, side_of, up)
             tr["rotation"].append((pts, src, ch))
+        if k is None:
+            tr["seed"] = "vertex"
+            return toks, tr
         w = w_exact(link)
         for h in walk_of(link, w):
             toks, ch = prop.apply(h.pts, h.src, toks, lambda L0, L1: orient2d(L0, L1, up),
@@ -494,6 +541,8 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
             for ln in queue:
                 if len(batch) >= 64:
                     break
+                if ln[3] is None:          # vertex link: no walk
+                    continue
                 kk = (ln[5], ln[1], ln[3])
                 if kk in walk_cache or kk in keys or (ln[1], ln[2]) in targets or \
                         toks_of[ln[1]][ln[2]] is not None:
@@ -510,6 +559,26 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
     # segments no link can reach: seeded directly, in one batch
     lone = [sid for sid in need if not known(sid) and sid not in has_link]
     n_direct += seed_directly(lone)
+    # components no link chain reaches from the known segments (even optimistically: a
+    # segment counts as reached by any link to it): one direct seed each (the segment
+    # opening most links, as when the propagation gets stuck), all in one batch
+    reach = {sid for sid in need if known(sid)}
+    chosen = []
+
+    def spread(stack):
+        while stack:
+            for ln in links_by_T.get(stack.pop(), ()):
+                if ln[1] not in reach:
+                    reach.add(ln[1])
+                    stack.append(ln[1])
+    spread(list(reach))
+    for sid in sorted((s for s in need if s not in reach),
+                      key=lambda s: (-len(links_by_T.get(s, [])), s)):
+        if sid not in reach:
+            chosen.append(sid)
+            reach.add(sid)
+            spread([sid])
+    n_direct += seed_directly(chosen)
     queue = deque()
     for sid in need:
         if known(sid):

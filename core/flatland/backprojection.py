@@ -297,6 +297,19 @@ class DirectSeeder:
         self.m_pos = np.array(mpos, dtype=bool)
         # how often the exact fallbacks ran (tests check that they are exercised)
         self.counts = {"exact_signs": 0, "exact_clusters": 0, "ties": 0, "culled": 0}
+        # least height (float, lowered by a margin) of the blocking endpoints and markers,
+        # <= 0 when a blocking segment reaches the source line (no clipping then)
+        ext = max(float(np.abs(self.E).max()) if nE else 0.0,
+                  abs(S0[0]), abs(S0[1]), abs(geom.S1[0]), abs(geom.S1[1]))
+        self._bb_margin = 1e-9 * ext + 1e-300
+        if nS or len(markers):
+            hE = sig * (dx * (self.E[:, 1] - S0[1]) - dy * (self.E[:, 0] - S0[0]))
+            h0 = float(hE.min()) if nE else 0.0
+            if nS and (self.ca <= 0).any() or nS and (self.cb <= 0).any():
+                h0 = 0.0
+            self._H0 = h0 - 1e-9 * (abs(h0) + (abs(dx) + abs(dy)) * ext) - 1e-300
+        else:
+            self._H0 = 0.0
 
     def tokens(self, x, own):
         """Backprojection tokens seen from x on segment ``own`` (= direct_tokens)."""
@@ -315,10 +328,25 @@ class DirectSeeder:
             return out
         X = np.array(xs, dtype=float).reshape(-1, 2)
         S0, S1 = self.geom.S0, self.geom.S1
-        tx0 = np.minimum(X[:, 0], min(S0[0], S1[0]))
-        tx1 = np.maximum(X[:, 0], max(S0[0], S1[0]))
-        ty0 = np.minimum(X[:, 1], min(S0[1], S1[1]))
-        ty1 = np.maximum(X[:, 1], max(S0[1], S1[1]))
+        # what can block x lies in the triangle (x, S0, S1) at heights in [H0, h(x)],
+        # H0 = the least height of any blocking endpoint or marker: the triangle
+        # (x, A0, A1), A_i = x + f (S_i - x), f = 1 - H0 / h(x) (enlarged by a margin)
+        A0, A1 = np.broadcast_to(np.array(S0, float), X.shape), \
+            np.broadcast_to(np.array(S1, float), X.shape)
+        H0 = self._H0
+        if H0 > 0:
+            dx, dy = self.geom.d
+            hx = self.geom.sig * (dx * (X[:, 1] - S0[1]) - dy * (X[:, 0] - S0[0]))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                f = 1.0 - H0 / hx
+            f = np.where(np.isfinite(f) & (hx > 0), np.clip(f * (1 + 1e-9) + 1e-9, 0, 1), 1.0)
+            A0 = X + f[:, None] * (A0 - X)
+            A1 = X + f[:, None] * (A1 - X)
+        mg = self._bb_margin
+        tx0 = np.minimum(X[:, 0], np.minimum(A0[:, 0], A1[:, 0])) - mg
+        tx1 = np.maximum(X[:, 0], np.maximum(A0[:, 0], A1[:, 0])) + mg
+        ty0 = np.minimum(X[:, 1], np.minimum(A0[:, 1], A1[:, 1])) - mg
+        ty1 = np.maximum(X[:, 1], np.maximum(A0[:, 1], A1[:, 1])) + mg
         stack = [(0, n)]
         res = {}
         while stack:
@@ -762,12 +790,20 @@ _LOCAL = {}       # local-structure templates (labels = indices into pts, "S" = 
 
 
 class _Dep:
-    """The fields of a sweep Deposit that :func:`replace_local` reads."""
-    __slots__ = ("tag", "line", "tokens_p1", "tokens_p2", "s_star")
+    """The fields of a sweep Deposit that :func:`replace_local` reads (``s_star``, the
+    line's exact source parameter, computed on first use: only insertions need it)."""
+    __slots__ = ("tag", "line", "tokens_p1", "tokens_p2", "_s", "_L")
 
-    def __init__(self, tag, line, t1, t2, s_star):
-        self.tag, self.line, self.tokens_p1, self.tokens_p2, self.s_star = \
-            tag, tuple(line), t1, t2, s_star
+    def __init__(self, tag, line, t1, t2, s_star, L=None):
+        self.tag, self.line, self.tokens_p1, self.tokens_p2 = tag, tuple(line), t1, t2
+        self._s, self._L = s_star, L
+
+    @property
+    def s_star(self):
+        if self._s is None:
+            from ..predicates import line_source_param_exact
+            self._s = line_source_param_exact(*self._L)
+        return self._s
 
 
 class _WalkHit:
@@ -977,7 +1013,7 @@ class Propagator:
         L0, L1, t1, t2, p2sign, s_star = got
         side = "p2" if side_of(L0, L1) == p2sign else "p1"
         tag = (src, pts[-1]) if src else (pts[0], pts[-1])
-        dep = _Dep(tag, pts, t1, t2, s_star)
+        dep = _Dep(tag, pts, t1, t2, s_star, (L0, L1, self.S0, self.S1))
         geom = self.geom
 
         def pos(tk, dp):
@@ -1037,11 +1073,7 @@ class Propagator:
             return None if x is None else (src if x == "S" else pts[x])
         t1 = tuple((k_, lab(x)) for k_, x in tt[0])
         t2 = tuple((k_, lab(x)) for k_, x in tt[1])
-        if src is None:
-            from ..predicates import line_source_param_exact
-            s_star = line_source_param_exact(L0, L1, S0, S1)
-        else:
-            s_star = 0 if src == "source0" else 1
+        s_star = None if src is None else (0 if src == "source0" else 1)
         return L0, L1, t1, t2, p2sign, s_star
 
     # --------------------------------------------------------- lines through u
@@ -1099,7 +1131,7 @@ class Propagator:
         iff u is nearer to p* than the record's X."""
         P = self.P
         t = self._rec_tables()
-        recs, row_rec = self._recs, t["row_rec"]
+        recs, row_rec = self._recs, t["row_rec_l"]
         self._partners(u)
         rows = self._prow[self._poff[u]:self._poff[u + 1]]
         k = self._epos.get(u)
@@ -1109,7 +1141,7 @@ class Propagator:
         out = []
         seen = set()
         for r in rows:
-            ri = int(row_rec[r])
+            ri = row_rec[r]
             if ri < 0 or ri in seen:
                 continue
             seen.add(ri)
@@ -1168,10 +1200,15 @@ class Propagator:
             n0 = np.array([0], np.int64)
             srcr = np.array([False])
         Xk = rec_x[row_rec]                       # row_rec = -1 -> the trailing -1
+        # rows a walk can cross at all: beyond two endpoints (one and a source end)
+        # and nearer than X, i.e. with that many endpoints nearer than X
+        live = (n0[row_rec] >= np.where(srcr[row_rec], 1, 2)) | (row_rec < 0)
         hc = np.full(nR, np.nan)
         ehc = np.full(nR, np.nan)
         cert = np.zeros(nR, bool)
-        sel = np.nonzero(Xk >= 0)[0]
+        # X's crossing height, for the live rows (the only ones walks test; elsewhere
+        # cert = False: exact)
+        sel = np.nonzero((Xk >= 0) & live)[0]
         if len(sel):
             eH = self._eH
             dx, dy = self.geom.d
@@ -1204,10 +1241,7 @@ class Propagator:
             cert[sel] = c
         with np.errstate(invalid="ignore"):
             hmin = np.where(cert & (hc - ehc > 0), hc + ehc, np.inf)
-        # rows a walk can cross at all: beyond two endpoints (one and a source end)
-        # and nearer than X, i.e. with that many endpoints nearer than X
-        live = (n0[row_rec] >= np.where(srcr[row_rec], 1, 2)) | (row_rec < 0)
-        self._rec = dict(row_rec=row_rec, Xk=Xk, hc=hc, ehc=ehc, cert=cert, hmin=hmin,
+        self._rec = dict(row_rec=row_rec, row_rec_l=row_rec.tolist(), Xk=Xk, hc=hc, ehc=ehc, cert=cert, hmin=hmin,
                          mem={}, live=live, live_idx=np.nonzero(live)[0])
         return self._rec
 
@@ -1752,10 +1786,11 @@ class Propagator:
         self._wq = [(q[0], float(hw)) for q, hw in zip(queries, HW)]
         ex, ey = RB[:, 0] - RA[:, 0], RB[:, 1] - RA[:, 1]
         aex = np.abs(ex) + np.abs(ey)
-        step = max(1, 1_000_000 // m)
+        # with the sweep's records only the live lines can be crossed (_rec_tables)
+        m_eff = len(self._rec_tables()["live_idx"]) if self._recs is not None else m
+        step = max(1, 1_000_000 // max(m_eff, 1))
         cand = []              # (query, row, t float, et, sure) in (query, row) order
-        ra_all, rb_all = rw["ra"], rw["rb"]
-        if m > self.walk_dense_rows:
+        if m_eff > self.walk_dense_rows:
             # many lines: per link, only the lines with both endpoints in the bounding
             # box of (source, u, w) can cross (u, w) beyond them (they lie on p*-z)
             cand = self._walk_sparse(U, W, UI, HU, HW, ex, ey, aex)
@@ -1888,7 +1923,7 @@ class Propagator:
             out[q] = lst
         return out
 
-    walk_dense_rows = 20000     # above this many lines, :meth:`walks` selects per link
+    walk_dense_rows = 5000      # above this many (live) lines, :meth:`walks` selects per link
 
     def _walk_pairs(self, qi, ri, U, W, UI, HU, HW, ex, ey, aex):
         """The certified tests of :meth:`walks` on (link qi, line ri) pairs: drop the
