@@ -272,6 +272,8 @@ def _pair_matrix(P, Q, mesh, verts, Lv, nL, dL, tol):
     k = len(L2)
     ledge = np.roll(L2, -1, axis=0) - L2
     laxes = np.stack([-ledge[:, 1], ledge[:, 0]], axis=1)
+    pl_all = L2 @ laxes.T  # (k, k)
+    pl_min, pl_max = pl_all.min(axis=0), pl_all.max(axis=0)
     ii, jj = np.triu_indices(n, 1)
     for s in range(0, len(ii), _PAIR_BLOCK):
         i, j = ii[s:s + _PAIR_BLOCK], jj[s:s + _PAIR_BLOCK]
@@ -301,12 +303,16 @@ def _pair_matrix(P, Q, mesh, verts, Lv, nL, dL, tol):
             Y2 = np.stack([Y @ e1, Y @ e2], axis=2)  # (r, 4, 2)
             pa, pb = np.triu_indices(4, 1)
             dif = Y2[:, pb] - Y2[:, pa]
-            axes = np.concatenate([np.stack([-dif[..., 1], dif[..., 0]], axis=2),
-                                   np.broadcast_to(laxes, (len(rows), k, 2))], axis=1)
+            # separating axes: normals of the 6 point pairs (the hull's edges among them)
+            axes = np.stack([-dif[..., 1], dif[..., 0]], axis=2)  # (r, 6, 2)
             py = np.einsum("rpj,raj->rpa", Y2, axes)
             pl = np.einsum("kj,raj->rka", L2, axes)
             al = np.linalg.norm(axes, axis=2) * tol
             disjoint = np.any((py.max(axis=1) < pl.min(axis=1) - al) | (pl.max(axis=1) < py.min(axis=1) - al), axis=1)
+            # ... and the light's edge normals (its projections are fixed)
+            pyl = Y2 @ laxes.T  # (r, 4, k)
+            al = np.linalg.norm(laxes, axis=1) * tol
+            disjoint |= np.any((pyl.max(axis=1) < pl_min - al) | (pl_max < pyl.min(axis=1) - al), axis=1)
             good[rows[disjoint]] = False
         g = np.flatnonzero(good)
         ok[i[g], j[g]] = True
@@ -538,18 +544,6 @@ class _Finder:
             out.append(h or {})
         return out
 
-    def at(self, row, s):
-        return self.faces_at(*self.lines(np.array([row]), np.array([float(s)])))[0]
-
-    def x_on(self, face, row, S):
-        """(len(S), 3) hits of the transversals with the plane of ``face`` (nan if parallel)."""
-        S = np.atleast_1d(np.asarray(S, dtype=np.float64))
-        ok, y, d, *_ = self.lines(np.full(len(S), row), S)
-        n, c = self.faces.N[face], self.faces.C[face]
-        dn = d @ n
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return y + ((c - y @ n) / dn)[:, None] * d
-
 
 _CODES = {"L": 0, "O": 1, "XL": 2, "XO": 3}
 
@@ -561,6 +555,7 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
     out: list = []
     fd = _Finder(scene, tol)
     cands = fd.candidates(st)
+    st["seconds_candidates"] = time.perf_counter() - t_start
     surfaces = 0
     if cands:
         fd.faces = _Faces(scene)
@@ -579,26 +574,51 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
         rows = np.repeat(np.arange(nr), _SAMPLES)
         frac = np.tile(np.linspace(0.0, 1.0, _SAMPLES), nr)
         S = fd.R["s0"][rows] + frac * (fd.R["s1"][rows] - fd.R["s0"][rows])
-        ok, *line = fd.lines(rows, S)
-        st["lines_valid"] = int(np.count_nonzero(ok))
-        H = [{}] * len(rows)
-        live = np.flatnonzero(ok)
-        if len(live):
-            sub = fd.faces_at(ok[live], *(a[live] for a in line))
-            for i, h in zip(live.tolist(), sub):
-                H[i] = h
+        H = _faces_batch(fd, rows, S)
+        st["lines_valid"] = sum(1 for h in H if h)
+        runs = []  # (range, face, lo, hi, interior samples)
+        ends = []  # (run index, which end, row, face, s_in, s_out)
         for r in range(nr):
             Sr = S[r * _SAMPLES:(r + 1) * _SAMPLES]
             Hr = H[r * _SAMPLES:(r + 1) * _SAMPLES]
-            curves = _trace(fd, r, Sr, Hr)
-            if curves:
-                key = cands[r][0]
-                kind, e0, e1, e2 = key[:4]
-                gens = ((light_edge(e0),) if kind in ("L", "XL") else (_tag(fd, e0),)) + (_tag(fd, e1), _tag(fd, e2))
-                idx = surfaces
-                surfaces += 1
-                for face, pts in curves:
-                    out.append(Curve(CurveKind.EEE, pts, fd.faces.owner[face], gens, idx))
+            faces = set()
+            for h in Hr:
+                faces.update(h)
+            n = len(Sr)
+            for f in sorted(faces):
+                inside = [f in h for h in Hr]
+                j = 0
+                while j < n:
+                    if not inside[j]:
+                        j += 1
+                        continue
+                    k = j
+                    while k + 1 < n and inside[k + 1]:
+                        k += 1
+                    ri = len(runs)
+                    runs.append([r, f, float(Sr[j]), float(Sr[k]), [float(s) for s in Sr[j + 1:k]]])
+                    if j > 0:
+                        ends.append((ri, 2, r, f, float(Sr[j]), float(Sr[j - 1])))
+                    if k < n - 1:
+                        ends.append((ri, 3, r, f, float(Sr[k]), float(Sr[k + 1])))
+                    j = k + 1
+        if ends:
+            located = _bisect_batch(fd, np.array([e[2] for e in ends]), np.array([e[3] for e in ends]),
+                                    np.array([e[4] for e in ends]), np.array([e[5] for e in ends]))
+            for e, s in zip(ends, located.tolist()):
+                runs[e[0]][e[1]] = s
+        polys = _polyline_batch(fd, runs)
+        by_range: dict = {}
+        for (r, f, lo, hi, _mid), pts in zip(runs, polys):
+            if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
+                by_range.setdefault(r, []).append((f, pts))
+        for r in sorted(by_range):
+            key = cands[r][0]
+            kind, e0, e1, e2 = key[:4]
+            gens = ((light_edge(e0),) if kind in ("L", "XL") else (_tag(fd, e0),)) + (_tag(fd, e1), _tag(fd, e2))
+            for face, pts in by_range[r]:
+                out.append(Curve(CurveKind.EEE, pts, fd.faces.owner[face], gens, surfaces))
+            surfaces += 1
     st["surfaces"] = surfaces
     st["curves"] = len(out)
     st["seconds"] = time.perf_counter() - t_start
@@ -610,80 +630,102 @@ def _tag(fd, e):
     return edge_tag(int(fd.mesh[e]), a, b)
 
 
-def _trace(fd, row, S, H):
-    """Curves (face, points) of one exact s-range sampled at ``S`` (faces ``H``)."""
-    tol = fd.tol
-    faces = set()
-    for h in H:
-        faces.update(h)
-    out = []
-    n = len(S)
-    for f in sorted(faces):
-        inside = [f in h for h in H]
-        j = 0
-        while j < n:
-            if not inside[j]:
-                j += 1
-                continue
-            k = j
-            while k + 1 < n and inside[k + 1]:
-                k += 1
-            lo = S[j] if j == 0 else _bisect(fd, row, f, S[j], S[j - 1])
-            hi = S[k] if k == n - 1 else _bisect(fd, row, f, S[k], S[k + 1])
-            knots = [lo] + [float(s) for s in S[j + 1:k]] + [hi] if k > j else [lo, hi]
-            if hi - lo > 0:
-                pts = _polyline(fd, row, f, knots)
-                if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
-                    out.append((f, pts))
-            j = k + 1
-    return out
+def _faces_batch(fd, rows, S):
+    """Receiving faces ``{face: t}`` of the transversals of ranges ``rows`` at ``S``."""
+    ok, *line = fd.lines(rows, S)
+    H = [{}] * len(rows)
+    live = np.flatnonzero(ok)
+    if len(live):
+        sub = fd.faces_at(ok[live], *(a[live] for a in line))
+        for i, h in zip(live.tolist(), sub):
+            H[i] = h
+    return H
 
 
-def _bisect(fd, row, f, s_in, s_out):
-    """Move ``s_in`` (face f hit) towards ``s_out`` (not) until the two lines' hits on f's
-    plane are within tol / 4; returns the last valid s."""
+def _x_batch(fd, rows, faces, S):
+    """(n, 3) hits of the transversals (ranges ``rows`` at ``S``) with the planes of
+    ``faces`` (nan where parallel)."""
+    _ok, y, d, *_ = fd.lines(rows, S)
+    n, c = fd.faces.N[faces], fd.faces.C[faces]
+    dn = np.einsum("ij,ij->i", d, n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return y + ((c - np.einsum("ij,ij->i", y, n)) / dn)[:, None] * d
+
+
+def _bisect_batch(fd, rows, faces, s_in, s_out):
+    """Move each ``s_in`` (its face hit) towards ``s_out`` (not) until the two lines' hits on
+    the face's plane are within tol / 4 (all ends at once); returns the last valid s."""
     tol = fd.tol
+    s_in, s_out = s_in.astype(np.float64).copy(), s_out.astype(np.float64).copy()
+    todo = np.arange(len(rows))
     for _ in range(60):
-        xa, xb = fd.x_on(f, row, [s_in, s_out])
-        if np.all(np.isfinite(xa)) and np.all(np.isfinite(xb)) and np.linalg.norm(xa - xb) <= 0.25 * tol:
+        if not len(todo):
             break
-        if abs(s_out - s_in) <= 1e-15:
+        r, f = rows[todo], faces[todo]
+        X = _x_batch(fd, np.r_[r, r], np.r_[f, f], np.r_[s_in[todo], s_out[todo]])
+        xa, xb = X[:len(todo)], X[len(todo):]
+        close = np.all(np.isfinite(xa), axis=1) & np.all(np.isfinite(xb), axis=1) & (
+            np.linalg.norm(xa - xb, axis=1) <= 0.25 * tol)
+        tiny = np.abs(s_out[todo] - s_in[todo]) <= 1e-15
+        todo = todo[~(close | tiny)]
+        if not len(todo):
             break
-        m = 0.5 * (s_in + s_out)
-        if f in fd.at(row, m):
-            s_in = m
-        else:
-            s_out = m
+        m = 0.5 * (s_in[todo] + s_out[todo])
+        H = _faces_batch(fd, rows[todo], m)
+        hit = np.array([int(f) in h for f, h in zip(faces[todo].tolist(), H)], dtype=bool)
+        s_in[todo[hit]] = m[hit]
+        s_out[todo[~hit]] = m[~hit]
     return s_in
 
 
-def _polyline(fd, row, f, knots):
-    """Points x(s) on f's plane at the knots, refined to chordal deviation tol / 2 (each
-    level of refinement evaluated in one batch)."""
+def _polyline_batch(fd, runs):
+    """Points x(s) on each run's face plane at its knots, refined until the chordal deviation
+    (midpoint test) is below tol / 2; every refinement level of every run in one batch."""
     tol = fd.tol
-    segs = [(float(a), float(b)) for a, b in zip(knots[:-1], knots[1:])]
-    X = dict(zip(knots, fd.x_on(f, row, knots)))
-    if not all(np.all(np.isfinite(x)) for x in X.values()):
-        return None
-    done = []
+    X = [dict() for _ in runs]
+    segs = []  # (run, a, b)
+    ks_r, ks_s = [], []
+    for i, (r, f, lo, hi, mid) in enumerate(runs):
+        knots = [lo] + [s for s in mid if lo < s < hi] + [hi] if hi > lo else []
+        for a, b in zip(knots[:-1], knots[1:]):
+            segs.append((i, a, b))
+        for s in knots:
+            ks_r.append(i)
+            ks_s.append(s)
+    if ks_r:
+        ri = np.array(ks_r)
+        P = _x_batch(fd, np.array([runs[i][0] for i in ks_r]), np.array([runs[i][1] for i in ks_r]), np.array(ks_s))
+        for i, s, p in zip(ks_r, ks_s, P):
+            X[i][s] = p
+        del ri
+    bad = {i for i in range(len(runs)) if not all(np.all(np.isfinite(p)) for p in X[i].values())}
+    done = [[] for _ in runs]
     for _depth in range(30):
+        segs = [sg for sg in segs if sg[0] not in bad]
         if not segs:
             break
-        mids = np.array([0.5 * (a + b) for a, b in segs])
-        XM = fd.x_on(f, row, mids)
+        mids = np.array([0.5 * (a + b) for _i, a, b in segs])
+        XM = _x_batch(fd, np.array([runs[i][0] for i, _a, _b in segs]), np.array([runs[i][1] for i, _a, _b in segs]), mids)
         nxt = []
-        for (a, b), sm, xm in zip(segs, mids.tolist(), XM):
-            xa, xb = X[a], X[b]
+        for (i, a, b), sm, xm in zip(segs, mids.tolist(), XM):
+            xa, xb = X[i][a], X[i][b]
             u = xb - xa
             lu = float(u @ u)
             w = xm - xa
             dev = np.linalg.norm(w - (w @ u) / lu * u) if lu > 0 else np.linalg.norm(w)
-            if np.isfinite(dev) and dev > 0.5 * tol:
-                X[sm] = xm
-                nxt.extend([(a, sm), (sm, b)])
+            if np.isfinite(dev) and dev > 0.5 * tol and a < sm < b:
+                X[i][sm] = xm
+                nxt.extend([(i, a, sm), (i, sm, b)])
             else:
-                done.append((a, b))
+                done[i].append((a, b))
         segs = nxt
-    done.extend(segs)
-    ss = sorted({a for a, _ in done} | {b for _, b in done})
-    return np.array([X[s] for s in ss])
+    for i, a, b in segs:
+        done[i].append((a, b))
+    out = []
+    for i in range(len(runs)):
+        if i in bad or not done[i]:
+            out.append(None)
+            continue
+        ss = sorted({a for a, _ in done[i]} | {b for _, b in done[i]})
+        out.append(np.array([X[i][s] for s in ss]))
+    return out
