@@ -97,6 +97,7 @@ class ReceiverPropagation:
     cell_normal: dict  # cell id -> unit normal used for the cell
     stats: dict = field(default_factory=dict)
     d0_vertices: frozenset = frozenset()  # output vertices on D0 curves and face-plane D1 traces
+    came_from: dict = field(default_factory=dict)  # cell -> (cell, update kind, (face a, face b, edge)) it was propagated from
 
 
 @dataclass
@@ -962,6 +963,7 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
         return g.centroid[fs[0]]
 
     pending: dict = {}  # cell -> (point, why): brute-force seeds, evaluated in batches
+    came_from: dict = {}
 
     def flush():
         ids = list(pending)
@@ -1011,6 +1013,7 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                     ok = canonical(res) == _brute(ev, xb, nb)
                 if ok:
                     cells[b] = CellBackprojection(res, table)
+                    came_from[b] = (a, kind, (fa, fb, key))
                     bump(st["updates"], kind)
                     queue.append(b)
                 else:
@@ -1059,7 +1062,7 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
             R = W - t[..., None] * D[None, :, :]
             near = np.min(np.einsum("vsj,vsj->vs", R, R), axis=1) <= g.tol * g.tol
             d0.update((s0 + np.nonzero(near)[0]).tolist())
-    return ReceiverPropagation(mid, cells, normals, st, frozenset(d0))
+    return ReceiverPropagation(mid, cells, normals, st, frozenset(d0), came_from)
 
 
 def _coplanar(g: _Graph, fa: int, fb: int, tol: float) -> bool:
