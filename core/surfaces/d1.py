@@ -276,11 +276,20 @@ def find_d1_surfaces(scene: Scene, *, tol: float | None = None, stats: dict | No
         if not mesh.face_count:
             continue
         normals = mesh.face_normals()
-        for f in range(mesh.face_count):
+        # Vectorised prefilter: faces in front of the light with a normal, whose plane
+        # comes within (a margin over) tol of the light (light_chord decides exactly).
+        starts = mesh.face_offsets[:-1]
+        sizes = np.diff(mesh.face_offsets)
+        corners = mesh.vertices[mesh.face_indices]
+        face_of = np.repeat(np.arange(mesh.face_count), sizes)
+        front = np.add.reduceat(occ.front(corners).astype(np.int64), starts) > 0
+        usable = front & np.any(normals != 0, axis=1)
+        stats["face_planes"] += int(np.count_nonzero(usable))
+        d_approx = np.add.reduceat(np.einsum("ij,ij->i", corners, normals[face_of]), starts) / sizes
+        sl = lv @ normals.T - d_approx  # (k, F)
+        near = ~(np.all(sl > 1.5 * tol, axis=0) | np.all(sl < -1.5 * tol, axis=0))
+        for f in np.flatnonzero(usable & near).tolist():
             pts = mesh.face_points(f)
-            if not np.any(occ.front(pts)) or not np.any(normals[f]):
-                continue
-            stats["face_planes"] += 1
             n = normals[f]
             d = float(np.mean(pts @ n))
             s = add(n, d, pts)
@@ -337,10 +346,26 @@ def find_d1_surfaces(scene: Scene, *, tol: float | None = None, stats: dict | No
         ang = tol / radius
         keys = np.floor(dirs / (2.0 * ang)).astype(np.int64)
         classes: dict = {}
-        for idx, key in enumerate(map(tuple, keys)):
+        for idx, key in enumerate(map(tuple, keys.tolist())):
             classes.setdefault(key, []).append(idx)
+        # Group sizes (a class and its 26 neighbours) vectorised, to skip lone edges.
+        uk, inv = np.unique(keys, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        counts = np.bincount(inv, minlength=len(uk))
+        lo_k = uk.min(axis=0) - 1
+        rad = uk.max(axis=0) - lo_k + 2
+        code = ((uk[:, 0] - lo_k[0]) * rad[1] + (uk[:, 1] - lo_k[1])) * rad[2] + (uk[:, 2] - lo_k[2])
+        total = np.zeros(len(uk), dtype=np.int64)
+        for dx, dy, dz in itertools.product((-1, 0, 1), repeat=3):
+            nb = code + (dx * rad[1] + dy) * rad[2] + dz
+            pos = np.minimum(np.searchsorted(code, nb), len(code) - 1)
+            hit = code[pos] == nb
+            total[hit] += counts[pos[hit]]
+        big = total[inv] >= 2  # per edge: its class's group has a pair
         seen = set()
         for key, members in classes.items():
+            if not big[members[0]]:
+                continue
             group = set(members)
             for delta in itertools.product((-1, 0, 1), repeat=3):
                 nb = tuple(a + b for a, b in zip(key, delta))

@@ -175,10 +175,22 @@ def find_eev_wedges(scene, tol, front_h, counts) -> list:
     out = []
     if not nv or not ne:
         return out
-    vblock = max(1, _BLOCK // ne)
+    # Prefilter: the plane through V and E cuts the light only if the light's vertices lie
+    # on both sides of it; the side of L_k is the sign of det(V - L_k, P - L_k, Q - L_k),
+    # affine in V: one matrix product per light vertex for all pairs. (Exact zeros and
+    # rounding are far below the tolerance the exact test below applies.)
+    Ck = [np.cross(ed.P - L, ed.Q - L) for L in Lv]
+    bk = [C @ L for C, L in zip(Ck, Lv)]
+    vblock = max(1, 5 * _BLOCK // ne)
     for v0 in range(0, nv, vblock):
-        vi = np.repeat(np.arange(v0, min(nv, v0 + vblock)), ne)
-        ei = np.tile(np.arange(ne), len(vi) // ne)
+        Vb = vd.pos[v0:v0 + vblock]
+        smax = smin = None
+        for C, b in zip(Ck, bk):
+            side = Vb @ C.T - b
+            smax = side if smax is None else np.maximum(smax, side)
+            smin = side if smin is None else np.minimum(smin, side)
+        vi, ei = np.nonzero((smax > 0) & (smin < 0))
+        vi = vi + v0
         # V must not be an endpoint of E
         same = vd.mesh[vi] == ed.mesh[ei]
         inc = same & ((ed.verts[ei, 0] == vd.vid[vi]) | (ed.verts[ei, 1] == vd.vid[vi]))
