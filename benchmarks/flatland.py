@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Flatland sweep benchmark (paper §2.1 reports 2 s for 100 segments on a 166 MHz PC).
 
-``python -m benchmarks.flatland [n ...] [--old OLD_SWEEP.py]`` runs two random scene families
+``python -m benchmarks.flatland [n ...] [--old OLD_SWEEP.py] [--before REV]`` runs two random scene families
 of n = 10, 100, 1000, 10000 segments:
 
 * ``terrain``: one polyline of n segments (a random walk in height, like a mesh sliced by
@@ -13,8 +13,10 @@ of n = 10, 100, 1000, 10000 segments:
 Reports rays, events (distinct lines swept over), swaps, discontinuity points, cells and
 wall time of the full mesh (sweep + backprojections) and of the sweep alone (with its
 cost per event and its event-queue mode), and of the exact oracle (subsampled: all
-segments for n <= 10, 5 segments for n = 100, skipped above). With ``--old``, an earlier
-sweep module is timed interleaved with the current one and its results compared.
+segments for n <= 10, 5 segments for n = 100, skipped above), and the full mesh with
+``seeding="direct"``. With ``--old``, an earlier sweep module is timed interleaved with the
+current one and its results compared; with ``--before REV``, the full ``compute`` of git
+revision REV (its core/flatland materialised as a separate package) likewise.
 Writes benchmarks/results/flatland.md and flatland.png.
 """
 from __future__ import annotations
@@ -62,6 +64,7 @@ def terrain_scene(n: int, seed: int = 1) -> flatland.FlatlandScene:
 
 
 GOAL_S = 0.020      # issue 3: full compute of 100 segments
+BEFORE_REV = None   # set by --before
 
 
 def load_old_sweep(path):
@@ -75,6 +78,38 @@ def load_old_sweep(path):
     return mod
 
 
+def load_before(rev):
+    """``core/flatland`` (with ``core/predicates.py``) of git revision ``rev`` as a separate
+    package ``core_before_<rev>`` (materialised in a temp dir), for an interleaved
+    before/after timing of the full ``compute``."""
+    import importlib
+    import subprocess
+    import tempfile
+    root = os.path.dirname(HERE)
+    name = "core_before_" + "".join(c for c in rev if c.isalnum())
+    tmp = tempfile.mkdtemp(prefix="flatland_before_")
+    pkg = os.path.join(tmp, name)
+    os.makedirs(os.path.join(pkg, "flatland"))
+    open(os.path.join(pkg, "__init__.py"), "w").close()
+    files = subprocess.run(["git", "-C", root, "ls-tree", "--name-only", rev, "core/flatland/"],
+                           capture_output=True, text=True, check=True).stdout.split()
+    for f in files + ["core/predicates.py"]:
+        src = subprocess.run(["git", "-C", root, "show", f"{rev}:{f}"], capture_output=True,
+                             text=True, check=True).stdout
+        with open(os.path.join(pkg, f[len("core/"):]), "w") as fh:
+            fh.write(src)
+    sys.path.insert(0, tmp)
+    return importlib.import_module(name + ".flatland")
+
+
+def _same_mesh(a, b):
+    """Identical meshes: points (exact t, pairs), cells (bounds, tokens, pieces), flags."""
+    key = lambda m: [([(p.t_exact, p.pairs) for p in s.points],
+                      [(c.t0, c.t1, c.tokens, [(q.s0, q.s1, q.d0, q.d1) for q in c.pieces])
+                       for c in s.cells], s.fully_visible) for s in m.segments]
+    return key(a) == key(b)
+
+
 def _same(r_old, r_new):
     key = lambda d: (d.seg, d.t, d.tag, d.line, d.tokens_p1, d.tokens_p2, d.a_side, d.s_star)
     return (r_old.events == r_new.events and r_old.swaps == r_new.swaps
@@ -82,12 +117,13 @@ def _same(r_old, r_new):
             and [key(d) for d in r_old.deposits] == [key(d) for d in r_new.deposits])
 
 
-def run(ns=(10, 100, 1000, 10000), repeat=5, old=None):
+def run(ns=(10, 100, 1000, 10000), repeat=5, old=None, before=None):
     rows = []
     for family, n in [("terrain", n) for n in ns] + [("scatter", n) for n in ns if n <= 1000]:
         sc = terrain_scene(n) if family == "terrain" else bench_scene(n)
-        best = best_sweep = best_old = float("inf")
+        best = best_sweep = best_old = best_before = best_direct = float("inf")
         same = None
+        same_mesh = None
         for _ in range(repeat if n * (10 if family == "scatter" else 1) <= 1000 else 1):
             t0 = time.perf_counter()
             sw = Sweep(sc)
@@ -101,6 +137,15 @@ def run(ns=(10, 100, 1000, 10000), repeat=5, old=None):
             t0 = time.perf_counter()
             mesh = flatland.compute(sc)
             best = min(best, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            flatland.compute(sc, seeding="direct")
+            best_direct = min(best_direct, time.perf_counter() - t0)
+            if before is not None:
+                t0 = time.perf_counter()
+                mesh_b = before.compute(sc)
+                best_before = min(best_before, time.perf_counter() - t0)
+                if same_mesh is None:
+                    same_mesh = _same_mesh(mesh_b, mesh)
         oracle_t, oracle_note = None, "skipped"
         if n <= 100:
             o = Oracle(sc)
@@ -114,7 +159,11 @@ def run(ns=(10, 100, 1000, 10000), repeat=5, old=None):
         rows.append(dict(family=family, n=n, rays=mesh.rays, events=mesh.events, swaps=mesh.swaps,
                          points=mesh.discontinuity_points, cells=mesh.cells, t_sweep=best_sweep,
                          t_mesh=best, t_oracle=oracle_t, oracle_note=oracle_note, mode=sw.mode,
-                         t_old=best_old if old is not None else None, same=same))
+                         t_old=best_old if old is not None else None, same=same,
+                         t_before=best_before if before is not None else None,
+                         same_mesh=same_mesh, t_direct=best_direct,
+                         seeds=(mesh.fully_visible_seeds, mesh.propagated_seeds,
+                                mesh.direct_seeds)))
         print(rows[-1], flush=True)
     return rows
 
@@ -128,15 +177,20 @@ def write(rows):
              "µs/event = sweep time / events k (it includes the O(n) steps 1, 2, 4, so it is "
              "inflated where k is small). *queue*: the sweep's event-queue form "
              "(batch = precomputed inversion list, kinetic = heap; see the sweep's docstring).", "",
+             "*mesh (direct)*: the same with `seeding=\"direct\"` (every seed by the direct "
+             "visibility computation; the default propagates, §2.2). *seeds*: fully visible / "
+             "propagated / direct seeds of the default run.", "",
              "| scenes | n segments | rays | events k | swaps | disc. points | cells | sweep (s) | "
-             "µs/event | queue | mesh (s) | oracle (s) | oracle coverage |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---|"]
+             "µs/event | queue | mesh (s) | mesh (direct) (s) | seeds | oracle (s) | "
+             "oracle coverage |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---|---:|---|"]
     for r in rows:
         o = f"{r['t_oracle']:.3f}" if r["t_oracle"] is not None else "-"
         upe = f"{r['t_sweep'] * 1e6 / r['events']:.1f}" if r["events"] else "-"
+        sd = "/".join(str(x) for x in r["seeds"])
         lines.append(f"| {r['family']} | {r['n']} | {r['rays']} | {r['events']} | {r['swaps']} | {r['points']} | "
-                     f"{r['cells']} | {r['t_sweep']:.4f} | {upe} | {r['mode']} | {r['t_mesh']:.4f} | {o} | "
-                     f"{r['oracle_note']} |")
+                     f"{r['cells']} | {r['t_sweep']:.4f} | {upe} | {r['mode']} | {r['t_mesh']:.4f} | "
+                     f"{r['t_direct']:.4f} | {sd} | {o} | {r['oracle_note']} |")
     lines += ["", "scatter, n = 10000: skipped: k would be about 1.7e7 events (about 1.5 min of "
               "sweep at the per-event cost above, more for the backprojections), and its ~1e8 "
               "candidate pairs exceed the batch queue's limit, so the slower kinetic heap would run."]
@@ -153,6 +207,20 @@ def write(rows):
                          f"{r['t_old'] * 1e6 / r['events']:.1f} | {r['t_sweep']:.4f} | "
                          f"{r['t_sweep'] * 1e6 / r['events']:.1f} | x{r['t_old'] / r['t_sweep']:.1f} | "
                          f"{'yes' if r['same'] else 'NO'} |")
+    if any(r.get("t_before") is not None for r in rows):
+        lines += ["", f"Mesh before / after (the full `compute` of commit {BEFORE_REV}, before the "
+                  "§2.2 speed-up of issue 3, timed interleaved with the current one in this run; "
+                  "`same` = identical points, cells, tokens, pieces and fully-visible flags):", "",
+                  "| scenes | n | events k | mesh before (s) | mesh now (s) | speed-up | "
+                  "mesh now / ((n + k) log2 n) (µs) | same |",
+                  "|---|---:|---:|---:|---:|---:|---:|---|"]
+        for r in rows:
+            if r.get("t_before") is None:
+                continue
+            nk = (r["n"] + r["events"]) * math.log2(max(r["n"], 2))
+            lines.append(f"| {r['family']} | {r['n']} | {r['events']} | {r['t_before']:.4f} | "
+                         f"{r['t_mesh']:.4f} | x{r['t_before'] / r['t_mesh']:.1f} | "
+                         f"{r['t_mesh'] * 1e6 / nk:.2f} | {'yes' if r['same_mesh'] else 'NO'} |")
     goal = []
     for fam in ("terrain", "scatter"):
         r = next((r for r in rows if r["family"] == fam and r["n"] == 100), None)
@@ -164,9 +232,7 @@ def write(rows):
     lines += ["", "Paper (§2.1): 2 s for 100 segments (C, 166 MHz Pentium). Goal (issue 3): <= 20 ms "
               "for the full compute of 100 segments, growth close to (n + k) log n."]
     if goal:
-        lines += ["", "Goal for n = 100: " + "; ".join(goal) + ". The sweep alone is within the "
-                  "budget for both families; where the goal is missed, the backprojection phase "
-                  "(core/flatland/backprojection.py, §2.2) is what exceeds it."]
+        lines += ["", "Goal for n = 100: " + "; ".join(goal) + "."]
     sc_rows = [r for r in rows if r["family"] == "scatter" and r["events"] >= 1000]
     if len(sc_rows) >= 2:
         lines += ["", "Growth: on scatter the sweep's cost per event stays about constant ("
@@ -194,6 +260,10 @@ def write(rows):
             ax.loglog(*zip(*ob), "x-", color=col, alpha=0.4, label=f"{fam}: sweep before (e507315)")
         ax.loglog(ns, [r["t_mesh"] for r in rs], "s--", color=col,
                   label=f"{fam}: mesh (sweep + backprojections)")
+        bb = [(r["n"], r["t_before"]) for r in rs if r.get("t_before") is not None]
+        if bb:
+            ax.loglog(*zip(*bb), "s:", color=col, alpha=0.4,
+                      label=f"{fam}: mesh before ({BEFORE_REV})")
         on = [(r["n"], r["t_oracle"]) for r in rs if r["t_oracle"] is not None]
         if on:
             ax.loglog(*zip(*on), "^:", color=col, label=f"{fam}: oracle (subsampled)")
@@ -216,6 +286,10 @@ if __name__ == "__main__":
     ap.add_argument("n", nargs="*", type=int, help="scene sizes (default 10 100 1000 10000)")
     ap.add_argument("--old", help="an earlier sweep.py to time interleaved (before/after table), "
                     "e.g. from `git show e507315:core/flatland/sweep.py > /tmp/sweep_e507315.py`")
+    ap.add_argument("--before", help="a git revision whose full compute is timed interleaved "
+                    "(mesh before/after table), e.g. b36c0ef")
     args = ap.parse_args()
+    BEFORE_REV = args.before
     write(run(tuple(args.n) or (10, 100, 1000, 10000),
-              old=load_old_sweep(args.old) if args.old else None))
+              old=load_old_sweep(args.old) if args.old else None,
+              before=load_before(args.before) if args.before else None))

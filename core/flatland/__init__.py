@@ -459,8 +459,15 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
     for lst in links_by_T.values():
         lst.sort(key=lambda x: x[0])
 
+    known_set = set()
+
     def known(sid):
-        return all(t is not None for t, e in zip(toks_of[sid], plan[sid][4]) if e)
+        if sid in known_set:
+            return True
+        if all(t is not None for t, e in zip(toks_of[sid], plan[sid][4]) if e):
+            known_set.add(sid)
+            return True
+        return False
 
     def run_link(link):
         cost, sid, c, k, d, u, vpt, T, rot, sigma = link

@@ -118,7 +118,7 @@ def replace_local(tokens, dep, before_side, pos_at_w):
         labels.add(dep.tag[0])
     idx = [i for i, t in enumerate(tokens) if t[1] in labels]
     if lb_core:
-        if not idx or idx != list(range(idx[0], idx[0] + len(idx))) or \
+        if not idx or idx[-1] - idx[0] + 1 != len(idx) or \
                 [tokens[i] for i in idx] != lb_core:
             raise AssertionError(f"backprojection update mismatch at {dep.tag}: "
                                  f"cell {tokens}, local {lb}")
@@ -784,6 +784,18 @@ def _dot_sign(a0, a1, b0, b1) -> int:
     v = ((F(a1[0]) - F(a0[0])) * (F(b1[0]) - F(b0[0]))
          + (F(a1[1]) - F(a0[1])) * (F(b1[1]) - F(b0[1])))
     return (v > 0) - (v < 0)
+
+
+class _FloatOf(dict):
+    """float(f(key)), computed on first use per key."""
+
+    def __init__(self, f):
+        super().__init__()
+        self.f = f
+
+    def __missing__(self, key):
+        v = self[key] = float(self.f(key))
+        return v
 
 
 _LOCAL = {}       # local-structure templates (labels = indices into pts, "S" = src)
@@ -1846,6 +1858,7 @@ class Propagator:
         # line's endpoints nearer the source than z (float heights with error bounds),
         # keep the first row of each line
         bounds = np.searchsorted(qi, np.arange(nq + 1))
+        hexf = _FloatOf(self._hex)          # float(exact height), cached per endpoint
         items = []           # [q, r, pts, src, t float, et, (tt, z) exact or None]
         degen = set()        # items decided by :meth:`_free_to` (no usable line record)
         for q in range(nq):
@@ -1880,7 +1893,7 @@ class Propagator:
                 ehz = et_ * abs(dH) + 4 * eH
                 pts = []
                 for he, e in mem:
-                    d_ = hzf - float(he)
+                    d_ = hzf - hexf[e]
                     if abs(d_) <= ehz:
                         if ex_ is None:
                             ex_ = exact_tz(q, r)
