@@ -36,7 +36,10 @@ every run located by bisection on the exact conditions, to the coplanarity toler
   generators' own faces at the generator points (grazed), until the last edge; an occluder
   face there blocks the event. Beyond the last edge, the receiving faces hit before the
   first occluder face (an occluding receiver stops the list: it is ``x``'s own face) are
-  the faces of ``x``; a receiver is one-sided: ``y`` must lie ``tol`` in front of its plane.
+  the faces of ``x`` (at least ``10 tol`` from every generator, along the line and in space:
+  closer is the contact zone of a generator touching or lying on the receiver, which the mesh leaves unresolved by design, see
+  ``tests/pipeline/cellcheck.py``); a receiver is one-sided: ``y`` must lie ``tol`` in front
+  of its plane.
 
 Each maximal run of ``s`` with the same receiving face gives one curve. Its points are the
 exact hits ``x(s)`` of the lines with the face's plane, refined until the chordal
@@ -168,7 +171,8 @@ class _Faces:
             here = {idx}
             z = np.array(loc[:])
             for j in self.near(z, 0.5 * tol):
-                if j != idx and abs(self.N[j] @ d) > 1e-9 and abs(self.N[j] @ z - self.C[j]) <= tol:
+                # the line meets j's plane within tol of z (not merely passes near it)
+                if j != idx and abs(self.N[j] @ z - self.C[j]) <= tol * abs(self.N[j] @ d):
                     here.add(j)
             stop = False
             for j in sorted(here):
@@ -181,7 +185,9 @@ class _Faces:
                     if self.occ[j]:
                         return None
                 else:
-                    if self.rec[j] and -(self.N[j] @ d) * t > tol and j not in out:
+                    # x a tolerance zone clear of the last generator (the contact zone: a
+                    # generator on the receiver; casting keeps clear of generators by ``tol``)
+                    if self.rec[j] and t > t_last + 10.0 * tol and -(self.N[j] @ d) * t > tol and j not in out:
                         out[j] = t
                     stop |= bool(self.occ[j])  # an occluding receiver hides what lies beyond
             if stop:
@@ -541,6 +547,16 @@ class _Finder:
                 continue
             h = self.faces.hits(y[i], d[i], T[i][has].tolist(), list(zip(gf, T[i][has].tolist())),
                                 self.tol, self.far)
+            if h:
+                # the contact zone: x within 10 tol of a generator (module docstring)
+                for f, t in list(h.items()):
+                    z = y[i] + t * d[i]
+                    for e in es:
+                        u = self.D[e]
+                        w = np.clip((z - self.P[e]) @ u / (u @ u), 0.0, 1.0)
+                        if np.linalg.norm(self.P[e] + w * u - z) <= 10.0 * self.tol:
+                            del h[f]
+                            break
             out.append(h or {})
         return out
 

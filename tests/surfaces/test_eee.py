@@ -214,7 +214,139 @@ def test_random_scenes(seed, f32):
     ev = Evaluator(scene)
     res = build_mesh(scene)
     eee = [c for c in res.curves.curves if c.kind == CurveKind.EEE]
+    assert eee
+    _assert_pairwise_disjoint(scene, eee, coplanarity_tolerance(scene))
     check_eee_curves(scene, eee, ev, 1e-4)
     _no_jump_away(scene, res.curves.curves, ev, np.random.default_rng(seed))
     st = check_cells(scene, res, per_face=4, max_faces=400, seed=2, horizon=False, eee=False)
     assert not st["unexplained"], [(m, f, x.tolist()) for m, f, x, *_ in st["unexplained"][:3]]
+
+
+# ---------------------------------------------------------------------------------------------
+# degenerate inputs
+
+
+def _edge_points(scene, tag):
+    return _segment(scene, tag)
+
+
+def _assert_pairwise_disjoint(scene, curves, tol):
+    """No two generators of an EEE curve share a vertex (that is EEV/EV, not EEE)."""
+    for c in curves:
+        segs = [_edge_points(scene, g) for g in c.generators]
+        for a in range(3):
+            for b in range(a + 1, 3):
+                ga, gb = c.generators[a], c.generators[b]
+                if ga[0] == gb[0] == "edge" and ga[1] == gb[1]:
+                    assert not set(ga[2:]) & set(gb[2:]), c.generators
+                d = min(np.linalg.norm(p - q) for p in segs[a] for q in segs[b])
+                assert d > tol, c.generators
+
+
+def test_shared_vertex_edges_are_eev_not_eee():
+    """Two triangles of one mesh meeting at a single vertex, over a crossing strip: the
+    vertex's events are EEV curves; no EEE curve has two edges through the vertex, and no
+    EEE curve runs along an EEV curve (never emitted twice)."""
+    V = [0.1, 0.0, 1.6]
+    bow = Mesh.from_faces("bow", [V, [-1.2, -0.3, 1.9], [-1.1, 0.35, 1.7], [1.3, -0.25, 1.75], [1.2, 0.4, 1.95]],
+                          [[0, 1, 2], [0, 3, 4]])
+    strip = Mesh.from_faces("strip", [[-0.2, -1.5, 1.0], [0.05, -1.5, 1.02], [0.1, 1.5, 0.98], [-0.15, 1.5, 1.0]],
+                            [[0, 1, 2, 3]])
+    scene = Scene(_light(), [_floor(), bow, strip])
+    tol = coplanarity_tolerance(scene)
+    res = find_curves(scene)
+    eee = [c for c in res.curves if c.kind == CurveKind.EEE]
+    eev = [c for c in res.curves if c.kind == CurveKind.EEV]
+    assert eee and eev
+    _assert_pairwise_disjoint(scene, eee, tol)
+    for c in eee:
+        for x, _d in _points_along(c, (0.3, 0.5, 0.7)):
+            assert _dist_to_curves(x, eev, c.receiver[0]) > 10 * tol, ("EEE along an EEV curve", c.generators)
+    check_eee_curves(scene, eee, Evaluator(scene), 1e-4)
+    full = build_mesh(scene)
+    st = check_cells(scene, full, per_face=4, max_faces=500, seed=3, horizon=False, eee=False)
+    assert not st["unexplained"], [(m, f, x.tolist()) for m, f, x, *_ in st["unexplained"][:3]]
+
+
+def test_parallel_edges_give_no_eee():
+    """Axis-aligned strips under an axis-aligned light: every candidate triple has two
+    parallel (so coplanar) edges, whose transversals pass through one point; those events
+    are D1 (the edges' common plane) and EV/VE. No EEE curve, and the cells are complete."""
+    light = Light.rectangle([0.0, 0.0, 3.0], [0, 1.0, 0], [1.0, 0, 0])
+    q1 = Mesh.from_faces("q1", [[-1.5, -0.1, 1.5], [1.5, -0.1, 1.5], [1.5, 0.1, 1.5], [-1.5, 0.1, 1.5]], [[0, 1, 2, 3]])
+    q2 = Mesh.from_faces("q2", [[0.2, -1.5, 1.0], [0.4, -1.5, 1.0], [0.4, 1.5, 1.0], [0.2, 1.5, 1.0]], [[0, 1, 2, 3]])
+    scene = Scene(light, [_floor(), q1, q2])
+    st = {}
+    assert find_eee_curves(scene, coplanarity_tolerance(scene), st) == []
+    assert st["pairs"] > 0 and st["ranges"] == 0
+    full = build_mesh(scene)
+    cells = check_cells(scene, full, per_face=4, max_faces=500, seed=3, horizon=False, eee=False)
+    assert cells["faces"] > 50
+    assert not cells["unexplained"], [(m, f, x.tolist()) for m, f, x, *_ in cells["unexplained"][:3]]
+
+
+def test_edge_in_the_receiver_plane():
+    """A triangle lying on the floor: lines from the floor through its edges stay in the
+    floor's plane and never reach the light, so its edges generate no EEE curve; the EEE
+    curves of the strips still cross it (it is a receiver) and are real."""
+    base = strips_scene()
+    tri = Mesh.from_faces("tri", [[0.3, -1.6, 0.0], [1.6, -1.0, 0.0], [0.8, -0.4, 0.0]], [[0, 1, 2]])
+    scene = Scene(base.light, base.meshes + [tri])
+    tid = len(scene.meshes) - 1
+    curves = find_eee_curves(scene, coplanarity_tolerance(scene))
+    assert curves
+    assert not any(g[0] == "edge" and g[1] == tid for c in curves for g in c.generators)
+    assert any(c.receiver[0] == tid for c in curves)
+    check_eee_curves(scene, curves, Evaluator(scene), 1e-4)
+
+
+def test_float32_far_from_origin():
+    """The strips moved 100 units away and rounded to float32 (tolerance 1e-5 * 100): the
+    curves are still real events (checked at three tolerances from the curve)."""
+    base = strips_scene()
+    off = np.array([100.0, -60.0, 0.0])
+
+    def move(m):
+        v = (m.vertices + off).astype(np.float32).astype(np.float64)
+        return Mesh.from_faces(m.name, v, [list(m.face(f)) for f in range(m.face_count)], occluder=m.occluder)
+
+    lv = (base.light.vertices + off).astype(np.float32).astype(np.float64)
+    scene = Scene(Light(lv), [move(m) for m in base.meshes])
+    tol = coplanarity_tolerance(scene)
+    curves = find_eee_curves(scene, tol)
+    assert len(curves) >= 4
+    check_eee_curves(scene, curves, Evaluator(scene), 3 * tol)
+
+
+def test_pipeline_wiring():
+    scene = strips_scene()
+    assert "EEE" in ALL_KINDS
+    only = find_curves(scene, kinds=["EEE"])
+    assert only.curves and all(c.kind == CurveKind.EEE for c in only.curves)
+    assert only.eee_stats["curves"] == len(only.curves) and only.eee_stats["surfaces"] >= 4
+    assert not [c for c in find_curves(scene, kinds=NO_EEE).curves if c.kind == CurveKind.EEE]
+
+
+def _sample_scene(name):
+    import bpy
+
+    import cycles_bake as cb
+
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_scenes", name + ".blend"))
+    return cb.core_scene()
+
+
+@pytest.mark.slow
+def test_table_eee_curves_are_real_and_needed():
+    """The sample table: its EEE curves (legs x top edges x light) are real events, and the
+    mesh made without them has mixed cells the cell oracle cannot explain without the EEE
+    excuse (tests/pipeline/test_cell_completeness.py checks the full mesh is complete)."""
+    scene = _sample_scene("table")
+    tol = coplanarity_tolerance(scene)
+    eee = find_eee_curves(scene, tol)
+    assert len(eee) >= 20
+    _assert_pairwise_disjoint(scene, eee, tol)
+    check_eee_curves(scene, eee, Evaluator(scene), 1e-4)
+    without = build_mesh(scene, kinds=NO_EEE)
+    st = check_cells(scene, without, per_face=5, max_faces=600, seed=1, horizon=False, eee=False)
+    assert st["unexplained"]
