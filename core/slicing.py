@@ -273,7 +273,7 @@ class PlaneSegments:
 
 
 def slice_planes(grid: FaceGrid, N: np.ndarray, D: np.ndarray, tol: float,
-                 budget: int = 4_000_000) -> PlaneSegments:
+                 budget: int = 1_000_000) -> PlaneSegments:
     """The ``segments`` of :func:`slice_scene` for every plane ``N[i] . x = D[i]`` at once,
     in the same order within each plane (so casting sees exactly the same slice), vectorised
     over (plane, face) pairs. Faces are prefiltered by their bounding boxes (a face whose
@@ -297,9 +297,18 @@ def slice_planes(grid: FaceGrid, N: np.ndarray, D: np.ndarray, tol: float,
 def _slice_chunk(grid, N, D, tol, w0):
     z = np.zeros(0, dtype=np.int64)
     empty = (z, np.zeros((0, 3)), np.zeros((0, 3)), z, z)
-    dist = np.abs(N @ grid.face_centre.T - D[:, None])
-    reach = np.abs(N) @ grid.face_half.T + 2.0 * tol
-    pw, pf = np.nonzero(dist <= reach)  # (plane, face) pairs, sorted by plane then face
+    # |n . c - d| <= |n| . h + 2 tol, by broadcasting (a k = 3 matrix product is memory
+    # bound, and BLAS threads only contend on a shared machine)
+    c, h = grid.face_centre, grid.face_half
+    an = np.abs(N)
+    gap = N[:, 0:1] * c[:, 0]
+    gap += N[:, 1:2] * c[:, 1]
+    gap += N[:, 2:3] * c[:, 2]
+    gap -= D[:, None]
+    np.abs(gap, out=gap)
+    for k in range(3):
+        gap -= an[:, k:k + 1] * h[:, k]
+    pw, pf = np.nonzero(gap <= 2.0 * tol)  # (plane, face) pairs, sorted by plane then face
     if not len(pw):
         return empty
     sizes = grid.sizes[pf]
@@ -363,12 +372,25 @@ def _slice_chunk(grid, N, D, tol, w0):
         fid = np.concatenate([pair_of[i], pair_of[zero_v]])
         line = np.cross(N[pw[fid]], grid.normals[pf[fid]])
         par = np.einsum("ij,ij->i", pts, line)
-        order = np.lexsort((par, fid))
-        fid, pts = fid[order], pts[order]
-        firsts = np.flatnonzero(np.r_[True, fid[1:] != fid[:-1]])
-        lasts = np.r_[firsts[1:] - 1, len(fid) - 1]
-        two = firsts != lasts
-        a, b = firsts[two], lasts[two]
+        # The extreme points along the line per face, as a stable sort by (face, par) would
+        # give them (ties keep the input order): faces with two points directly, others sorted.
+        byf = np.argsort(fid, kind="stable")  # two sorted runs: a linear merge
+        fs = fid[byf]
+        firsts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
+        cnt = np.diff(np.r_[firsts, len(fs)])
+        t2 = firsts[cnt == 2]
+        i0, i1 = byf[t2], byf[t2 + 1]
+        swap = par[i1] < par[i0]
+        a = np.where(swap, i1, i0)
+        b = np.where(swap, i0, i1)
+        many = np.flatnonzero(np.isin(fid, fs[firsts[cnt > 2]]))
+        if len(many):
+            order = many[np.lexsort((par[many], fid[many]))]
+            fm = fid[order]
+            f0 = np.flatnonzero(np.r_[True, fm[1:] != fm[:-1]])
+            f1 = np.r_[f0[1:] - 1, len(fm) - 1]
+            a = np.concatenate([a, order[f0]])
+            b = np.concatenate([b, order[f1]])
         f = fid[a]
         out_w.append(pw[f])
         out_cat.append(np.ones(len(f), dtype=np.int64))
