@@ -49,11 +49,14 @@ discontinuity lines through u in radial order (turning into T's lit side, never 
 u's other blocking edges) until the ray u->w, then -- what the paper's description
 leaves out -- across every discontinuity line meeting the free stretch (u, w) (in order
 along it), and across the other lines through w on the arrival side; that is the cell
-of S beside w. Along a segment it goes cell to cell. Only segments whose line misses the
+of S beside w. Segments sharing an endpoint u are also linked directly (*vertex links*:
+the turn around u from T ends on S, arriving on its lit side; trace seed "vertex").
+Along a segment it goes cell to cell. Only segments whose line misses the
 closed source take part (elsewhere the two sides see different halves of the source).
 Segments no link reaches (no discontinuity point, a line through the source, an
-unreachable component) are seeded directly (backprojection.DirectSeeder: one batched
-numpy pass, certified float signs, exact rationals only when ambiguous) and counted in
+unreachable component: one seed per component) are seeded directly
+(backprojection.DirectSeeder: one batched numpy pass, certified float signs, exact
+rationals only when ambiguous) and counted in
 ``FlatlandMesh.direct_seeds`` (``propagated_seeds``, ``fully_visible_seeds``; ``trace``
 records each seed's path). ``compute(scene, seeding="direct")`` seeds every segment
 that is not fully visible directly (the reference).
@@ -297,7 +300,8 @@ def _compute(scene, seeding, verify, link_filter):
                 trace[sid] = {"seed": "whole", "cell": c}
                 n_fv += 1
         n_direct_, n_prop = _propagate(scene, sw, geom, plan, toks_of, trace, need, fill,
-                                       seed_directly, seeder, midpoint, verify, link_filter)
+                                       seed_directly, seeder, midpoint, verify, link_filter,
+                                       open_cells)
         n_direct += n_direct_
     out = []
     n_pts = n_cells = 0
@@ -351,7 +355,7 @@ def _cross_group(geom, scene, sg, group, toks, forward):
 
 
 def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly, seeder,
-               midpoint, verify, link_filter=None):
+               midpoint, verify, link_filter=None, open_cells=None):
     """Segment-to-segment propagation (§2.2, Figure 7) as a breadth-first search from the
     segments already seeded; returns (direct seeds, propagated seeds)."""
     import itertools
@@ -565,7 +569,18 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
     n_direct = n_prop = 0
     # segments no link can reach: seeded directly, in one batch
     lone = [sid for sid in need if not known(sid) and sid not in has_link]
-    n_direct += seed_directly(lone)
+    # blocking segments the sweep never saw on top of a stack are dark from end to end:
+    # their cells' backprojections are empty (a direct seed, no visibility computation)
+    def seed_lone(sids):
+        dark = {sid for sid in sids if not sw.ever_top[sid] and plan[sid][0].blocking}
+        n = 0
+        for sid in sorted(dark):
+            for c in open_cells(sid):
+                fill(sid, c, ())
+                trace[sid] = {"seed": "direct", "cell": c, "dark": True}
+                n += 1
+        return n + seed_directly([sid for sid in sids if sid not in dark])
+    n_direct += seed_lone(lone)
     # components no link chain reaches from the known segments (even optimistically: a
     # segment counts as reached by any link to it): one direct seed each (the segment
     # opening most links, as when the propagation gets stuck), all in one batch
@@ -585,7 +600,7 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
             chosen.append(sid)
             reach.add(sid)
             spread([sid])
-    n_direct += seed_directly(chosen)
+    n_direct += seed_lone(chosen)
     queue = deque()
     for sid in need:
         if known(sid):

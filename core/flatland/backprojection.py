@@ -897,24 +897,36 @@ class Propagator:
     3. *turn around w* onto S: the other lines through w (further deposits on S at w) whose
        endpoints lie on the arrival side of <uv> are crossed as well.
 
+    A *vertex link* is step 1 alone: S and T share the endpoint u, the turn from T's
+    direction ends at S's direction (arriving on S's lit side) and gives S's cell next to
+    u (``compute`` tries these first: no walk).
+
     Every update is the §2.2 rule (:func:`replace_local` on the local structures of
-    :func:`sweep.local_tokens`), and every sign is exact (float filters, Fraction
-    fallback). The geometry is organised per discontinuity line, once per scene:
+    :func:`sweep.local_tokens`, memoised per line: :meth:`_local_of`), and every sign is
+    exact (float filters, Fraction fallback). The geometry is organised per
+    discontinuity line, once per scene, from the sweep's *line records*
+    (``Sweep.line_recs``: per line swept over, its endpoints nearest to p* first, its
+    source end, X = the first blocking segment crossing it beyond p* not incident to
+    them, n0 = how many endpoints are nearer than X -- the line's free stretch p*..X):
 
     * :meth:`pairs` -- the lines through two emit-side endpoints meeting the closed
-      source (from the radial orders around the source ends, ~k + n candidates), plus
-      the lines through a source end (:meth:`_rows`, with float p* and error bounds);
-    * :meth:`_crossers` -- per line (computed when first needed), the blocking segments
-      that may meet it and the height of the crossing: "unobstructed from p* up to
-      height h" (case vi) is then a scan of a short list (:meth:`_free_to`), exact
-      rationals only for touching / too-close-to-call crossings;
-    * :meth:`walks` -- step 2 for a batch of links at once: numpy over (link, line)
-      pairs (all lines, or per link the lines whose endpoints lie in the bounding box /
-      angular slice the stretch allows), certified float tests, exact only where
-      uncertain; the exact crossing points are constructed only when an update needs
-      them. :meth:`walk` is the per-link all-exact reference (tests);
-    * :meth:`around_many` -- step 1's lines through u for a batch of endpoints, from the
-      same pair table and crossers."""
+      source: the records' pairs (:meth:`_pairs_from_records`; without records, from the
+      radial orders around the source ends, ~k + n candidates), plus the lines through
+      a source end (:meth:`_rows`, with float p* and error bounds);
+    * case vi ("unobstructed from p* up to z") is "z nearer than X" (:meth:`_free_rec`:
+      X's crossing height as a certified float, exact only when too close to call):
+      O(1) per test, no search over the blocking segments; a walk can only cross the
+      *live* lines (two endpoints nearer than X, one with a source end). Without
+      records (``use_records = False``, the reference in tests) :meth:`_crossers` lists
+      per line the blocking segments that may meet it and :meth:`_free_to` scans them;
+    * :meth:`walks` -- step 2 for a batch of links at once: numpy over (link, live line)
+      pairs (a matrix-product prefilter on both ends of the stretch, or per link the
+      lines whose endpoints lie in the bounding box / angular slice the stretch allows),
+      certified float tests, exact only where uncertain; the exact crossing points are
+      constructed only when an update needs them. :meth:`walk` is the per-link
+      all-exact reference (tests);
+    * :meth:`around_many` -- step 1's lines through u: the records holding u with u
+      nearer than X (:meth:`_around_rec`)."""
 
     use_records = True        # False: case vi from :meth:`_crossers` (tests compare)
 

@@ -67,6 +67,13 @@ endpoint with edges on both sides, a segment crossing L above u (X would be that
 segment, with P = {}) or between u and v (P = {u})). The same local structures drive
 the backprojection update of §2.2 (see backprojection.py).
 
+Line records (for §2.2): every block processed (each line swept over, Steps 2-4) appends
+``(pts, src, X, n0)`` to ``Sweep.line_recs``: its endpoints nearest to p* first, the
+source end it passes through (or None), X = C[0], the first blocking segment crossing the
+line beyond p* and not incident to pts (-1 if none), and n0 = the number of pts nearer
+than X (those with insertion index 0). So the stretch p*..X of the line is free: the
+backprojection phase decides the paper's case vi from it (backprojection.Propagator).
+
 Steps 2 and 4 (rays through the source's own endpoints) are the same test on lines
 through source0 / source1 with the source restricted to s > 0 / s < 1; the tag then
 pairs "source0"/"source1" with the endpoint.
@@ -249,6 +256,9 @@ class Sweep:
         self.rays = [e for e, c in enumerate(self.cls) if c > 0]
         self.deposits: list[Deposit] = []
         self.not_fv = [not ok for ok in self.seg_ok]
+        # ever_top[id]: the segment was the top of some stack (visible from some source
+        # point); a blocking segment never on top sees nothing of the source (dark)
+        self.ever_top = [False] * len(scene.segments)
         for sid in self.clipped:
             self.not_fv[sid] = True
         self.events = 0
@@ -434,6 +444,8 @@ class Sweep:
         raise AssertionError("collinear edge not found")
 
     def _check_tops(self, stack):
+        if stack:
+            self.ever_top[stack[0]] = True
         for seg in stack[1:]:
             self.not_fv[seg] = True
 
@@ -1236,6 +1248,7 @@ class Sweep:
         graz = bool(self.graz)
         graz_receivers = self._graz_receivers
         recs = self.line_recs
+        ever_top = self.ever_top
 
         def tokens2(key):
             tt = tok2.get(key)
@@ -1471,6 +1484,8 @@ class Sweep:
                     if x != top:
                         not_fv[x] = True
             stacks[i] = new
+            if new:
+                ever_top[new[0]] = True
             if not C and len(new) > 1:
                 for x in new[1:]:
                     not_fv[x] = True
