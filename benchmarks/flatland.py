@@ -124,7 +124,10 @@ def run(ns=(10, 100, 1000, 10000), repeat=5, old=None, before=None):
         best = best_sweep = best_old = best_before = best_direct = float("inf")
         same = None
         same_mesh = None
-        for _ in range(repeat if n * (10 if family == "scatter" else 1) <= 1000 else 1):
+        reps = repeat if n * (10 if family == "scatter" else 1) <= 1000 else 1
+        if n <= 100:
+            reps *= 3       # small scenes: more runs, the minimum is less disturbed by load
+        for _ in range(reps):
             t0 = time.perf_counter()
             sw = Sweep(sc)
             res = sw.run()
@@ -170,9 +173,10 @@ def run(ns=(10, 100, 1000, 10000), repeat=5, old=None, before=None):
 
 def write(rows):
     lines = ["# Flatland discontinuity mesh benchmark", "",
-             "Random scenes (see benchmarks/flatland.py). Times: best of 5 (1 for terrain n = 10000 "
-             "and scatter n >= 1000), CPython, one core of a shared 2-core machine (other jobs "
-             "running: expect +-20 %). *sweep* = §2.1 alone (core/flatland/sweep.py), *mesh* = the "
+             "Random scenes (see benchmarks/flatland.py). Times: best of 15 for n <= 100, of 5 for "
+             "terrain n = 1000, 1 for terrain n = 10000 and scatter n = 1000 (wall clock, CPython, "
+             "one core of a shared 2-core machine with other jobs running: single runs can be "
+             "inflated up to 2x by the load; the interleaved before/after columns share it). *sweep* = §2.1 alone (core/flatland/sweep.py), *mesh* = the "
              "full `flatland.compute` (sweep + §2.2 backprojections), each timed separately. "
              "µs/event = sweep time / events k (it includes the O(n) steps 1, 2, 4, so it is "
              "inflated where k is small). *queue*: the sweep's event-queue form "

@@ -670,13 +670,17 @@ def _pieces(geom, scene, sg, t0, t1, toks):
     if not toks:
         return out
     gx, hx = geom.gh(x)
+    ghc = geom.__dict__.setdefault("_gh_cache", {})
 
-    def proj(p):            # = geom.proj(x, p), with x's (g, h) computed once
-        gp, hp = geom.gh(p)
+    def proj(e):            # = geom.proj(x, P[e]), (g, h) of x once, of endpoints cached
+        g = ghc.get(e)
+        if g is None:
+            g = ghc[e] = geom.gh(P[e])
+        gp, hp = g
         return gx + (gp - gx) * hx / (hx - hp)
     for i in range(0, len(toks), 2):
         d0, d1 = toks[i][1], toks[i + 1][1]
-        s0 = 0.0 if d0 == "source0" else (1.0 if d0 == "source1" else proj(P[d0]))
-        s1 = 0.0 if d1 == "source0" else (1.0 if d1 == "source1" else proj(P[d1]))
+        s0 = 0.0 if d0 == "source0" else (1.0 if d0 == "source1" else proj(d0))
+        s1 = 0.0 if d1 == "source0" else (1.0 if d1 == "source1" else proj(d1))
         out.append(Piece(float(s0), float(s1), d0, d1))
     return out

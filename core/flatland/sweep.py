@@ -615,6 +615,7 @@ class Sweep:
         def cmp(a, b):
             o = sig * orient2d(S, P[a], P[b])
             return -1 if o > 0 else (1 if o < 0 else 0)
+        groups = []
         while i < n:
             j = i + 1
             while j < n and angs[j] - angs[j - 1] <= 1e-9 * (1 + abs(angs[j])):
@@ -622,14 +623,16 @@ class Sweep:
             run = rays[i:j]
             if len(run) > 1:
                 run.sort(key=cmp_to_key(cmp))
-            out.extend(run)
-            i = j
-        groups = []
-        for e in out:
-            if groups and cmp(groups[-1][-1], e) == 0:
-                groups[-1].append(e)
+                # collinear rays (exact) only inside a run of near-equal float angles
+                start = len(groups)
+                for e in run:
+                    if len(groups) > start and cmp(groups[-1][-1], e) == 0:
+                        groups[-1].append(e)
+                    else:
+                        groups.append([e])
             else:
-                groups.append([e])
+                groups.append(run)
+            i = j
         for gr in groups:
             if len(gr) > 1:
                 gr.sort(key=cmp_to_key(self._cmp_height))
