@@ -274,11 +274,6 @@ class _Batch:
         n = np.array([w.normal for w in wedges]).reshape(W, 3)
         ref = np.array([w.ref for w in wedges]).reshape(W, 2, 3)
         off = np.array([w.offset for w in wedges], dtype=np.float64)
-        sl = slice_planes(data.grid, n, off, tol)
-        self.count = np.bincount(sl.plane, minlength=W)
-        if not len(sl.plane):
-            self.rows = None
-            return
         # Plane frames.
         e1 = ref[:, 0] - O
         e1 = e1 - np.einsum("ij,ij->i", e1, n)[:, None] * n
@@ -287,6 +282,19 @@ class _Batch:
         Fr = np.stack([e1, e2], axis=2)  # (W, 3, 2)
         A = np.einsum("wj,wjk->wk", ref[:, 0] - O, Fr)
         B = np.einsum("wj,wjk->wk", ref[:, 1] - O, Fr)
+        K = A[:, 0] * B[:, 1] - A[:, 1] * B[:, 0]
+        sgn = np.where(K > 0, 1.0, -1.0)
+        gA = sgn[:, None] * np.stack([-A[:, 1], A[:, 0]], axis=1)
+        gB = sgn[:, None] * np.stack([B[:, 1], -B[:, 0]], axis=1)
+        # Only the fan's sector matters (T and C lie in gA.x >= 0, gB.x >= 0, or for EV and
+        # EEV C in the opposite cone): faces wholly outside it by a margin are not sliced.
+        sector = (O, e1 * gA[:, :1] + e2 * gA[:, 1:], e1 * gB[:, :1] + e2 * gB[:, 1:], ~self.is_ve,
+                  1e-9 * data.scene.scale * np.maximum(np.linalg.norm(A, axis=1), np.linalg.norm(B, axis=1)))
+        sl = slice_planes(data.grid, n, off, tol, sector=sector)
+        self.count = np.bincount(sl.plane, minlength=W)
+        if not len(sl.plane):
+            self.rows = None
+            return
         sw = sl.plane
         rel_p = sl.p - O[sw]
         rel_q = sl.q - O[sw]
@@ -329,10 +337,6 @@ class _Batch:
         P3, Q3 = sl.p[keep], sl.q[keep]
         self.count = np.bincount(sw, minlength=W)
         # Half-planes of the light-side triangle T and of the forward cone C, per wedge.
-        K = A[:, 0] * B[:, 1] - A[:, 1] * B[:, 0]
-        sgn = np.where(K > 0, 1.0, -1.0)
-        gA = sgn[:, None] * np.stack([-A[:, 1], A[:, 0]], axis=1)
-        gB = sgn[:, None] * np.stack([B[:, 1], -B[:, 0]], axis=1)
         h0 = O @ data.nL - data.dL
         gh = np.einsum("wjk,j->wk", Fr, data.nL)
         dAB = B - A

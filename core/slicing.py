@@ -273,12 +273,18 @@ class PlaneSegments:
 
 
 def slice_planes(grid: FaceGrid, N: np.ndarray, D: np.ndarray, tol: float,
-                 budget: int = 1_000_000) -> PlaneSegments:
+                 budget: int = 1_000_000, sector=None) -> PlaneSegments:
     """The ``segments`` of :func:`slice_scene` for every plane ``N[i] . x = D[i]`` at once,
     in the same order within each plane (so casting sees exactly the same slice), vectorised
     over (plane, face) pairs. Faces are prefiltered by their bounding boxes (a face whose
     corners are all farther than ``tol`` from the plane contributes nothing); ``budget``
-    bounds the size of the plane-by-face test of one chunk."""
+    bounds the size of the plane-by-face test of one chunk.
+
+    ``sector = (O, ga, gb, double, margin)`` (per-plane arrays) restricts each slice to the
+    cone ``ga.(x - O) >= 0, gb.(x - O) >= 0`` (and its opposite where ``double``): a face
+    whose corners all lie outside by more than ``margin`` is skipped (its piece of the slice
+    lies outside too). Edges lying in the plane outside the sector may then be classified
+    from part of their faces; inside it every face of theirs is kept."""
     N = np.asarray(N, dtype=np.float64).reshape(-1, 3)
     D = np.asarray(D, dtype=np.float64).reshape(-1)
     W = len(N)
@@ -287,14 +293,15 @@ def slice_planes(grid: FaceGrid, N: np.ndarray, D: np.ndarray, tol: float,
     if W and F:
         step = max(1, budget // F)
         for w0 in range(0, W, step):
-            parts.append(_slice_chunk(grid, N[w0:w0 + step], D[w0:w0 + step], tol, w0))
+            sec = None if sector is None else tuple(x[w0:w0 + step] for x in sector)
+            parts.append(_slice_chunk(grid, N[w0:w0 + step], D[w0:w0 + step], tol, w0, sec))
     if not parts:
         z = np.zeros(0, dtype=np.int64)
         return PlaneSegments(z, np.zeros((0, 3)), np.zeros((0, 3)), z, z)
     return PlaneSegments(*(np.concatenate([p[k] for p in parts]) for k in range(5)))
 
 
-def _slice_chunk(grid, N, D, tol, w0):
+def _slice_chunk(grid, N, D, tol, w0, sector=None):
     z = np.zeros(0, dtype=np.int64)
     empty = (z, np.zeros((0, 3)), np.zeros((0, 3)), z, z)
     # |n . c - d| <= |n| . h + 2 tol, by broadcasting (a k = 3 matrix product is memory
@@ -328,11 +335,29 @@ def _slice_chunk(grid, N, D, tol, w0):
     crossing = has_pos & has_neg
     side = np.where(crossing, 0, np.where(has_pos, 1, -1))
     mids = grid.ids[pf]
+    skip = None
+    if sector is not None:
+        O, ga, gb, double, margin = sector
+        rel = P - O[wc]
+        va = np.einsum("ij,ij->i", rel, ga[wc])
+        vb = np.einsum("ij,ij->i", rel, gb[wc])
+        m = margin[wc]
+        starts = local_off[:-1]
+
+        def every(x):
+            return np.minimum.reduceat(x.astype(np.int8), starts) > 0
+
+        out_plus = every(va < -m) | every(vb < -m)
+        out_minus = every(va > m) | every(vb > m)
+        skip = out_plus & (out_minus | ~double[pw])
+        crossing = crossing & ~skip
     # (plane, category, rank) of every output segment: in-plane edges first (in the order of
     # their (mesh, a, b) keys), then convex crossing faces, then the others (by face).
     out_w, out_cat, out_rank, out_p, out_q, out_m, out_f = [], [], [], [], [], [], []
 
     in_plane = (sg == 0) & (sg[nxt] == 0) & ~coplanar[pair_of]
+    if skip is not None:
+        in_plane &= ~skip[pair_of]
     if np.any(in_plane):
         e = np.flatnonzero(in_plane)
         va, vb = grid.vid[ci[e]], grid.vid[ci[nxt[e]]]
