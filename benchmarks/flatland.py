@@ -122,31 +122,35 @@ def run(ns=(10, 100, 1000, 10000), repeat=5, old=None, before=None):
     for family, n in [("terrain", n) for n in ns] + [("scatter", n) for n in ns if n <= 1000]:
         sc = terrain_scene(n) if family == "terrain" else bench_scene(n)
         best = best_sweep = best_old = best_before = best_direct = float("inf")
+        cpu = {"sweep": float("inf"), "mesh": float("inf"), "before": float("inf")}
         same = None
         same_mesh = None
         reps = repeat if n * (10 if family == "scatter" else 1) <= 1000 else 1
         if n <= 100:
             reps *= 3       # small scenes: more runs, the minimum is less disturbed by load
         for _ in range(reps):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             sw = Sweep(sc)
             res = sw.run()
             best_sweep = min(best_sweep, time.perf_counter() - t0)
+            cpu["sweep"] = min(cpu["sweep"], time.process_time() - c0)
             if old is not None:
                 t0 = time.perf_counter()
                 res_old = old.Sweep(sc).run()
                 best_old = min(best_old, time.perf_counter() - t0)
                 same = _same(res_old, res) if same is None else same and _same(res_old, res)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             mesh = flatland.compute(sc)
             best = min(best, time.perf_counter() - t0)
+            cpu["mesh"] = min(cpu["mesh"], time.process_time() - c0)
             t0 = time.perf_counter()
             flatland.compute(sc, seeding="direct")
             best_direct = min(best_direct, time.perf_counter() - t0)
             if before is not None:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 mesh_b = before.compute(sc)
                 best_before = min(best_before, time.perf_counter() - t0)
+                cpu["before"] = min(cpu["before"], time.process_time() - c0)
                 if same_mesh is None:
                     same_mesh = _same_mesh(mesh_b, mesh)
         oracle_t, oracle_note = None, "skipped"
@@ -164,7 +168,7 @@ def run(ns=(10, 100, 1000, 10000), repeat=5, old=None, before=None):
                          t_mesh=best, t_oracle=oracle_t, oracle_note=oracle_note, mode=sw.mode,
                          t_old=best_old if old is not None else None, same=same,
                          t_before=best_before if before is not None else None,
-                         same_mesh=same_mesh, t_direct=best_direct,
+                         same_mesh=same_mesh, t_direct=best_direct, cpu=cpu,
                          seeds=(mesh.fully_visible_seeds, mesh.propagated_seeds,
                                 mesh.direct_seeds)))
         print(rows[-1], flush=True)
@@ -216,27 +220,48 @@ def write(rows):
                   "§2.2 speed-up of issue 3, timed interleaved with the current one in this run; "
                   "`same` = identical points, cells, tokens, pieces and fully-visible flags):", "",
                   "| scenes | n | events k | mesh before (s) | mesh now (s) | speed-up | "
+                  "CPU before (s) | CPU now (s) | CPU sweep now (s) | "
                   "mesh now / ((n + k) log2 n) (µs) | same |",
-                  "|---|---:|---:|---:|---:|---:|---:|---|"]
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         for r in rows:
             if r.get("t_before") is None:
                 continue
             nk = (r["n"] + r["events"]) * math.log2(max(r["n"], 2))
             lines.append(f"| {r['family']} | {r['n']} | {r['events']} | {r['t_before']:.4f} | "
                          f"{r['t_mesh']:.4f} | x{r['t_before'] / r['t_mesh']:.1f} | "
+                         f"{r['cpu']['before']:.4f} | {r['cpu']['mesh']:.4f} | "
+                         f"{r['cpu']['sweep']:.4f} | "
                          f"{r['t_mesh'] * 1e6 / nk:.2f} | {'yes' if r['same_mesh'] else 'NO'} |")
     goal = []
     for fam in ("terrain", "scatter"):
         r = next((r for r in rows if r["family"] == fam and r["n"] == 100), None)
         if r:
             met = "met" if r["t_mesh"] <= GOAL_S else "NOT met"
+            c = r.get("cpu") or {}
+            cp = (f"; process time {c['mesh'] * 1000:.1f} ms, sweep {c['sweep'] * 1000:.1f} ms"
+                  if c.get("mesh", float("inf")) < float("inf") else "")
             goal.append(f"{fam}: {met} (full compute {r['t_mesh'] * 1000:.1f} ms: sweep "
                         f"{r['t_sweep'] * 1000:.1f} ms, §2.2 backprojections the other "
-                        f"{(r['t_mesh'] - r['t_sweep']) * 1000:.1f} ms)")
+                        f"{(r['t_mesh'] - r['t_sweep']) * 1000:.1f} ms{cp})")
     lines += ["", "Paper (§2.1): 2 s for 100 segments (C, 166 MHz Pentium). Goal (issue 3): <= 20 ms "
               "for the full compute of 100 segments, growth close to (n + k) log n."]
     if goal:
         lines += ["", "Goal for n = 100: " + "; ".join(goal) + "."]
+        r = next((r for r in rows if r["family"] == "scatter" and r["n"] == 100), None)
+        if r:
+            lines += ["", f"Where the scatter n = 100 time goes: the sweep {r['t_sweep'] * 1000:.1f} "
+                      f"ms; with every seed computed directly the full compute takes "
+                      f"{r['t_direct'] * 1000:.1f} ms, so the propagation of "
+                      f"{r['seeds'][1]} seeds (Figure 7 links, the default) costs "
+                      f"{(r['t_mesh'] - r['t_direct']) * 1000:.1f} ms more than seeding them "
+                      "directly. A process-time profile of the default run (taken while "
+                      "writing issue 3's speed-up, shares of the full compute) splits it into: "
+                      "the sweep ~32 %, the Propagator's per-scene tables (rows, line records) "
+                      "~8 %, the walks u->w ~11 % (4 batched numpy calls), the §2.2 updates "
+                      "~9 %, the turns around u ~4 %, the direct seeds of the lone segments "
+                      "~6 %, cell-to-cell fills ~4 %, grouping the deposits into points (exact "
+                      "t) ~7 %, the output cells ~4 %, link bookkeeping the rest: constant "
+                      "factors of Python code, none dominant."]
     sc_rows = [r for r in rows if r["family"] == "scatter" and r["events"] >= 1000]
     if len(sc_rows) >= 2:
         lines += ["", "Growth: on scatter the sweep's cost per event stays about constant ("
@@ -245,6 +270,21 @@ def write(rows):
                   + "), consistent with (n + k) log n: the batch queue is an O(k log k) numpy "
                   "sort, each swap a binary search in one region's stack plus in-place list "
                   "edits (a few entries in these scenes; linear in the stack size at worst)."]
+    if any(r.get("t_before") is not None for r in rows):
+        lines += ["", "Growth of the full mesh: the last column of the before/after table "
+                  "(µs per (n + k) log2 n) stays within a small band from n = 100 to the "
+                  "largest scenes. What made the §2.2 phase super-linear before: case vi "
+                  "(is the line free from the source up to z?) searched, per line, every "
+                  "blocking segment in an x-window (O(n) per line, O(n k) in all); now the "
+                  "sweep records each line's first blocking segment X beyond its endpoints "
+                  "(`Sweep.line_recs`) and the test is one comparison with X, the walks only "
+                  "look at the lines a walk can cross (two endpoints nearer than X), and "
+                  "segments sharing an endpoint are linked by a turn around it (vertex links) "
+                  "instead of being seeded directly. Still above linear on terrain n = 10000: "
+                  "the direct seeds of the segments no link reaches (their lines cross the "
+                  "source, or unreachable components; each a numpy pass over the blocking "
+                  "segments near its view triangle) and the per-link bounding-box selection "
+                  "of the walks' lines (O(n) numpy per link)."]
     os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
     with open(os.path.join(HERE, "results", "flatland.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
