@@ -56,7 +56,7 @@ import numpy as np
 from ..scene import Scene
 from .edges import EdgeTable, edge_table
 
-__all__ = ["COPLANAR_REL", "D1Surface", "coplanarity_tolerance", "find_d1_surfaces"]
+__all__ = ["COPLANAR_REL", "D1Surface", "coplanarity_tolerance", "find_d1_surfaces", "incidence_extents"]
 
 COPLANAR_REL = 1e-5
 
@@ -98,6 +98,19 @@ class D1Surface:
 
     def distance(self, pts) -> np.ndarray:
         return np.asarray(pts, dtype=np.float64) @ self.normal - self.offset
+
+
+def incidence_extents(mesh, table: EdgeTable) -> np.ndarray:
+    """(I,) how far each incident face reaches from its edge along its interior direction
+    (``edges.incidence_reach``, vectorised over all incidences at once)."""
+    inc_edge = np.repeat(np.arange(table.count), table.valence())
+    sizes = np.diff(mesh.face_offsets)[table.faces]
+    off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    row = np.repeat(np.arange(len(table.faces)), sizes)
+    corner = mesh.face_offsets[table.faces][row] + (np.arange(int(off[-1])) - off[row])
+    rel = mesh.vertices[mesh.face_indices[corner]] - table.p[inc_edge[row]]
+    val = np.einsum("ij,ij->i", rel, table.interior[row])
+    return np.maximum.reduceat(val, off[:-1]) if len(val) else np.zeros(0)
 
 
 def _canonical(n: np.ndarray, d: float):
@@ -201,15 +214,7 @@ class _Occluders:
         key = id(table)
         got = self._extents.get(key)
         if got is None:
-            mesh = self.scene.meshes[table.mesh]
-            inc_edge = np.repeat(np.arange(table.count), table.valence())
-            sizes = np.diff(mesh.face_offsets)[table.faces]
-            off = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-            row = np.repeat(np.arange(len(table.faces)), sizes)
-            corner = mesh.face_offsets[table.faces][row] + (np.arange(int(off[-1])) - off[row])
-            rel = mesh.vertices[mesh.face_indices[corner]] - table.p[inc_edge[row]]
-            val = np.einsum("ij,ij->i", rel, table.interior[row])
-            ext = np.maximum.reduceat(val, off[:-1]) if len(val) else np.zeros(0)
+            ext = incidence_extents(self.scene.meshes[table.mesh], table)
             got = (ext.tolist(), table.interior.tolist(), table.face_offsets.tolist())
             self._extents[key] = got
         return got

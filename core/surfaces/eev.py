@@ -36,7 +36,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..curves import CurveKind
-from .edges import edge_table, incidence_reach
+from .d1 import incidence_extents
+from .edges import edge_table
 from .silhouette import VertexStars, silhouette_ranges_many
 
 __all__ = ["find_eev_wedges"]
@@ -82,44 +83,56 @@ class _EdgeData:
 
     def __init__(self, scene, tol, front_h):
         mesh_l, verts_l, P_l, Q_l, W_l, faces_l = [], [], [], [], [], []
+        vmax = 1
         for mid, mesh in scene.occluders():
             if not mesh.face_count:
                 continue
             t = edge_table(mesh, mid)
             if not t.count:
                 continue
-            reach = incidence_reach(mesh, t)
+            reach = incidence_extents(mesh, t)
             hp, hq = front_h(t.p), front_h(t.q)
-            for e in np.flatnonzero((hp > tol) | (hq > tol)).tolist():
-                sl = t.incidences(e)
-                W = t.interior[sl] * reach[sl, None]
-                # An interior edge between two coplanar faces is never a silhouette.
-                if len(W) == 2 and np.linalg.norm(W[0] / max(np.linalg.norm(W[0]), 1e-300)
-                                                  + W[1] / max(np.linalg.norm(W[1]), 1e-300)) < 1e-9:
-                    continue
-                P, Q = t.p[e].copy(), t.q[e].copy()
-                a, b = hp[e], hq[e]
-                if a < tol:
-                    P = P + (tol - a) / (b - a) * (Q - P)
-                elif b < tol:
-                    Q = Q + (tol - b) / (a - b) * (P - Q)
-                if np.linalg.norm(Q - P) <= tol:
-                    continue
-                mesh_l.append(mid)
-                verts_l.append(tuple(int(x) for x in t.verts[e]))
-                P_l.append(P)
-                Q_l.append(Q)
-                W_l.append(W)
-                faces_l.append(tuple(sorted(set(t.faces[sl].tolist()))))
-        self.mesh = np.array(mesh_l, dtype=np.int64)
-        self.verts = np.array(verts_l, dtype=np.int64).reshape(-1, 2)
-        self.P = np.array(P_l).reshape(-1, 3)
-        self.Q = np.array(Q_l).reshape(-1, 3)
+            val = t.valence()
+            off = t.face_offsets
+            Wi = t.interior * reach[:, None]
+            keep = (hp > tol) | (hq > tol)
+            # An interior edge between two coplanar faces is never a silhouette.
+            two = np.flatnonzero(keep & (val == 2))
+            w0, w1 = Wi[off[two]], Wi[off[two] + 1]
+            u = (w0 / np.maximum(np.linalg.norm(w0, axis=1), 1e-300)[:, None]
+                 + w1 / np.maximum(np.linalg.norm(w1, axis=1), 1e-300)[:, None])
+            keep[two[np.linalg.norm(u, axis=1) < 1e-9]] = False
+            P, Q = t.p.copy(), t.q.copy()
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lo = keep & (hp < tol)
+                P[lo] = P[lo] + ((tol - hp[lo]) / (hq[lo] - hp[lo]))[:, None] * (Q[lo] - P[lo])
+                lq = keep & ~(hp < tol) & (hq < tol)
+                Q[lq] = Q[lq] + ((tol - hq[lq]) / (hp[lq] - hq[lq]))[:, None] * (P[lq] - Q[lq])
+            keep &= np.linalg.norm(Q - P, axis=1) > tol
+            es = np.flatnonzero(keep)
+            if not len(es):
+                continue
+            vmax = max(vmax, int(val[es].max()))
+            mesh_l.append(np.full(len(es), mid, dtype=np.int64))
+            verts_l.append(t.verts[es])
+            P_l.append(P[es])
+            Q_l.append(Q[es])
+            W_l.append((Wi, off, val, es))
+            faces = t.faces.tolist()
+            ol = off.tolist()
+            faces_l.extend(tuple(sorted(set(faces[ol[e]:ol[e + 1]]))) for e in es.tolist())
+        self.mesh = np.concatenate(mesh_l) if mesh_l else np.zeros(0, dtype=np.int64)
+        self.verts = np.concatenate(verts_l).astype(np.int64) if verts_l else np.zeros((0, 2), dtype=np.int64)
+        self.P = np.concatenate(P_l) if P_l else np.zeros((0, 3))
+        self.Q = np.concatenate(Q_l) if Q_l else np.zeros((0, 3))
         self.faces = faces_l
-        vmax = max((len(w) for w in W_l), default=1)
-        self.W = np.zeros((len(W_l), vmax, 3))
-        for i, w in enumerate(W_l):
-            self.W[i, :len(w)] = w
+        self.W = np.zeros((len(self.P), vmax, 3))
+        row = 0
+        for Wi, off, val, es in W_l:
+            for k in range(int(val[es].max())):
+                has = val[es] > k
+                self.W[row + np.flatnonzero(has), k] = Wi[off[es[has]] + k]
+            row += len(es)
 
 
 def _chords(Lv, Vp, n, tol):

@@ -54,8 +54,8 @@ import numpy as np
 
 from ..curves import CurveKind, edge as edge_tag, light_edge, light_vertex, vertex as vertex_tag
 from ..scene import Scene, SceneError
-from .d1 import coplanarity_tolerance, find_d1_surfaces
-from .edges import edge_table, incidence_reach
+from .d1 import coplanarity_tolerance, find_d1_surfaces, incidence_extents
+from .edges import edge_table
 
 __all__ = ["Wedge", "find_wedges"]
 
@@ -168,7 +168,7 @@ def _find_ve(scene, mid, mesh, tol, front_h, out, counts):
     cand, P, Q = cand[ok], P[ok], Q[ok]
     # Per incidence: interior direction and how far the face reaches along it.
     inc_edge = np.repeat(np.arange(table.count), table.valence())
-    reach = incidence_reach(mesh, table)
+    reach = incidence_extents(mesh, table)
     sel = np.isin(inc_edge, cand)
     pos_in_cand = np.full(table.count, -1)
     pos_in_cand[cand] = np.arange(len(cand))
