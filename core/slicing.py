@@ -316,6 +316,21 @@ def _slice_chunk(grid, N, D, tol, w0, sector=None):
     for k in range(3):
         gap -= an[:, k:k + 1] * h[:, k]
     pw, pf = np.nonzero(gap <= 2.0 * tol)  # (plane, face) pairs, sorted by plane then face
+    if sector is not None and len(pw):
+        # Bounding boxes wholly outside the sector (by the margin) first (the corners below).
+        O, ga, gb, double, margin = sector
+        rel = c[pf] - O[pw]
+        hf = h[pf]
+        m = margin[pw]
+        out_p = np.zeros(len(pw), dtype=bool)
+        out_m = np.zeros(len(pw), dtype=bool)
+        for g in (ga[pw], gb[pw]):
+            cv = np.einsum("ij,ij->i", rel, g)
+            rv = np.einsum("ij,ij->i", hf, np.abs(g))
+            out_p |= cv + rv < -m
+            out_m |= cv - rv > m
+        keep = ~(out_p & (out_m | ~double[pw]))
+        pw, pf = pw[keep], pf[keep]
     if not len(pw):
         return empty
     sizes = grid.sizes[pf]
