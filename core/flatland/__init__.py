@@ -74,7 +74,8 @@ from fractions import Fraction
 
 from .scene import FlatlandError, FlatlandScene, Segment
 from .sweep import Sweep, _gc_paused
-from .backprojection import DirectSeeder, Geometry, WHOLE, direct_tokens, replace_local
+from .backprojection import (DirectSeeder, Geometry, LazyPoint, WHOLE, direct_tokens,
+                             replace_local)
 from ..predicates import orient2d_exact
 
 __all__ = ["FlatlandScene", "FlatlandError", "compute", "FlatlandMesh", "SegmentMesh",
@@ -153,19 +154,6 @@ def _exact_t(dep, a, b):
     return A / (A - B)
 
 
-def _point_at(a, b, te):
-    """Exact point a + te (b - a) (Fractions; te a Fraction, a and b floats)."""
-    if type(a[0]) is float and type(a[1]) is float and type(b[0]) is float \
-            and type(b[1]) is float:
-        r = [x.as_integer_ratio() for x in (a[0], a[1], b[0], b[1])]
-        M = max([d for _, d in r])
-        ax, ay, bx, by = [n * (M // d) for n, d in r]
-        N, D = te.numerator, te.denominator
-        return (Fraction(ax * D + N * (bx - ax), D * M), Fraction(ay * D + N * (by - ay), D * M))
-    F = Fraction
-    return (F(a[0]) + te * (F(b[0]) - F(a[0])), F(a[1]) + te * (F(b[1]) - F(a[1])))
-
-
 def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = False,
             link_filter=None) -> FlatlandMesh:
     """Sweep (§2.1) then backprojections (§2.2); see the module docstring.
@@ -211,15 +199,19 @@ def _compute(scene, seeding, verify, link_filter):
         deps = by_seg.get(sg.id, [])
         # group deposits by exact position (exact rational t, never a tolerance)
         groups = []
-        for d, te in sorted(((d, _exact_t(d, sg.a, sg.b)) for d in deps), key=lambda x: x[1]):
-            if groups and groups[-1][1] == te:
-                groups[-1][0].append(d)
-            else:
-                groups.append(([d], te))
+        if len(deps) == 1:
+            groups.append(([deps[0]], _exact_t(deps[0], sg.a, sg.b)))
+        elif deps:
+            for d, te in sorted([(d, _exact_t(d, sg.a, sg.b)) for d in deps],
+                                key=lambda x: x[1]):
+                if groups and groups[-1][1] == te:
+                    groups[-1][0].append(d)
+                else:
+                    groups.append(([d], te))
         fv = bool(res.fully_visible[sg.id]) if sg.blocking else False
         pts = []
         for ds, te in groups:
-            t = float(te)
+            t = te.numerator / te.denominator      # = float(te), correctly rounded
             xy = (sg.a[0] + t * (sg.b[0] - sg.a[0]), sg.a[1] + t * (sg.b[1] - sg.a[1]))
             pts.append(DiscontinuityPoint(t, xy, [d.tag for d in ds], [d.line for d in ds], te))
         bounds = [0.0] + [p.t for p in pts] + [1.0]
@@ -344,7 +336,7 @@ def _cross_group(geom, scene, sg, group, toks, forward):
 
     def pos_at_w(tk, dp):
         if not w:
-            w.append(_point_at(sg.a, sg.b, te))
+            w.append(LazyPoint(sg.a, sg.b, te))
         return _insert_pos(geom, scene, w[0], tk, dp)
     for d in ds:
         if d.horizon:
@@ -538,7 +530,7 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
         got = w_cache.get((sid, k))
         if got is None:
             sg, te = plan[sid][0], plan[sid][1][k][1]
-            got = w_cache[(sid, k)] = _point_at(sg.a, sg.b, te)
+            got = w_cache[(sid, k)] = LazyPoint(sg.a, sg.b, te)
         return got
 
     def walk_of(link, w):

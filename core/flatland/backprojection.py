@@ -62,6 +62,39 @@ class Geometry:
         return gx + (gp - gx) * hx / (hx - hp)
 
 
+class LazyPoint:
+    """An exact rational point a + t (b - a) (a, b float points, t a Fraction) whose float
+    coordinates ``f`` (correctly rounded: one integer division each) are available at
+    once and whose exact Fraction coordinates ``x`` are built on first use."""
+    __slots__ = ("a", "b", "t", "f", "_x")
+
+    def __init__(self, a, b, t):
+        self.a, self.b, self.t, self._x = a, b, t, None
+        if all(type(c) is float for c in (a[0], a[1], b[0], b[1])):
+            r = [c.as_integer_ratio() for c in (a[0], a[1], b[0], b[1])]
+            M = max([d for _, d in r])
+            ax, ay, bx, by = [n * (M // d) for n, d in r]
+            N, D = t.numerator, t.denominator
+            den = D * M
+            self.f = ((ax * D + N * (bx - ax)) / den, (ay * D + N * (by - ay)) / den)
+        else:
+            x = self.x
+            self.f = (float(x[0]), float(x[1]))
+
+    @property
+    def x(self):
+        if self._x is None:
+            a, b, t = self.a, self.b, self.t
+            F = Fraction
+            self._x = (F(a[0]) + t * (F(b[0]) - F(a[0])), F(a[1]) + t * (F(b[1]) - F(a[1])))
+        return self._x
+
+
+def exact_point(w):
+    """Exact coordinates of ``w`` (a :class:`LazyPoint` or a pair of rationals)."""
+    return w.x if isinstance(w, LazyPoint) else w
+
+
 def insert_index(geom, P, w, toks, s_star):
     """Index at which a run appearing at the line's source point ``s_star`` is inserted
     into ``toks`` seen from the exact point w: one past the last token whose source
@@ -72,7 +105,7 @@ def insert_index(geom, P, w, toks, s_star):
         return 0
     S0 = geom.S0
     dx, dy = geom.d
-    wx, wy = float(w[0]), float(w[1])
+    wx, wy = w.f if isinstance(w, LazyPoint) else (float(w[0]), float(w[1]))
     ux, uy = wx - S0[0], wy - S0[1]
     ew = 2 * _EPS * (abs(wx) + abs(wy)) + 1e-300
     sf = float(s_star)
@@ -101,7 +134,7 @@ def insert_index(geom, P, w, toks, s_star):
                 elif v - ev > sf + esf:
                     lt = False
             if lt is None:
-                lt = geom.proj(w, p, exact=True) < s_star
+                lt = geom.proj(exact_point(w), p, exact=True) < s_star
         if lt:
             k = i + 1
     return k
@@ -1803,7 +1836,8 @@ class Propagator:
         P, H, eH = self.P, self.H, self._eH
         nq = len(queries)
         U = np.array([P[q[0]] for q in queries], float).reshape(-1, 2)
-        W = np.array([(float(q[2][0]), float(q[2][1])) for q in queries], float).reshape(-1, 2)
+        W = np.array([q[2].f if isinstance(q[2], LazyPoint) else (float(q[2][0]), float(q[2][1]))
+                      for q in queries], float).reshape(-1, 2)
         UI = np.array([q[0] for q in queries], np.int64)
         HU = H[UI]
         HW = np.array([self._hf(tuple(w)) for w in W.tolist()], float)
@@ -1858,6 +1892,7 @@ class Propagator:
 
         def exact_tz(q, r):
             u, _, w = queries[q]
+            w = exact_point(w)
             up = P[u]
             pa, pb = line_pts(r)
             oU = orient2d_exact(pa, pb, up)
@@ -1873,17 +1908,20 @@ class Propagator:
         hexf = _FloatOf(self._hex)          # float(exact height), cached per endpoint
         items = []           # [q, r, pts, src, t float, et, (tt, z) exact or None]
         degen = set()        # items decided by :meth:`_free_to` (no usable line record)
+        bounds = bounds.tolist()
+        ri_l, sure_l, tf_l, etf_l = ri.tolist(), sure.tolist(), tf.tolist(), etf.tolist()
+        HU_l, HW_l = HU.tolist(), HW.tolist()
         for q in range(nq):
-            i0, i1 = int(bounds[q]), int(bounds[q + 1])
+            i0, i1 = bounds[q], bounds[q + 1]
             if i0 == i1:
                 continue
             seen = set()
-            dH = float(HW[q] - HU[q])
+            dH = HW_l[q] - HU_l[q]
             for j in range(i0, i1):
-                r = int(ri[j])
+                r = ri_l[j]
                 ex_ = None
-                if sure[j]:
-                    t_, et_ = float(tf[j]), float(etf[j])
+                if sure_l[j]:
+                    t_, et_ = tf_l[j], etf_l[j]
                 else:
                     ex_ = exact_tz(q, r)
                     if ex_ is None:
@@ -1901,7 +1939,7 @@ class Propagator:
                     degen.add(len(items))
                     got = self._line_members(r)
                 mem, src = got
-                hzf = float(HU[q]) + t_ * dH
+                hzf = HU_l[q] + t_ * dH
                 ehz = et_ * abs(dH) + 4 * eH
                 pts = []
                 for he, e in mem:
