@@ -2,18 +2,20 @@
 """Discontinuity curves: the common currency of every critical-surface kind.
 
 A discontinuity curve is the intersection of a discontinuity surface with a receiving face
-(paper §1). Every producer (D0 contact, D1 surfaces, EV/VE wedges, and EEE quadrics later)
-emits :class:`Curve` objects; the face splitter (``core/arrangement.py``) consumes them
-without knowing their kind.
+(paper §1). Every producer (D0 contact, D1 surfaces, EV/VE/EEV wedges, HVE lines and EEE
+quadrics) emits :class:`Curve` objects; the face splitter (``core/arrangement.py``) consumes
+them without knowing their kind.
 
 * ``kind``: :class:`CurveKind` (the integer values are the "kind" edge attribute that the
-  add-on writes on the curves object: 0 = D0, 1 = D1, 2 = EV, 3 = VE, 4 = EEE,
-  5 = EEV: an occluder vertex and an occluder edge, ``core/surfaces/eev.py``; 6 = HVE: a
+  add-on writes on the curves object: 0 = D0, 1 = D1, 2 = EV, 3 = VE, 4 = EEE: a line
+  meeting three edges, ``core/surfaces/eee.py``; 5 = EEV: an occluder vertex and an
+  occluder edge, ``core/surfaces/eev.py``; 6 = HVE: a
   horizon vertex of the receiver and an occluder edge, ``core/surfaces/horizon.py``).
-* ``points``: an (m, 3) world-space polyline, m >= 2 (line segments have m = 2; conics
-  from EEE surfaces will be polylines).
+* ``points``: an (m, 3) world-space polyline, m >= 2 (line segments have m = 2; the conic
+  arcs of EEE surfaces are polylines within the coplanarity tolerance of the exact curve).
 * ``receiver``: ``(mesh, face)``, the receiving face the whole polyline lies on.
-* ``generators``: a hashable tuple naming the scene features that generate the surface,
+* ``generators``: a hashable tuple naming the scene features that generate the surface
+  (EEE: the three edges, a light edge first when there is one),
   made of :func:`light_edge`, :func:`light_vertex`, :func:`edge`, :func:`vertex` and
   :func:`face` tags, so that curves of the same surface can be grouped and compared.
 * ``surface``: the index of the generating surface in its producer's list, or -1.
@@ -34,7 +36,7 @@ class CurveKind(IntEnum):
     D1 = 1  # first derivative jumps (paper: coplanar edges, or a face plane, meeting the light)
     EV = 2  # light edge x occluder vertex wedge (D2)
     VE = 3  # light vertex x occluder edge wedge (D2)
-    EEE = 4  # three edges (quadric); not produced yet
+    EEE = 4  # a line meeting three edges (ruled quadric; surfaces/eee.py)
     EEV = 5  # occluder vertex x occluder edge, rays meeting the light (non-emitter EV, D2)
     HVE = 6  # horizon vertex (receiver plane x light boundary) x occluder edge (surfaces/horizon.py)
 

@@ -10,42 +10,60 @@ DF94]); they form one ruling of a ruled quadric (a regulus), so the curve on a p
 receiving face is a conic arc. Two light edges never meet a line off the light plane in
 two points, so the triples are (light edge, occluder edge, occluder edge) and three
 occluder edges. Two edges sharing a vertex give the planar EEV/EV surfaces instead
-(``eev.py``, ``wedges.py``) and are excluded here, as are coplanar (and parallel) pairs,
-whose transversals pass through one point (a D1 plane or a virtual vertex).
+(``eev.py``, ``wedges.py``) and are excluded here, as are coplanar pairs that do not cross
+(parallel ones included): their transversals lie in their plane (its D1 surface) or pass
+through the point where their lines meet, off the segments.
+
+**Crossing edges.** Two coplanar edges that cross at a point ``X`` inside both (overlapping
+coplanar faces, interpenetrating objects) make a *virtual vertex*: the outline of their
+union has a corner at ``X``, so the lines through ``X`` meeting a third edge (a light edge,
+or an occluder edge: the line must then reach the light's interior) are events too, a
+degenerate, planar EEE family. They are found and traced by the same machinery (the
+generator point on both crossing edges is ``X``) and emitted as EEE curves.
 
 Geometry
 --------
 The family is parameterised by a point ``p(s) = A + s U`` on one edge (the light edge when
-there is one). The transversal through ``p`` meets line ``k`` where it crosses the plane
-``(p, line j)``: ``u_k(s) = n_j(s) . (P_j - P_k) / n_j(s) . D_k`` with ``n_j(s) = D_j x
-(P_j - p(s))`` affine in ``s``, a Möbius map. The ``s``-ranges where the transversal meets
-both other *segments* (parameters ``tol`` away from their ends: at an end the event becomes
-EV/VE/EEV, already in the mesh, and the curve ends there) are therefore exact: split
-``[0, 1]`` at the roots of ``u_k = lo, hi`` and at the poles and test midpoints.
+there is one; the third edge for crossing pairs). The transversal through ``p`` meets line
+``k`` where it crosses the plane ``(p, line j)``: ``u_k(s) = n_j(s) . (P_j - P_k) / n_j(s)
+. D_k`` with ``n_j(s) = D_j x (P_j - p(s))`` affine in ``s``, a Möbius map. The ``s``-ranges
+where the transversal meets both other *segments* (parameters ``tol`` away from their ends:
+at an end the event becomes EV/VE/EEV, already in the mesh, and the curve ends there) are
+therefore exact: split ``[0, 1]`` at the roots of ``u_k = lo, hi`` and at the poles and
+test midpoints.
 
-On those ranges the line conditions are sampled (``_SAMPLES`` per range) and the ends of
-every run located by bisection on the exact conditions, to the coplanarity tolerance
-``tol`` (``core.surfaces.d1.coplanarity_tolerance``) in ``x``:
+On those ranges the line conditions are sampled (``_SAMPLES`` per range, all ranges in one
+numpy batch) and the ends of every run located by bisection on the exact conditions (all
+ends at once), until the hits of the two bracketing lines on the face's plane are within
+``tol / 4`` (``tol`` = ``core.surfaces.d1.coplanarity_tolerance``):
 
 * the line is oriented away from the light; it meets the light's plane in ``y`` (``y = p``
   for a light edge; for three occluder edges ``y`` lies in the light polygon, ``tol``
-  inside its boundary) and every edge lies in front of the light;
-* each occluder edge is a silhouette along the line: its faces on one side of the plane
-  through the line and the edge (the VE rule of ``wedges.py``, with ``incidence_reach``);
-* the first faces the line meets beyond ``y`` (BVH ray casts over every face) are the
-  generators' own faces at the generator points (grazed), until the last edge; an occluder
-  face there blocks the event. Beyond the last edge, the receiving faces hit before the
+  inside its boundary) and every generator point lies in front of the light;
+* each occluder edge is a silhouette along the line: the faces at its generator point lie
+  on one side of the plane through the line and the edge (the VE rule of ``wedges.py``;
+  a vectorised pre-test with the faces' interior directions scaled by
+  ``edges.incidence_reach``, then exactly with every face the BVH finds within ``tol / 2``
+  of the point, so that a coincident face of an unwelded seam, or a coplanar face
+  containing a crossing point, counts; faces of the other edge through a crossing point are
+  exempt);
+* BVH ray casts from ``y`` (every face through each hit point is examined, not only the one
+  the cast returns): up to the last generator, any occluder face other than the
+  generators' own faces blocks the event; beyond it, the receiving faces met before the
   first occluder face (an occluding receiver stops the list: it is ``x``'s own face) are
-  the faces of ``x`` (at least ``10 tol`` from every generator, along the line and in space:
-  closer is the contact zone of a generator touching or lying on the receiver, which the mesh leaves unresolved by design, see
-  ``tests/pipeline/cellcheck.py``); a receiver is one-sided: ``y`` must lie ``tol`` in front
-  of its plane.
+  the faces of ``x``. A generator's own face is never ``x``'s face (a line in a receiver's
+  plane meets the light on its horizon: HVE), ``x`` must be ``10 tol`` clear of every
+  generator along the line and in space (closer is the contact zone of a generator touching
+  or lying on the receiver, which the mesh leaves unresolved by design, see
+  ``tests/pipeline/cellcheck.py``), and a receiver is one-sided: ``y`` must lie ``tol`` in
+  front of its plane.
 
 Each maximal run of ``s`` with the same receiving face gives one curve. Its points are the
 exact hits ``x(s)`` of the lines with the face's plane, refined until the chordal
 deviation of the polyline from the conic is below ``tol / 2`` (midpoint test); its ends
 are located by bisection (a generator end, the light boundary, a silhouette change, an
-occluder starting to block, the face's boundary).
+occluder starting to block, the face's boundary). A run shorter than the sampling step
+(an event appearing and vanishing between two samples) can be missed.
 
 Pruning ("skip what a scene doesn't need")
 ------------------------------------------
@@ -57,12 +75,13 @@ Pruning ("skip what a scene doesn't need")
   the other, the lines through both meet the plane inside the convex hull of the four
   endpoint-pair lines' hits, which must meet the light polygon (separating axes); pairs
   whose height ranges overlap are kept (conservative);
-* triples: the two pairs with the third edge pass the pair test too, and the exact
-  Möbius ranges are non-empty.
+* triples: the two pairs with the third edge pass the pair test too (for a light edge: it
+  is not coplanar with either), and the exact Möbius ranges are non-empty.
 
 Counts (``stats``): ``edges``, ``pairs``, ``light_triples``, ``occluder_triples``
-(candidates examined), ``ranges`` (non-empty s-ranges sampled), ``surfaces`` (triples with
-a curve), ``curves`` and ``seconds``.
+(candidates examined), ``crossings`` (crossing pairs), ``ranges`` (non-empty s-ranges
+sampled), ``lines_with_receiver`` (sampled lines that are events on some face),
+``surfaces`` (ranges with a curve), ``curves``, ``seconds_candidates`` and ``seconds``.
 """
 
 from __future__ import annotations
@@ -591,7 +610,7 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
         frac = np.tile(np.linspace(0.0, 1.0, _SAMPLES), nr)
         S = fd.R["s0"][rows] + frac * (fd.R["s1"][rows] - fd.R["s0"][rows])
         H = _faces_batch(fd, rows, S)
-        st["lines_valid"] = sum(1 for h in H if h)
+        st["lines_with_receiver"] = sum(1 for h in H if h)
         runs = []  # (range, face, lo, hi, interior samples)
         ends = []  # (run index, which end, row, face, s_in, s_out)
         for r in range(nr):

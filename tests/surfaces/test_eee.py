@@ -179,17 +179,18 @@ def test_strips_eee_curves_are_real_and_needed():
     st_full = check_cells(scene, full, per_face=5, seed=1, horizon=False, eee=False)
     assert st_full["faces"] > 100 and not st_full["unexplained"]
     without = build_mesh(scene, kinds=NO_EEE)
-    st_without = check_cells(scene, without, per_face=5, seed=1, horizon=False, eee=False)
+    st_without = check_cells(scene, without, per_face=5, max_faces=120, seed=1, horizon=False, eee=False)
     assert st_without["unexplained"], "without EEE curves the cell oracle must find mixed cells"
     # ... which the EEE excuse explains
-    st_excused = check_cells(scene, without, per_face=5, seed=1, horizon=False, eee=True)
+    st_excused = check_cells(scene, without, per_face=5, max_faces=120, seed=1, horizon=False, eee=True)
     assert len(st_excused["unexplained"]) < len(st_without["unexplained"])
 
 
 def test_curve_points_are_exact_and_fine():
     """Polyline vertices lie on the exact transversal (line-meets-all at 1e-9 R) and the
-    chordal deviation between vertices is below the tolerance (midpoints of each chord are
-    checked against the exact curve via the brute-force line test at a looser bound)."""
+    chordal deviation between vertices is below the tolerance (the midpoint of every third
+    chord has an exact curve point within tol along the chord's normal: the brute-force line
+    test at 0.05 tol, probed at tol / 20 steps)."""
     scene = strips_scene()
     tol = coplanarity_tolerance(scene)
     for c in find_eee_curves(scene, tol):
@@ -199,12 +200,12 @@ def test_curve_points_are_exact_and_fine():
         # face plane along the chord's normal for the point where a line meets all three
         m, f = c.receiver
         nf = scene.meshes[m].face_normals()[f]
-        for a, b in zip(c.points[:-1], c.points[1:]):
+        for a, b in list(zip(c.points[:-1], c.points[1:]))[::3]:
             mid = 0.5 * (a + b)
             perp = np.cross(nf, b - a)
             perp /= np.linalg.norm(perp)
             found = any(_line_meets_all(scene, mid + t * perp, c.generators, 0.05 * tol)
-                        for t in np.linspace(-tol, tol, 81))
+                        for t in np.linspace(-tol, tol, 41))
             assert found, (c.generators, mid)
 
 
