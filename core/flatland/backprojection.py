@@ -144,11 +144,18 @@ def replace_local(tokens, dep, before_side, pos_at_w):
     """Apply the update of deposit ``dep`` to ``tokens`` (crossing from ``before_side``)."""
     lb = dep.tokens_p1 if before_side == "p1" else dep.tokens_p2
     la = dep.tokens_p2 if before_side == "p1" else dep.tokens_p1
-    lb_core = [t for t in lb if t[1] is not None]
-    la_core = [t for t in la if t[1] is not None]
-    labels = set(dep.line)
-    if dep.tag[0] in ("source0", "source1"):
-        labels.add(dep.tag[0])
+    core = getattr(dep, "core", None)
+    if core is None:
+        c1 = [t for t in dep.tokens_p1 if t[1] is not None]
+        c2 = [t for t in dep.tokens_p2 if t[1] is not None]
+        labels = set(dep.line)
+        if dep.tag[0] in ("source0", "source1"):
+            labels.add(dep.tag[0])
+        core = (c1, c2, labels)
+        if isinstance(dep, _Dep):
+            dep.core = core
+    lb_core, la_core = (core[0], core[1]) if before_side == "p1" else (core[1], core[0])
+    labels = core[2]
     idx = [i for i, t in enumerate(tokens) if t[1] in labels]
     if lb_core:
         if not idx or idx[-1] - idx[0] + 1 != len(idx) or \
@@ -836,12 +843,14 @@ _LOCAL = {}       # local-structure templates (labels = indices into pts, "S" = 
 
 class _Dep:
     """The fields of a sweep Deposit that :func:`replace_local` reads (``s_star``, the
-    line's exact source parameter, computed on first use: only insertions need it)."""
-    __slots__ = ("tag", "line", "tokens_p1", "tokens_p2", "_s", "_L")
+    line's exact source parameter, computed on first use: only insertions need it;
+    ``core``: replace_local's token runs and labels, kept per line)."""
+    __slots__ = ("tag", "line", "tokens_p1", "tokens_p2", "_s", "_L", "core")
 
     def __init__(self, tag, line, t1, t2, s_star, L=None):
         self.tag, self.line, self.tokens_p1, self.tokens_p2 = tag, tuple(line), t1, t2
         self._s, self._L = s_star, L
+        self.core = None
 
     @property
     def s_star(self):
@@ -1067,10 +1076,8 @@ class Propagator:
             got = self._local[key] = self._local_of(pts, src)
         if not got:
             return tuple(tokens), False
-        L0, L1, t1, t2, p2sign, s_star = got
+        L0, L1, t1, t2, p2sign, dep = got
         side = "p2" if side_of(L0, L1) == p2sign else "p1"
-        tag = (src, pts[-1]) if src else (pts[0], pts[-1])
-        dep = _Dep(tag, pts, t1, t2, s_star, (L0, L1, self.S0, self.S1))
         geom = self.geom
 
         def pos(tk, dp):
@@ -1081,7 +1088,7 @@ class Propagator:
         return new, new != tuple(tokens)
 
     def _local_of(self, pts, src):
-        """(L0, L1, tokens_p1, tokens_p2, p2sign, s*) of the line through ``pts`` (and
+        """(L0, L1, tokens_p1, tokens_p2, p2sign, _Dep) of the line through ``pts`` (and
         the source end ``src``), or False when both sides' local structures are equal:
         :meth:`Sweep._block` + :func:`sweep.local_tokens` for a viewpoint beyond all of
         pts (same exact edge classification), with the token templates memoised per
@@ -1131,7 +1138,8 @@ class Propagator:
         t1 = tuple((k_, lab(x)) for k_, x in tt[0])
         t2 = tuple((k_, lab(x)) for k_, x in tt[1])
         s_star = None if src is None else (0 if src == "source0" else 1)
-        return L0, L1, t1, t2, p2sign, s_star
+        tag = (src, pts[-1]) if src else (pts[0], pts[-1])
+        return L0, L1, t1, t2, p2sign, _Dep(tag, pts, t1, t2, s_star, (L0, L1, S0, S1))
 
     # --------------------------------------------------------- lines through u
     def around(self, u):
