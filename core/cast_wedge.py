@@ -67,6 +67,7 @@ face's slice segment (so exactly on the face, not only on the plane).
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 
@@ -455,6 +456,7 @@ class _Batch:
             cur = s1
         if cur < 1.0 - _EPS_S:
             full.append((cur, 1.0, -1))
+        ends = [p[1] for p in full]
         eev_beyond = bool(self.is_eev[i]) and w.beyond_edge
         if eev_beyond:
             # The discontinuity lies beyond the edge: receivers nearer than it (u larger)
@@ -476,8 +478,12 @@ class _Batch:
                 continue
             lo_r, hi_r, al_r, be_r = slo[r], shi[r], alpha[r], beta[r]
             pieces = []
-            for s0, s1, j in full:
-                lo_, hi_ = max(s0, lo_r), min(s1, hi_r)
+            for i in range(bisect.bisect_right(ends, lo_r), len(full)):
+                s0, s1, j = full[i]
+                if s0 >= hi_r:
+                    break  # the pieces are sorted: none further overlaps [lo_r, hi_r]
+                lo_ = s0 if s0 > lo_r else lo_r
+                hi_ = s1 if s1 < hi_r else hi_r
                 if hi_ - lo_ <= _EPS_S:
                     continue
                 if j == -1:
