@@ -3,6 +3,7 @@
 
     python -m benchmarks.pipeline_speed [--repeat N] [--no-shade] [--json OUT] [--before JSON]
                                         [--core-root DIR] [--wall] [scene ...]
+    python -m benchmarks.pipeline_speed --render AFTER.json ... --before BEFORE.json
 
 Scenes: the peer's (D. Olbrich's C++ mesher) ``man``, ``waffle``, ``temple`` and
 ``eight-cubes`` (``tools/peer_scenes.load_obj``: the largest light of the file) with the
@@ -17,6 +18,8 @@ Per scene, each phase is timed on its own (best of ``--repeat`` runs):
 * casting: ``D1 cast`` (``cast.cast_d1_surfaces``, flatland), ``wedge cast``
   (``cast_wedge.cast_wedges``), ``other`` (D0 contact, light plane, HVE);
   ``EEE`` (``surfaces/eee``, when the tree has it) apart;
+* ``splitting``: snapping and splitting inside ``pipeline.build_mesh`` (from its last
+  casting progress report to its end);
 * ``mesh total``: ``pipeline.build_mesh`` end to end (finding + casting + snapping +
   splitting), timed separately (so it is not the sum of the columns above, which are
   re-run on their own);
@@ -44,7 +47,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PEER_DIR = os.path.join(ROOT, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh")
 PEER_SECONDS = {"man": 8.0, "waffle": 83.5, "temple": 0.67, "eight-cubes": 0.23}
 WALL = False
-PHASES = ["d1 find", "wedge find", "D1 cast", "wedge cast", "other", "EEE", "mesh total", "shade"]
+PHASES = ["d1 find", "wedge find", "D1 cast", "wedge cast", "other", "EEE", "splitting", "mesh total", "shade"]
 
 
 def _setup_path(core_root):
@@ -117,7 +120,22 @@ def measure(scene, repeat=1, shade=True) -> dict:
         r["EEE"] = None
     else:
         r["EEE"], _ = _best(lambda: find_eee_curves(scene, tol), repeat)
-    r["mesh total"], mr = _best(lambda: build_mesh(scene), repeat)
+    marks = {}
+    clock = time.perf_counter if WALL else time.process_time
+
+    def progress(phase, done, total):
+        marks[phase] = clock()
+
+    def run_mesh():
+        marks.clear()
+        marks["start"] = clock()
+        out = build_mesh(scene, progress=progress)
+        marks["end"] = clock()
+        return out
+
+    r["mesh total"], mr = _best(run_mesh, repeat)
+    # the pipeline's own phases in the same clock (last progress report of each phase)
+    r["splitting"] = marks["end"] - marks.get("casting", marks.get("finding", marks["start"]))
     r["pipeline seconds"] = {k: float(v) for k, v in mr.seconds.items()}
     r["shade"] = None
     if shade:
@@ -168,6 +186,8 @@ def main(argv=None):
     ap.add_argument("--before")
     ap.add_argument("--core-root")
     ap.add_argument("--wall", action="store_true", help="wall-clock seconds instead of CPU seconds")
+    ap.add_argument("--render", nargs="+", metavar="JSON",
+                    help="no measuring: merge these --json files (in order) and write the table")
     a = ap.parse_args(argv)
     global WALL
     WALL = a.wall
@@ -176,7 +196,11 @@ def main(argv=None):
                          + [f"s:{os.path.basename(p)[:-6]}" for p in
                             sorted(glob.glob(os.path.join(ROOT, "sample_scenes", "*.blend")))])
     results = {}
-    for name in names:
+    if a.render:
+        for path in a.render:
+            with open(path) as fh:
+                results.update(json.load(fh))
+    for name in ([] if a.render else names):
         scene = load(name)
         results[name] = measure(scene, a.repeat, shade=not a.no_shade)
         r = results[name]
