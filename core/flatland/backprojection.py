@@ -1306,7 +1306,8 @@ class Propagator:
             cert[sel] = c
         with np.errstate(invalid="ignore"):
             hmin = np.where(cert & (hc - ehc > 0), hc + ehc, np.inf)
-        self._rec = dict(row_rec=row_rec, row_rec_l=row_rec.tolist(), Xk=Xk, hc=hc, ehc=ehc, cert=cert, hmin=hmin,
+        self._rec = dict(row_rec=row_rec, row_rec_l=row_rec.tolist(), Xk=Xk, Xk_l=Xk.tolist(),
+                         hc_l=hc.tolist(), ehc_l=ehc.tolist(), cert_l=cert.tolist(), hc=hc, ehc=ehc, cert=cert, hmin=hmin,
                          mem={}, live=live, live_idx=np.nonzero(live)[0])
         return self._rec
 
@@ -1328,11 +1329,11 @@ class Propagator:
         it is compared with and at none of them) meets no blocking segment iff z is
         nearer to p* than X (the first blocking segment crossing the line)."""
         t = self._rec
-        k = int(t["Xk"][r])
+        k = t["Xk_l"][r]
         if k < 0:
             return True
-        if t["cert"][r]:
-            hc, ehc = float(t["hc"][r]), float(t["ehc"][r])
+        if t["cert_l"][r]:
+            hc, ehc = t["hc_l"][r], t["ehc_l"][r]
             if hc + ehc < 0 or hc - ehc > hz + ehz:
                 return True
             if hc - ehc > 0 and hc + ehc < hz - ehz:
@@ -1848,10 +1849,14 @@ class Propagator:
                       for q in queries], float).reshape(-1, 2)
         UI = np.array([q[0] for q in queries], np.int64)
         HU = H[UI]
-        HW = np.array([self._hf(tuple(w)) for w in W.tolist()], float)
+        dx_, dy_ = self.geom.d
+        # = self._hf(w) per row (the same float operations, elementwise)
+        HW = self.sc.sigma * (dx_ * (W[:, 1] - self.S0[1]) - dy_ * (W[:, 0] - self.S0[0]))
         self._wq = [(q[0], float(hw)) for q, hw in zip(queries, HW)]
-        ex, ey = RB[:, 0] - RA[:, 0], RB[:, 1] - RA[:, 1]
-        aex = np.abs(ex) + np.abs(ey)
+        if "ex" not in rw:
+            rw["ex"], rw["ey"] = RB[:, 0] - RA[:, 0], RB[:, 1] - RA[:, 1]
+            rw["aex"] = np.abs(rw["ex"]) + np.abs(rw["ey"])
+        ex, ey, aex = rw["ex"], rw["ey"], rw["aex"]
         # with the sweep's records only the live lines can be crossed (_rec_tables)
         m_eff = len(self._rec_tables()["live_idx"]) if self._recs is not None else m
         step = max(1, 1_000_000 // max(m_eff, 1))
