@@ -23,6 +23,8 @@ Per scene, each phase is timed on its own (best of ``--repeat`` runs):
 * ``mesh total``: ``pipeline.build_mesh`` end to end (finding + casting + snapping +
   splitting), timed separately (so it is not the sum of the columns above, which are
   re-run on their own);
+* ``mesh w/o EEE``, ``splitting w/o EEE``: the same without the EEE curves (when the
+  tree has them), i.e. what the pipeline cost before EEE surfaces were added;
 * ``shade``: the exact evaluator at every output corner's shading point
   (``benchmarks.mesh_error.dm_corner_points``, what the add-on shades), unless ``--no-shade``.
 
@@ -47,7 +49,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PEER_DIR = os.path.join(ROOT, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh")
 PEER_SECONDS = {"man": 8.0, "waffle": 83.5, "temple": 0.67, "eight-cubes": 0.23}
 WALL = False
-PHASES = ["d1 find", "wedge find", "D1 cast", "wedge cast", "other", "EEE", "splitting", "mesh total", "shade"]
+PHASES = ["d1 find", "wedge find", "D1 cast", "wedge cast", "other", "EEE", "splitting", "mesh total",
+          "splitting w/o EEE", "mesh w/o EEE", "shade"]
 
 
 def _setup_path(core_root):
@@ -137,6 +140,13 @@ def measure(scene, repeat=1, shade=True) -> dict:
     # the pipeline's own phases in the same clock (last progress report of each phase)
     r["splitting"] = marks["end"] - marks.get("casting", marks.get("finding", marks["start"]))
     r["pipeline seconds"] = {k: float(v) for k, v in mr.seconds.items()}
+    from core import pipeline
+
+    r["mesh w/o EEE"] = r["splitting w/o EEE"] = None
+    if "EEE" in pipeline.ALL_KINDS:
+        kinds = tuple(k for k in pipeline.ALL_KINDS if k != "EEE")
+        r["mesh w/o EEE"], _ = _best(lambda: build_mesh(scene, kinds=kinds, progress=progress), repeat)
+        r["splitting w/o EEE"] = clock() - marks.get("casting", marks.get("finding", 0.0))
     r["shade"] = None
     if shade:
         import numpy as np
@@ -170,7 +180,7 @@ def table(results, before=None) -> list:
         cells = []
         for p in PHASES:
             cells.append(f"{_f(b.get(p))} → {_f(r.get(p))}" if before else _f(r.get(p)))
-        total = r["mesh total"] + (r["shade"] or 0.0)
+        total = r["mesh total"] + (r.get("shade") or 0.0)
         peer = PEER_SECONDS.get(name.split(":", 1)[1]) if name.startswith("p:") else None
         lines.append(f"| {name} | {r['faces']} | {r['wedges']} | " + " | ".join(cells)
                      + f" | {_f(total)} | {_f(peer)} |")
@@ -199,7 +209,8 @@ def main(argv=None):
     if a.render:
         for path in a.render:
             with open(path) as fh:
-                results.update(json.load(fh))
+                for name, r in json.load(fh).items():  # later files fill in / override fields
+                    results.setdefault(name, {}).update({k: v for k, v in r.items() if v is not None})
     for name in ([] if a.render else names):
         scene = load(name)
         results[name] = measure(scene, a.repeat, shade=not a.no_shade)

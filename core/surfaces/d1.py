@@ -157,14 +157,12 @@ def light_chord(light_vertices: np.ndarray, n: np.ndarray, d: float, tol: float)
     misses the light or only touches a vertex, and the indices of light edges lying in it.
     """
     v = light_vertices
-    s = v @ n - d
+    s = (v @ n - d).tolist()  # the tests on plain floats: numpy's per-call cost dominates
     k = len(v)
-    on = np.abs(s) <= tol
-    if np.all(on):
+    on = [abs(x) <= tol for x in s]
+    if all(on):
         return None, []  # the light plane itself
-    if np.all(s > -tol) and not np.any(on):
-        return None, []
-    if np.all(s < tol) and not np.any(on):
+    if not any(on) and (all(x > -tol for x in s) or all(x < tol for x in s)):
         return None, []
     pts = []
     edges = []
@@ -218,6 +216,16 @@ class _Occluders:
             got = (ext.tolist(), table.interior.tolist(), table.face_offsets.tolist())
             self._extents[key] = got
         return got
+
+    def edge_faces(self, table: EdgeTable, e: int) -> set:
+        """The faces incident to edge ``e`` (cached per table)."""
+        key = ("faces", id(table))
+        got = self._extents.get(key)
+        if got is None:
+            faces, off = table.faces.tolist(), table.face_offsets.tolist()
+            got = [set(faces[off[i]:off[i + 1]]) for i in range(table.count)]
+            self._extents[key] = got
+        return got[e]
 
     def face_extent(self, table: EdgeTable, inc: int) -> float:
         """How far face ``inc`` reaches from its edge, measured along its interior direction."""
@@ -422,7 +430,7 @@ def _pair_parallel(occ, index, items, group, seen, add):
             ta = tabs[ti]
             tj, f = items[group[b]]
             tb = tabs[tj]
-            if ti == tj and set(ta.faces[ta.incidences(e)]) & set(tb.faces[tb.incidences(f)]):
+            if ti == tj and not occ.edge_faces(ta, e).isdisjoint(occ.edge_faces(tb, f)):
                 continue  # edges of the same face: that face's plane is case (b)
             n = m[j]
             if not (occ.grazes(ta, e, n) and occ.grazes(tb, f, n)):
