@@ -137,12 +137,24 @@ class FlatlandMesh:
     trace: dict = None            # per segment id: how its seed was obtained (debugging)
 
 
-def _exact_t(dep, a, b):
-    """Exact parameter along a->b of the deposit's line (scaled-integer arithmetic)."""
+def _exact_t(dep, a, b, rc=None):
+    """Exact parameter along a->b of the deposit's line (scaled-integer arithmetic;
+    ``rc``: a cache point -> its coordinates' integer ratios)."""
     L0, L1 = dep.L0, dep.L1
-    xs = (L0[0], L0[1], L1[0], L1[1], a[0], a[1], b[0], b[1])
-    if all(type(x) is float for x in xs):
-        r = [x.as_integer_ratio() for x in xs]
+    if rc is not None:
+        r = []
+        for p in (L0, L1, a, b):
+            q = rc.get(p)
+            if q is None:
+                if type(p[0]) is not float or type(p[1]) is not float:
+                    r = None
+                    break
+                q = rc[p] = (p[0].as_integer_ratio(), p[1].as_integer_ratio())
+            r += q
+    else:
+        xs = (L0[0], L0[1], L1[0], L1[1], a[0], a[1], b[0], b[1])
+        r = [x.as_integer_ratio() for x in xs] if all(type(x) is float for x in xs) else None
+    if r is not None:
         D = max([d for _, d in r])        # denominators are powers of two
         l0x, l0y, l1x, l1y, ax, ay, bx, by = [n * (D // d) for n, d in r]
         ex, ey = l1x - l0x, l1y - l0y
@@ -152,6 +164,34 @@ def _exact_t(dep, a, b):
     A = orient2d_exact(L0, L1, a)
     B = orient2d_exact(L0, L1, b)
     return A / (A - B)
+
+
+def _group_deposits(deps, a, b, rc):
+    """Deposits on segment a->b grouped by exact position (exact rational t, never a
+    tolerance), in increasing t, each group in deposit order: sorted by the correctly
+    rounded float of t (monotone in t), exact comparisons only inside runs of equal
+    floats."""
+    if len(deps) == 1:
+        return [([deps[0]], _exact_t(deps[0], a, b, rc))]
+    items = []
+    for d in deps:
+        te = _exact_t(d, a, b, rc)
+        items.append((te.numerator / te.denominator, te, d))
+    items.sort(key=lambda x: x[0])
+    groups = []
+    i, n = 0, len(items)
+    while i < n:
+        j = i + 1
+        while j < n and items[j][0] == items[i][0]:
+            j += 1
+        run = items[i:j] if j - i == 1 else sorted(items[i:j], key=lambda x: x[1])
+        for _, te, d in run:
+            if groups and groups[-1][1] == te:
+                groups[-1][0].append(d)
+            else:
+                groups.append(([d], te))
+        i = j
+    return groups
 
 
 def compute(scene: FlatlandScene, seeding: str = "propagate", verify: bool = False,
@@ -195,19 +235,11 @@ def _compute(scene, seeding, verify, link_filter):
     seeder = DirectSeeder(scene, geom, blockers, markers)
     # pass 1: points and dark cells of every segment
     plan = []
+    rc = {}
     for sg in scene.segments:
         deps = by_seg.get(sg.id, [])
         # group deposits by exact position (exact rational t, never a tolerance)
-        groups = []
-        if len(deps) == 1:
-            groups.append(([deps[0]], _exact_t(deps[0], sg.a, sg.b)))
-        elif deps:
-            for d, te in sorted([(d, _exact_t(d, sg.a, sg.b)) for d in deps],
-                                key=lambda x: x[1]):
-                if groups and groups[-1][1] == te:
-                    groups[-1][0].append(d)
-                else:
-                    groups.append(([d], te))
+        groups = _group_deposits(deps, sg.a, sg.b, rc) if deps else []
         fv = bool(res.fully_visible[sg.id]) if sg.blocking else False
         pts = []
         for ds, te in groups:
@@ -481,13 +513,15 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
         # the turn ends at the ray u->w (deposit link) or at S's direction (vertex link)
         d_w = (vpt, -1) if k is not None else (vpt, 1)
         if u not in prop._around:
-            us, targets = [u], {(sid, c)}
+            # batched with the next queued links' endpoints, one link per target segment
+            # (once a link seeds a segment, the fill along it usually settles the others)
+            us, targets = [u], {sid}
             for ln in itertools.islice(queue, 0, 256):
                 if len(us) >= 64:
                     break
-                if (ln[1], ln[2]) in targets or toks_of[ln[1]][ln[2]] is not None:
+                if ln[1] in targets or toks_of[ln[1]][ln[2]] is not None:
                     continue
-                targets.add((ln[1], ln[2]))
+                targets.add(ln[1])
                 us.append(ln[5])
             prop.around_many(us)
         sel = [x for x in prop.around(u) if arc.strictly_inside(x[0], d_w)]
@@ -540,19 +574,19 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
         got = walk_cache.get(key)
         if got is None:
             batch, keys = [(link[5], link[6], w)], [key]
-            targets = {(link[1], link[2])}
+            targets = {link[1]}          # one link per target segment (as for around)
             for ln in queue:
                 if len(batch) >= 64:
                     break
                 if ln[3] is None:          # vertex link: no walk
                     continue
                 kk = (ln[5], ln[1], ln[3])
-                if kk in walk_cache or kk in keys or (ln[1], ln[2]) in targets or \
+                if kk in walk_cache or kk in keys or ln[1] in targets or \
                         toks_of[ln[1]][ln[2]] is not None:
                     continue
                 batch.append((ln[5], ln[6], w_exact(ln)))
                 keys.append(kk)
-                targets.add((ln[1], ln[2]))
+                targets.add(ln[1])
             for kk, res in zip(keys, prop.walks(batch)):
                 walk_cache[kk] = res
             got = walk_cache[key]

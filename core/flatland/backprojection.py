@@ -891,12 +891,28 @@ class _Arc:
     """Exact angular order of directions around a point u, measured from ``d0`` in the
     sense ``rot`` (+1 counter-clockwise, -1 clockwise). A direction is (p, sgn) meaning
     sgn * (p - u) for a float point p."""
+    __slots__ = ("u", "d0", "rot", "_k1")
 
     def __init__(self, u, d0, rot):
         self.u, self.d0, self.rot = u, d0, rot
+        self._k1 = None
 
     def cross(self, d1, d2):
-        return d1[1] * d2[1] * orient2d(self.u, d1[0], d2[0])
+        """d1[1] d2[1] orient(u, p1, p2): orient2d's float filter inlined; 0 at once for
+        p1 == p2 (exactly collinear), the exact sign when the filter is undecided."""
+        p, q = d1[0], d2[0]
+        if p == q:
+            return 0
+        u = self.u
+        ux, uy = u
+        l_ = (p[0] - ux) * (q[1] - uy)
+        r_ = (p[1] - uy) * (q[0] - ux)
+        d_ = l_ - r_
+        if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
+            s = 1 if d_ > 0 else -1
+        else:
+            s = orient2d(u, p, q)
+        return s if d1[1] == d2[1] else -s
 
     def key(self, d):
         c = self.rot * self.cross(self.d0, d)
@@ -914,10 +930,18 @@ class _Arc:
         return -1 if c > 0 else (1 if c < 0 else 0)
 
     def strictly_inside(self, d, d1):
-        """d lies strictly between d0 and d1 (in the sense rot)."""
-        same0 = self.cross(self.d0, d) == 0 and \
-            self.d0[1] * d[1] * _dot_sign(self.u, self.d0[0], self.u, d[0]) > 0
-        return not same0 and self.cmp(d, d1) < 0
+        """d lies strictly between d0 and d1 (in the sense rot): = not (d along d0) and
+        cmp(d, d1) < 0, with key(d1) computed once per d1."""
+        c0 = self.rot * self.cross(self.d0, d)
+        if c0 == 0 and self.d0[1] * d[1] * _dot_sign(self.u, self.d0[0], self.u, d[0]) > 0:
+            return False                    # d along d0 (key 0, excluded)
+        kd = 0 if c0 > 0 else 1
+        k1 = self._k1
+        if k1 is None or k1[0] is not d1:
+            k1 = self._k1 = (d1, self.key(d1))
+        if kd != k1[1]:
+            return kd < k1[1]
+        return self.rot * self.cross(d, d1) > 0
 
 
 class Propagator:
@@ -1242,8 +1266,11 @@ class Propagator:
         row_rec = np.full(nR, -1, np.int64)
         if recs:
             lens, flat, off, pts_t, src_t, x_t, n0_t = self._rec_flat()
-            srcc = np.array(src_t, dtype=object)
-            s0m, s1m = srcc == "source0", srcc == "source1"
+            s0m = np.zeros(len(recs), bool)
+            s1m = np.zeros(len(recs), bool)
+            nz = [i for i, s_ in enumerate(src_t) if s_ is not None]
+            s0m[[i for i in nz if src_t[i] == "source0"]] = True
+            s1m[[i for i in nz if src_t[i] == "source1"]] = True
             # pair rows: their records (pairs() built from the records)
             row_rec[:nP] = self._pair_rid
             # source rows: every endpoint of a record through a source end
@@ -1541,7 +1568,7 @@ class Propagator:
             Rs.append(np.full(len(a), ri, np.int64))
         I, J, R = np.concatenate(Is), np.concatenate(Js), np.concatenate(Rs)
         I, J = np.minimum(I, J), np.maximum(I, J)
-        srt = np.lexsort((J, I))
+        srt = np.argsort(I * (len(self.P) + 1) + J, kind="stable")     # by (I, J)
         self._pairs = (I[srt], J[srt])
         self._pair_rid = R[srt]
         return self._pairs
@@ -1765,9 +1792,12 @@ class Propagator:
         np = self.np
         if not hasattr(self, "_poff"):
             I, J = self.pairs()
-            ends = np.concatenate([I, J])
-            oth = np.concatenate([J, I])
-            o = np.lexsort((oth, ends))
+            # sorted by (end, other): pairs() is sorted by (I, J) with I < J, so a stable
+            # sort by end of [(J, I) rows, then (I, J) rows] keeps, per end e, the partners
+            # below e (ascending) before those above it (ascending)
+            ends = np.concatenate([J, I])
+            oth = np.concatenate([I, J])
+            o = np.argsort(ends, kind="stable")
             self._poth = oth[o].tolist()
             self._prow = np.concatenate([np.arange(len(I)), np.arange(len(I))])[o].tolist()
             self._poff = np.searchsorted(ends[o], np.arange(len(self.P) + 1)).tolist()

@@ -729,7 +729,7 @@ class Sweep:
                     continue
             (pl if lr == p2sign else mi).append((seg, oxy, lr))
         iset = self._inc_set[e]
-        C = [x for x in stack if x not in iset]
+        C = list(stack) if iset.isdisjoint(stack) else [x for x in stack if x not in iset]
         ins = 0
         if C:
             segq, seg_xy = self._seg_q, self.seg_xy
@@ -844,12 +844,18 @@ class Sweep:
         ev = None
         if not self.force_kinetic and len(self.rays) >= self.batch_min_rays:
             ev = self._swap_events()
-        if ev is None:
-            self.mode = "kinetic"
-            self._events_kinetic()
-        else:
-            self.mode = "batch"
-            self._events_batch(ev)
+        try:
+            if ev is None:
+                self.mode = "kinetic"
+                self._events_kinetic()
+            else:
+                self.mode = "batch"
+                self._events_batch(ev)
+        finally:
+            # the swap closure refers back to the sweep (a reference cycle): dropped so
+            # the sweep's state is freed by reference counting, not left to the cyclic
+            # collector (its pass over ~7000 objects per 100 segments cost ~3 %)
+            self._swap2 = None
 
     def _events_kinetic(self):
         """Step 3, kinetic form: a heap of the adjacent pairs' collinearity parameters."""
@@ -1168,16 +1174,21 @@ class Sweep:
         for nxt in bounds:
             self.events += nxt - k
             self.swaps += nxt - k
-            for j in range(k, nxt):
-                a = EA[j]
-                i = pos[a]
-                # a precedes b (initial order) until their single swap
-                if pos[EA[j]] + 1 != pos[EB[j]]:
-                    raise AssertionError(f"swap event ({a}, {EB[j]}) of non-adjacent rays")
-                if codes is None:
+            if codes is None:
+                for a, b in zip(EA[k:nxt], EB[k:nxt]):
+                    i = pos[a]
+                    # a precedes b (initial order) until their single swap
+                    if i + 1 != pos[b]:
+                        raise AssertionError(f"swap event ({a}, {b}) of non-adjacent rays")
                     swap2(i, None)
-                else:
-                    swap2(i, None, FL[j], PUS[j], MVS[j], CS[j], MUS[j], PVS[j])
+            else:
+                for a, b, fl, pus, mvs, cs, mus, pvs in zip(
+                        EA[k:nxt], EB[k:nxt], FL[k:nxt], PUS[k:nxt], MVS[k:nxt], CS[k:nxt],
+                        MUS[k:nxt], PVS[k:nxt]):
+                    i = pos[a]
+                    if i + 1 != pos[b]:
+                        raise AssertionError(f"swap event ({a}, {b}) of non-adjacent rays")
+                    swap2(i, None, fl, pus, mvs, cs, mus, pvs)
             if nxt == K:
                 break
             ln, groups = multi[nxt]
