@@ -152,8 +152,10 @@ def replace_local(tokens, dep, before_side, pos_at_w):
         if dep.tag[0] in ("source0", "source1"):
             labels.add(dep.tag[0])
         core = (c1, c2, labels)
-        if isinstance(dep, _Dep):
-            dep.core = core
+        try:
+            dep.core = core             # _Dep and sweep Deposits (class default None)
+        except AttributeError:
+            pass
     lb_core, la_core = (core[0], core[1]) if before_side == "p1" else (core[1], core[0])
     labels = core[2]
     idx = [i for i, t in enumerate(tokens) if t[1] in labels]
@@ -1132,10 +1134,19 @@ class Propagator:
         rank = {e: i for i, e in enumerate(pts)}
         flags, coll = [], []
         marker, inc_xy = sw.marker, sw.inc_xy
+        l0x, l0y = L0
+        ldx, ldy = L1[0] - l0x, L1[1] - l0y
         for i, e in enumerate(pts):
             hp = hm = False
             for seg, other, oxy in inc_xy[e]:
-                lr = orient2d(L0, L1, oxy)
+                # = orient2d(L0, L1, oxy): its float filter inlined
+                l_ = ldx * (oxy[1] - l0y)
+                r_ = ldy * (oxy[0] - l0x)
+                d_ = l_ - r_
+                if abs(d_) > _ORIENT_BOUND * (abs(l_) + abs(r_)):
+                    lr = 1 if d_ > 0 else -1
+                else:
+                    lr = orient2d(L0, L1, oxy)
                 if lr == 0:
                     j = rank.get(other)
                     if j is not None and abs(j - i) == 1:

@@ -153,6 +153,37 @@ class Deposit:
     L1: tuple = None
 
 
+class _LazyS:
+    """The exact source parameter of a line (L0, L1), computed on first use (most
+    deposits never need it: only an update that inserts a run at the line's source point
+    reads ``Deposit.s_star``); shared by the deposits of one line."""
+    __slots__ = ("L", "v")
+
+    def __init__(self, L0, L1, S0, S1):
+        self.L, self.v = (L0, L1, S0, S1), None
+
+    def value(self):
+        if self.v is None:
+            self.v = line_source_param_exact(*self.L)
+        return self.v
+
+
+def _s_star_get(self):
+    s = self._s_star
+    if type(s) is _LazyS:
+        s = self._s_star = s.value()
+    return s
+
+
+def _s_star_set(self, v):
+    self._s_star = v
+
+
+# Deposit.s_star: the field, read through a property (a _LazyS is resolved on first use)
+Deposit.s_star = property(_s_star_get, _s_star_set)
+Deposit.core = None       # backprojection.replace_local's per-deposit cache (not a field)
+
+
 @dataclass
 class SweepResult:
     deposits: list
@@ -1282,7 +1313,7 @@ class Sweep:
             a_side = "p2" if orient2d(L0, L1, a) == p2sign else "p1"
             t = _line_seg_param(L0, L1, a, b)
             if s_exact is None:
-                s_exact = line_source_param_exact(L0, L1, S0, S1)
+                s_exact = _LazyS(L0, L1, S0, S1)
             deposits.append(Deposit(X, t, lab, lab, t1, t2, a_side, s_exact, L0=L0, L1=L1))
             return s_exact
 
