@@ -2124,10 +2124,16 @@ class Propagator:
         """First stage of :meth:`walks` for many lines: per link the rows whose endpoints
         lie in the bounding box of (S0, S1, u, w) (pairs) or (S, u, w) (lines through a
         source end S) -- every line crossing the stretch beyond its endpoints does, as
-        they lie on p*-z -- then the same certified tests as the dense stage."""
+        they lie on p*-z -- then the same certified tests as the dense stage.
+
+        Selection without a pass over every endpoint or row per link: pair rows whose
+        endpoints' bounding box lies in the link's box, from the rows sorted by least x
+        (or by least y, whichever slice is shorter: binary searches), then four exact
+        comparisons; lines through a source end from the endpoints sorted by angle
+        around it. Vectorised over blocks of links (index arithmetic), each link's rows
+        ascending as before."""
         np = self.np
         rw = self._rw
-        RA, RH, rk = rw["RA"], rw["RH"], rw["rk"]
         ra, rb = rw["ra"], rw["rb"]
         nP = rw["nP"]
         E = self._emit_arr
@@ -2135,20 +2141,18 @@ class Propagator:
         XY = self.XY
         X = XY[E]
         S0, S1 = self.S0, self.S1
-        eH = self._eH
         out = []
-        qs_, rs_ = [], []
-        tot = 0
         live = self._rec_tables()["live"] if self._recs is not None else None
-
-        def flush():
-            if not qs_:
-                return
-            qi = np.concatenate(qs_)
-            ri = np.concatenate(rs_)
-            qs_.clear()
-            rs_.clear()
-            out.append(self._walk_pairs(qi, ri, U, W, UI, HU, HW, ex, ey, aex))
+        m_all = nP + 2 * nE
+        bb = getattr(self, "_pair_bb", None)
+        if bb is None:
+            Ar, Br = XY[ra[:nP]], XY[rb[:nP]]
+            rx0, rx1 = np.minimum(Ar[:, 0], Br[:, 0]), np.maximum(Ar[:, 0], Br[:, 0])
+            ry0, ry1 = np.minimum(Ar[:, 1], Br[:, 1]), np.maximum(Ar[:, 1], Br[:, 1])
+            ox = np.argsort(rx0, kind="stable")
+            oy = np.argsort(ry0, kind="stable")
+            bb = self._pair_bb = (rx0, rx1, ry0, ry1, ox, rx0[ox], oy, ry0[oy])
+        rx0, rx1, ry0, ry1, ox, rx0s, oy, ry0s = bb
         # lines through a source end S and e: e lies on S-z, so its angle around S lies
         # between those of u and w (float angles, 1e-9 rad margin): a slice of the
         # endpoints sorted by angle around S
@@ -2164,33 +2168,50 @@ class Propagator:
             a_ = ang(S, X[:, 0], X[:, 1])
             o = np.argsort(a_, kind="stable")
             by_ang.append((o, a_[o], ang(S, U[:, 0], U[:, 1]), ang(S, W[:, 0], W[:, 1])))
-        for q in range(len(U)):
-            u, w = U[q], W[q]
-            mw = 4 * _EPS * (abs(w[0]) + abs(w[1])) + 1e-300
-            xs = [u[0], w[0], S0[0], S1[0]]
-            ys = [u[1], w[1], S0[1], S1[1]]
-            x0, x1, y0, y1 = min(xs) - mw, max(xs) + mw, min(ys) - mw, max(ys) + mw
-            inb = (X[:, 0] >= x0) & (X[:, 0] <= x1) & (X[:, 1] >= y0) & (X[:, 1] <= y1)
-            full = np.zeros(len(XY), bool)
-            full[E[inb]] = True
-            sel = [np.nonzero(full[ra[:nP]] & full[rb[:nP]])[0]]
+        # the links' boxes (the same float operations as per link, elementwise)
+        mw = 4 * _EPS * (np.abs(W[:, 0]) + np.abs(W[:, 1])) + 1e-300
+        x0 = np.minimum(np.minimum(U[:, 0], W[:, 0]), min(S0[0], S1[0])) - mw
+        x1 = np.maximum(np.maximum(U[:, 0], W[:, 0]), max(S0[0], S1[0])) + mw
+        y0 = np.minimum(np.minimum(U[:, 1], W[:, 1]), min(S0[1], S1[1])) - mw
+        y1 = np.maximum(np.maximum(U[:, 1], W[:, 1]), max(S0[1], S1[1])) + mw
+
+        def gather(start, ln):
+            """(owner, position) of the index ranges [start, start + ln) per link."""
+            T = int(ln.sum())
+            own = np.repeat(np.arange(len(ln)), ln)
+            pos = np.repeat(start - (np.cumsum(ln) - ln), ln) + np.arange(T)
+            return own, pos
+        nq = len(U)
+        blk = 256
+        for q0 in range(0, nq, blk):
+            q1 = min(nq, q0 + blk)
+            sl = slice(q0, q1)
+            i0 = np.searchsorted(rx0s, x0[sl])
+            i1 = np.searchsorted(rx0s, x1[sl], side="right")
+            j0 = np.searchsorted(ry0s, y0[sl])
+            j1 = np.searchsorted(ry0s, y1[sl], side="right")
+            usex = (i1 - i0) <= (j1 - j0)
+            own, pos = gather(np.where(usex, i0, j0), np.where(usex, i1 - i0, j1 - j0))
+            cnd = np.where(usex[own], ox[pos], oy[pos])
+            g = own + q0
+            inb = (rx0[cnd] >= x0[g]) & (rx1[cnd] <= x1[g]) & (ry0[cnd] >= y0[g]) \
+                & (ry1[cnd] <= y1[g])
+            Qs, Rs = [g[inb]], [cnd[inb]]
             for base, (o, a_s, au, aw) in zip((nP, nP + nE), by_ang):
-                lo = min(au[q], aw[q]) - 1e-9
-                hi = max(au[q], aw[q]) + 1e-9
-                i0 = int(np.searchsorted(a_s, lo))
-                i1 = int(np.searchsorted(a_s, hi, side="right"))
-                sel.append(base + np.sort(o[i0:i1]))
-            r = np.concatenate(sel)
+                lo = np.minimum(au[sl], aw[sl]) - 1e-9
+                hi = np.maximum(au[sl], aw[sl]) + 1e-9
+                k0 = np.searchsorted(a_s, lo)
+                k1 = np.searchsorted(a_s, hi, side="right")
+                own, pos = gather(k0, np.maximum(k1 - k0, 0))
+                Qs.append(own + q0)
+                Rs.append(base + o[pos])
+            qi, r = np.concatenate(Qs), np.concatenate(Rs)
             if live is not None:
-                r = r[live[r]]
+                k = live[r]
+                qi, r = qi[k], r[k]
             if len(r):
-                qs_.append(np.full(len(r), q, np.int64))
-                rs_.append(r)
-                tot += len(r)
-                if tot > 1_000_000:
-                    flush()
-                    tot = 0
-        flush()
+                srt = np.argsort(qi * m_all + r, kind="stable")     # by link, then row
+                out.append(self._walk_pairs(qi[srt], r[srt], U, W, UI, HU, HW, ex, ey, aex))
         return out
 
     def _clear_items(self, items, U, W, exact_tz, degen=None):
