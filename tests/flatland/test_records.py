@@ -155,3 +155,22 @@ def test_vertex_links_on_polylines():
     # free sector from T's lit side to S's lit side rarely holds a ray beyond u from the
     # source); scene_for(982) has one
     assert n_vertex > 30 and n_rot >= 1, (n_vertex, n_rot)
+
+
+def test_full_compute_without_records_equals_direct_seeding(monkeypatch):
+    """The records-off path end to end (``Propagator.use_records = False``: pairs from
+    the window enumeration, case vi by the per-line crosser search): every propagated
+    seed equals the direct visibility computation (verify=True), and the whole mesh
+    equals the one seeded directly everywhere (``seeding="direct"``, no propagation);
+    propagation must really run."""
+    monkeypatch.setattr(Propagator, "use_records", False)
+    n_prop = 0
+    for sc in _scenes(n_grid=300, n_float=20, seed=5):
+        m = flatland.compute(sc, verify=True)
+        ref = flatland.compute(sc, seeding="direct")
+        for a, b in zip(m.segments, ref.segments):
+            assert [p.t_exact for p in a.points] == [p.t_exact for p in b.points]
+            assert [c.tokens for c in a.cells] == [c.tokens for c in b.cells], a.id
+            assert a.fully_visible == b.fully_visible
+        n_prop += m.propagated_seeds
+    assert n_prop > 100, n_prop

@@ -78,9 +78,15 @@ def test_pairs_window_enumeration_equals_all_pairs():
     for sc in scenes:
         sw = Sweep(sc)
         sw.run()
-        p = Propagator(sw, Geometry(sc))
-        got, ref = p.pairs(), p._pairs_bruteforce()
+        g = Geometry(sc)
+        p = Propagator(sw, g)
+        p._recs = None                    # the window enumeration (no sweep records)
+        ref = p._pairs_bruteforce()
+        got = p.pairs()
         assert got[0].tolist() == ref[0].tolist() and got[1].tolist() == ref[1].tolist()
+        # the default, from the sweep's line records: the same pairs
+        rec = Propagator(sw, g).pairs()
+        assert rec[0].tolist() == ref[0].tolist() and rec[1].tolist() == ref[1].tolist()
         n_pairs += len(ref[0])
     assert n_pairs > 2000
 
