@@ -52,7 +52,9 @@ not in front of its plane: the ray leaves the solid there, so the receiver lies 
 and is visible where the ray meets it from the front.
 
 Batching: :class:`_Batch` slices the scene by all wedge planes at once
-(:func:`core.slicing.slice_planes`) and computes the frames, clipping, ``s``-intervals and
+(:func:`core.slicing.slice_planes`, skipping faces wholly outside the wedge's sector, the
+cone ``gA . x >= 0, gB . x >= 0`` holding T and, for VE, C; for EV and EEV C is the opposite
+cone) and computes the frames, clipping, ``s``-intervals and
 affine ``u`` of every (wedge, segment) row with numpy; only the interval logic of each wedge
 (``upper_envelope`` and the receivers' visible parts) runs per wedge, on Python floats.
 
