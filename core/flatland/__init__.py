@@ -137,24 +137,35 @@ class FlatlandMesh:
     trace: dict = None            # per segment id: how its seed was obtained (debugging)
 
 
+def _scaled_points(points):
+    """{point: (X, Y)} integer coordinates of float points on one common power-of-two
+    scale (x = X / D for one D over all of them): exact 2x2 determinants of these points
+    by plain integer arithmetic (:func:`_exact_t`)."""
+    rat = {}
+    for p in points:
+        if type(p[0]) is float and type(p[1]) is float and p not in rat:
+            rat[p] = (p[0].as_integer_ratio(), p[1].as_integer_ratio())
+    if not rat:
+        return {}
+    D = max(max(rx[1], ry[1]) for rx, ry in rat.values())      # denominators: powers of 2
+    return {p: (rx[0] * (D // rx[1]), ry[0] * (D // ry[1])) for p, (rx, ry) in rat.items()}
+
+
 def _exact_t(dep, a, b, rc=None):
     """Exact parameter along a->b of the deposit's line (scaled-integer arithmetic;
-    ``rc``: a cache point -> its coordinates' integer ratios)."""
+    ``rc``: :func:`_scaled_points` of the scene's points, the common scale cancels)."""
     L0, L1 = dep.L0, dep.L1
     if rc is not None:
-        r = []
-        for p in (L0, L1, a, b):
-            q = rc.get(p)
-            if q is None:
-                if type(p[0]) is not float or type(p[1]) is not float:
-                    r = None
-                    break
-                q = rc[p] = (p[0].as_integer_ratio(), p[1].as_integer_ratio())
-            r += q
-    else:
-        xs = (L0[0], L0[1], L1[0], L1[1], a[0], a[1], b[0], b[1])
-        r = [x.as_integer_ratio() for x in xs] if all(type(x) is float for x in xs) else None
-    if r is not None:
+        q0, q1, qa, qb = rc.get(L0), rc.get(L1), rc.get(a), rc.get(b)
+        if q0 is not None and q1 is not None and qa is not None and qb is not None:
+            l0x, l0y = q0
+            ex, ey = q1[0] - l0x, q1[1] - l0y
+            A = ex * (qa[1] - l0y) - ey * (qa[0] - l0x)
+            B = ex * (qb[1] - l0y) - ey * (qb[0] - l0x)
+            return Fraction(A, A - B)
+    xs = (L0[0], L0[1], L1[0], L1[1], a[0], a[1], b[0], b[1])
+    if all(type(x) is float for x in xs):
+        r = [x.as_integer_ratio() for x in xs]
         D = max([d for _, d in r])        # denominators are powers of two
         l0x, l0y, l1x, l1y, ax, ay, bx, by = [n * (D // d) for n, d in r]
         ex, ey = l1x - l0x, l1y - l0y
@@ -235,7 +246,7 @@ def _compute(scene, seeding, verify, link_filter):
     seeder = DirectSeeder(scene, geom, blockers, markers)
     # pass 1: points and dark cells of every segment
     plan = []
-    rc = {}
+    rc = _scaled_points(list(scene.endpoints) + [scene.s0, scene.s1])
     for sg in scene.segments:
         deps = by_seg.get(sg.id, [])
         # group deposits by exact position (exact rational t, never a tolerance)
