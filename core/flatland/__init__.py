@@ -499,11 +499,14 @@ def _propagate(scene, sw, geom, plan, toks_of, trace, need, fill, seed_directly,
         lst.sort(key=lambda x: x[0])
 
     known_set = set()
+    # cells that never get tokens (not emitting): a segment is known when its row holds
+    # no other None (fill never crosses into them, no seed or link targets them)
+    n_dark = [len(p[4]) - sum(p[4]) for p in plan]
 
     def known(sid):
         if sid in known_set:
             return True
-        if all(t is not None for t, e in zip(toks_of[sid], plan[sid][4]) if e):
+        if toks_of[sid].count(None) == n_dark[sid]:
             known_set.add(sid)
             return True
         return False

@@ -1768,6 +1768,31 @@ class Propagator:
                              np.broadcast_to(np.array(S1, float), (nE, 2))]).reshape(-1, 2)
         RB = XY[rb].reshape(-1, 2)
         RH = np.concatenate([np.maximum(H[I], H[J]), H[E], H[E]])
+        dd = np.array(self.geom.d, float)
+        # float height errors: H = sig * d x (p - S0), |error| <= eH for every point used
+        ext = np.abs(XY).max() if len(XY) else 0.0
+        ext = max(ext, np.abs(np.array([S0, S1], float)).max())
+        self._eH = 16 * _EPS * (abs(dd[0]) + abs(dd[1])) * (2 * ext + 1e-300)
+        # PS, ePS: built on first use (:meth:`_rows_ps`; only the crosser search needs them)
+        self._rw = dict(RA=RA, RB=RB, RH=RH, ra=ra, rb=rb, rk=rk, nP=nP)
+        self._kN = len(self.P) + 1
+        self._pkeys = I * self._kN + J              # sorted: pairs() is sorted by (I, J)
+        self._epos = {e: k for k, e in enumerate(self.emit)}
+        self._members = {}
+        return self._rw
+
+    def _rows_ps(self):
+        """:meth:`_rows`' float source points PS of the rows (the line's meeting point
+        with the source) with absolute error bounds ePS, built once."""
+        rw = self._rows()
+        if "PS" in rw:
+            return rw
+        np = self.np
+        I, J = self.pairs()
+        XY = self.XY
+        S0, S1 = self.S0, self.S1
+        nP, nE = len(I), len(self.emit)
+        RA = rw["RA"]
         # source points of the pair lines: p* = S0 + s d, s = oa / (oa - ob)
         a0, b0 = XY[I], XY[J]
         ex, ey = b0[:, 0] - a0[:, 0], b0[:, 1] - a0[:, 1]
@@ -1785,18 +1810,9 @@ class Propagator:
         PSp = np.array(S0, float)[None, :] + s[:, None] * dd[None, :]
         mag = np.abs(S0[0]) + np.abs(S0[1]) + np.abs(S1[0]) + np.abs(S1[1])
         ePSp = es * (abs(dd[0]) + abs(dd[1])) + 4 * _EPS * mag
-        PS = np.concatenate([PSp.reshape(-1, 2), RA[nP:]]).reshape(-1, 2)
-        ePS = np.concatenate([ePSp, np.zeros(2 * nE)])
-        # float height errors: H = sig * d x (p - S0), |error| <= eH for every point used
-        ext = np.abs(XY).max() if len(XY) else 0.0
-        ext = max(ext, np.abs(np.array([S0, S1], float)).max())
-        self._eH = 16 * _EPS * (abs(dd[0]) + abs(dd[1])) * (2 * ext + 1e-300)
-        self._rw = dict(RA=RA, RB=RB, RH=RH, ra=ra, rb=rb, rk=rk, PS=PS, ePS=ePS, nP=nP)
-        self._kN = len(self.P) + 1
-        self._pkeys = I * self._kN + J              # sorted: pairs() is sorted by (I, J)
-        self._epos = {e: k for k, e in enumerate(self.emit)}
-        self._members = {}
-        return self._rw
+        rw["PS"] = np.concatenate([PSp.reshape(-1, 2), RA[nP:]]).reshape(-1, 2)
+        rw["ePS"] = np.concatenate([ePSp, np.zeros(2 * nE)])
+        return rw
 
     def _partners(self, u):
         """Endpoints e with a row (u, e) in :meth:`pairs`, ascending."""
@@ -2365,7 +2381,7 @@ class Propagator:
             for r in new.tolist():
                 self._cr[r] = ([], [], [], [])
             return
-        rw = self._rw
+        rw = self._rows_ps()
         A, B = self.BA, self.BB
         eH = self._eH
         nb = len(A)
