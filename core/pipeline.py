@@ -162,6 +162,14 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
             return True
 
         res.curves.extend(cast_wedges(scene, wedges, grid=grid, tol=tol, progress=wedge_progress))
+    if "EEE" in kinds and res.eee_stats.get("curves"):
+        from .surfaces.eee import drop_shadowed_duplicates
+
+        eee = [c for c in res.curves if c.kind == CurveKind.EEE]
+        rest = [c for c in res.curves if c.kind != CurveKind.EEE]
+        kept = drop_shadowed_duplicates(eee, rest, 2.0 * tol)
+        res.eee_stats["dropped_duplicates"] = len(eee) - len(kept)
+        res.curves = rest + kept
     res.seconds["casting"] = time.perf_counter() - t0
     report("casting", 1, 1)
     return res
@@ -216,6 +224,37 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None) -> list:
     return [c for c in out if c.length > tol]
 
 
+def _douglas_peucker(p: np.ndarray, eps: float) -> np.ndarray:
+    if len(p) <= 2:
+        return p
+    a, b = p[0], p[-1]
+    u = b - a
+    L = float(np.linalg.norm(u))
+    d = (np.linalg.norm(np.cross(p[1:-1] - a, u), axis=1) / L) if L > 0 else np.linalg.norm(p[1:-1] - a, axis=1)
+    i = int(np.argmax(d)) + 1
+    if d[i - 1] <= eps:
+        return np.array([a, b])
+    return np.concatenate([_douglas_peucker(p[:i + 1], eps)[:-1], _douglas_peucker(p[i:], eps)])
+
+
+def simplify_polylines(curves: list, eps: float) -> list:
+    """Drop the interior points of polyline curves (EEE conic arcs) that lie within ``eps``
+    (the arrangement's snap distance) of the chord of their neighbours (Douglas-Peucker):
+    they add vertices but no shape, and runs of nearly collinear points close together make
+    slivers that the float32 CDT cannot triangulate (a whole receiving face was left
+    unsplit on a torus whose EEE arcs are straight)."""
+    from .curves import Curve
+
+    out = []
+    for c in curves:
+        if len(c.points) > 2:
+            q = _douglas_peucker(c.points, eps)
+            if len(q) < len(c.points):
+                c = Curve(c.kind, q, c.receiver, c.generators, c.surface)
+        out.append(c)
+    return out
+
+
 def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | None = None,
                evaluator=None) -> MeshResult:
     """Curves, then every receiver split along them (phases 1-3 of the module docstring).
@@ -230,6 +269,7 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     # can sit up to ~1.5 tol from the point it stands for: merge within 4 tol.
     moved: dict = {}
     curves.curves = snap_endpoints(curves.curves, 4.0 * coplanarity_tolerance(scene), moved)
+    curves.curves = simplify_polylines(curves.curves, DEFAULT_RELATIVE_TOL * scene.scale)
     curves.snapped = {m: np.array(v) for m, v in moved.items()}
     report = progress or _noop
     t0 = time.perf_counter()
