@@ -16,11 +16,11 @@ step removes everything it made.
 from __future__ import annotations
 
 import bpy
-from bpy.props import FloatProperty, IntProperty
+from bpy.props import EnumProperty, FloatProperty, IntProperty
 
 from . import job as jobmod
 from .errors import DMError
-from .properties import DEFAULT_DISK_SEGMENTS, REFINE_ERROR
+from .properties import DEFAULT_DISK_SEGMENTS, REFINE_ERROR, SHADING
 from .read_scene import pick_light, pick_receivers
 
 #: Seconds of evaluation per timer tick in modal mode.
@@ -28,7 +28,7 @@ TICK_BUDGET = 0.1
 _NAVIGATION = {"MIDDLEMOUSE", "WHEELUPMOUSE", "WHEELDOWNMOUSE", "TRACKPADPAN", "TRACKPADZOOM", "MOUSEMOVE"}
 
 
-def start_from_context(context, segments: int, refine: float = 0.0) -> jobmod.BakeJob:
+def start_from_context(context, segments: int, refine: float = 0.0, shading: str = "EVALUATE") -> jobmod.BakeJob:
     if context.mode != "OBJECT":
         raise DMError("Switch to Object Mode first")
     selected = list(context.selected_objects)
@@ -39,7 +39,7 @@ def start_from_context(context, segments: int, refine: float = 0.0) -> jobmod.Ba
     receivers = pick_receivers(selected)
     return jobmod.start(
         context.scene, context.view_layer, context.evaluated_depsgraph_get(), light, receivers, segments,
-        refine=refine if refine > 0 else None,
+        refine=refine if refine > 0 else None, shading=shading.lower(),
     )
 
 
@@ -61,13 +61,15 @@ class OBJECT_OT_discontinuity_mesh(bpy.types.Operator):
 
     refine_error: FloatProperty(**REFINE_ERROR)
 
+    shading: EnumProperty(**SHADING)
+
     @classmethod
     def poll(cls, context):
         return context.scene is not None
 
     def _start(self, context):
         try:
-            return start_from_context(context, self.disk_segments, self.refine_error)
+            return start_from_context(context, self.disk_segments, self.refine_error, self.shading)
         except DMError as e:
             self.report({"ERROR"}, str(e))
             return None

@@ -19,11 +19,13 @@ def _draw_common(layout, context):
         if light.data.spread < math.pi * (1.0 - 1e-6):
             layout.label(text="Spread must be 180\N{DEGREE SIGN}", icon="ERROR")
     layout.prop(scene, "dm_refine_error")
+    layout.prop(scene, "dm_shading")
     receivers = [o for o in context.selected_objects if o.type == "MESH"]
     layout.label(text=f"Receivers: {len(receivers)} selected mesh object{'s' if len(receivers) != 1 else ''}")
     op = layout.operator(OBJECT_OT_discontinuity_mesh.bl_idname, icon="LIGHT_AREA")
     op.disk_segments = scene.dm_disk_segments
     op.refine_error = scene.dm_refine_error
+    op.shading = scene.dm_shading
 
 
 class DATA_PT_discontinuity_mesh(bpy.types.Panel):

@@ -1,9 +1,9 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Blender properties the add-on adds: a per-object occluder opt-out, the disk
-polygonisation setting and the optional in-cell refinement target."""
+polygonisation setting, the optional in-cell refinement target and the shading method."""
 
 import bpy
-from bpy.props import BoolProperty, FloatProperty, IntProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
 
 #: Default number of sides of the regular polygon standing in for DISK/ELLIPSE lights.
 DEFAULT_DISK_SEGMENTS = 32
@@ -20,6 +20,20 @@ REFINE_ERROR = dict(
     max=1.0,
     precision=4,
     step=0.1,
+)
+
+
+#: How output corners are shaded (addon/job.py), shared by the scene setting and the operator.
+SHADING = dict(
+    name="Shading",
+    description="How the output corners are shaded (the same values either way)",
+    items=[
+        ("EVALUATE", "Per Vertex", "The exact evaluator at every output corner (default; usually faster)"),
+        ("PROPAGATE", "Propagated",
+         "Backprojections propagated from cell to cell (Ghali & Stewart 1996, sections 2.2 and 4); "
+         "corners where a check fails are evaluated exactly"),
+    ],
+    default="EVALUATE",
 )
 
 
@@ -45,10 +59,12 @@ def register():
         max=4096,
     )
     bpy.types.Scene.dm_refine_error = FloatProperty(**REFINE_ERROR)
+    bpy.types.Scene.dm_shading = EnumProperty(**SHADING)
 
 
 def unregister():
     for owner, name in ((bpy.types.Scene, "dm_disk_segments"), (bpy.types.Scene, "dm_refine_error"),
+                        (bpy.types.Scene, "dm_shading"),
                         (bpy.types.Object, "dm_exclude_occluder")):
         if hasattr(owner, name):
             delattr(owner, name)

@@ -1042,12 +1042,14 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
                 log.info("propagation fallback on mesh %d cell %d (differs from brute force)", mid, c)
                 cells[c] = CellBackprojection(topo, table, source="fallback")
     # vertices where the evaluator's convention differs from the cell's limit: contact (D0)
-    # curves, where irradiance itself jumps, and face-plane D1 traces (the evaluator ignores
-    # a face whose plane passes within its tolerance of x: a difference of the order of
-    # that tolerance, above the 1e-10 agreement)
+    # curves, where irradiance itself jumps, and D1 curves: at a face-plane trace the
+    # evaluator ignores a face whose plane passes within its tolerance of x, and a vertex
+    # the arrangement snapped within its tolerance of any D1 curve may lie just across it,
+    # where the first derivative jumps: a difference of the order of that distance, above
+    # the 1e-10 agreement (a D2 curve's is of its square)
     d0 = set()
     segs = [sg for c in g.by_face.values() for cv in c
-            if cv.kind == CurveKind.D0 or (cv.kind == CurveKind.D1 and any(t[0] == "face" for t in cv.generators))
+            if cv.kind in (CurveKind.D0, CurveKind.D1)
             for sg in cv.segments()]
     if segs:
         A = np.array([sg[0] for sg in segs])

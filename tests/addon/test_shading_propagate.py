@@ -75,3 +75,35 @@ def test_cli_stats_report_fallbacks(dm, tmp_path):
                           os.path.join(SAMPLES, "box_on_floor.blend"), "--out", str(out), "--shading", "nope"],
                          capture_output=True, text=True, cwd=ROOT)
     assert bad.returncode == 2 and "shading" in bad.stderr
+
+
+@pytest.mark.xfail(strict=True, reason="a small triangle of light (light edge 3, a box edge, the roof's edge) "
+                   "appears inside a cell: an EEE curve the mesh lacks")
+def test_operator_propagated_equals_per_vertex(empty_scene, dm):
+    """The operator's Shading option: a rotated box over a grid floor and a smooth-shaded
+    roof (corner normals differ from the faces': those corners are evaluated exactly),
+    propagated against per-vertex values."""
+    from conftest import add_area_light, add_box, add_mesh, corner_colors, select
+
+    light = add_area_light(location=(0.2, 0.1, 2.0), size=0.8, energy=300)
+    n = 7
+    xs = np.linspace(-2, 2, n)
+    floor = add_mesh("Floor", [(x, y, 0.0) for y in xs for x in xs],
+                     [(j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i)
+                      for j in range(n - 1) for i in range(n - 1)])
+    add_box("Box", location=(0.1, 0.0, 0.3), rotation=(0, 0, 0.4))
+    roof = add_mesh("Roof", [(-1, -1, 0.8), (0, -1, 1.2), (0, 1, 1.2), (-1, 1, 0.8)], [(0, 1, 2, 3)], smooth=True,
+                    location=(1.2, 0.0, 0.0))
+    vals = {}
+    for mode in ("EVALUATE", "PROPAGATE"):
+        select([floor, roof, light], active=light)
+        assert bpy.ops.object.discontinuity_mesh(shading=mode) == {"FINISHED"}
+        suffix = "" if mode == "EVALUATE" else ".001"
+        vals[mode] = [corner_colors(bpy.data.objects[f"{o} DM{suffix}"])[:, :3] for o in ("Floor", "Roof")]
+    for a, b in zip(vals["EVALUATE"], vals["PROPAGATE"]):
+        assert a.shape == b.shape
+        # stored as float32: equal up to one rounding of the float64 values
+        bound = 1e-10 * max(float(a.max()), 1e-300) + 2.0 ** -23 * np.abs(a)
+        bad = np.flatnonzero(np.any(np.abs(b - a) > bound, axis=1))
+        assert not len(bad), (len(bad), len(a), a[bad[:5], 0], b[bad[:5], 0])
+    assert vals["EVALUATE"][0].min() < 0.5 * vals["EVALUATE"][0].max()  # a real shadow
