@@ -764,3 +764,33 @@ def _polyline_batch(fd, runs):
         ss = sorted({a for a, _ in done[i]} | {b for _, b in done[i]})
         out.append(np.array([X[i][s] for s in ss]))
     return out
+
+
+def drop_shadowed_duplicates(eee: list, others: list, dist: float) -> list:
+    """EEE curves minus those running within ``dist`` of curves already kept on the same
+    receiving face along their whole length (points and chord midpoints). Near a D1 plane
+    the event of an occluder edge nearly parallel to a light edge and that of the light edge
+    itself lie a fraction of ``tol`` apart: one curve stands for both (within the snapping
+    distance the cell oracle allows), and the face splitter is spared two polylines crossing
+    at grazing angles. ``others`` are kept first, then EEE curves with a light edge, then the
+    rest, in order."""
+    by_face: dict = {}
+    for c in others:
+        by_face.setdefault(c.receiver, []).append(c.segments())
+    order = sorted(range(len(eee)), key=lambda i: (eee[i].generators[0][0] != "light-edge", i))
+    keep = [False] * len(eee)
+    for i in order:
+        c = eee[i]
+        segs = by_face.get(c.receiver)
+        if segs:
+            S = np.concatenate(segs)
+            a, u = S[:, 0], S[:, 1] - S[:, 0]
+            q = np.concatenate([c.points, 0.5 * (c.points[:-1] + c.points[1:])])
+            w = np.clip(np.einsum("qij,ij->qi", q[:, None, :] - a[None], u) / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300),
+                        0.0, 1.0)
+            d = np.linalg.norm(a[None] + w[:, :, None] * u[None] - q[:, None, :], axis=2).min(axis=1)
+            if np.all(d <= dist):
+                continue
+        keep[i] = True
+        by_face.setdefault(c.receiver, []).append(c.segments())
+    return [c for c, k in zip(eee, keep) if k]
