@@ -774,23 +774,33 @@ def drop_shadowed_duplicates(eee: list, others: list, dist: float) -> list:
     distance the cell oracle allows), and the face splitter is spared two polylines crossing
     at grazing angles. ``others`` are kept first, then EEE curves with a light edge, then the
     rest, in order."""
-    by_face: dict = {}
+    by_face: dict = {}  # receiver -> [list of (k, 2, 3) segment blocks, concatenation or None]
     for c in others:
-        by_face.setdefault(c.receiver, []).append(c.segments())
+        by_face.setdefault(c.receiver, [[], None])[0].append(c.segments())
     order = sorted(range(len(eee)), key=lambda i: (eee[i].generators[0][0] != "light-edge", i))
     keep = [False] * len(eee)
     for i in order:
         c = eee[i]
-        segs = by_face.get(c.receiver)
-        if segs:
-            S = np.concatenate(segs)
-            a, u = S[:, 0], S[:, 1] - S[:, 0]
-            q = np.concatenate([c.points, 0.5 * (c.points[:-1] + c.points[1:])])
-            w = np.clip(np.einsum("qij,ij->qi", q[:, None, :] - a[None], u) / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300),
-                        0.0, 1.0)
-            d = np.linalg.norm(a[None] + w[:, :, None] * u[None] - q[:, None, :], axis=2).min(axis=1)
-            if np.all(d <= dist):
-                continue
+        entry = by_face.get(c.receiver)
+        if entry is not None and entry[0]:
+            if entry[1] is None:
+                S = np.concatenate(entry[0])
+                entry[1] = (S, S.min(axis=1), S.max(axis=1))
+            S, lo, hi = entry[1]
+            # only the segments whose bounding box comes within ``dist`` of the curve's
+            cl, ch = c.points.min(axis=0) - dist, c.points.max(axis=0) + dist
+            near = np.all((hi >= cl) & (lo <= ch), axis=1)
+            if np.any(near):
+                Sn = S[near]
+                a, u = Sn[:, 0], Sn[:, 1] - Sn[:, 0]
+                q = np.concatenate([c.points, 0.5 * (c.points[:-1] + c.points[1:])])
+                w = np.clip(np.einsum("qij,ij->qi", q[:, None, :] - a[None], u)
+                            / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300), 0.0, 1.0)
+                d = np.linalg.norm(a[None] + w[:, :, None] * u[None] - q[:, None, :], axis=2).min(axis=1)
+                if np.all(d <= dist):
+                    continue
         keep[i] = True
-        by_face.setdefault(c.receiver, []).append(c.segments())
+        entry = by_face.setdefault(c.receiver, [[], None])
+        entry[0].append(c.segments())
+        entry[1] = None
     return [c for c, k in zip(eee, keep) if k]

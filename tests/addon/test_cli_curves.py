@@ -50,7 +50,7 @@ def test_curves_object_and_d1_stats(box_blend, tmp_path):
     # absorbed by D1 planes: each light edge with the near top corners (8 EV), each light
     # vertex with the four vertical edges (8 VE).
     assert np.bincount(kinds, minlength=4).tolist() == [4, 12, 8, 8]
-    assert st["curves"] == {"D0": 4, "D1": 12, "EV": 8, "VE": 8, "EEV": 0, "HVE": 0}  # a convex box: no EEV
+    assert st["curves"] == {"D0": 4, "D1": 12, "EV": 8, "VE": 8, "EEE": 0, "EEV": 0, "HVE": 0}  # a convex box: no EEV, no EEE
     co = np.array([tuple(v.co) for v in me.vertices])
     e = np.array([tuple(ed.vertices) for ed in me.edges])
     d1 = co[e[kinds == 1]]
