@@ -612,7 +612,7 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
         H = _faces_batch(fd, rows, S)
         st["lines_with_receiver"] = sum(1 for h in H if h)
         runs = []  # (range, face, lo, hi, interior samples)
-        ends = []  # (run index, which end, row, face, s_in, s_out)
+        ends = []  # (run index, which end, row, face, s_in, s_out, faces at the two samples)
         for r in range(nr):
             Sr = S[r * _SAMPLES:(r + 1) * _SAMPLES]
             Hr = H[r * _SAMPLES:(r + 1) * _SAMPLES]
@@ -633,16 +633,22 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
                     ri = len(runs)
                     runs.append([r, f, float(Sr[j]), float(Sr[k]), [float(s) for s in Sr[j + 1:k]]])
                     if j > 0:
-                        ends.append((ri, 2, r, f, float(Sr[j]), float(Sr[j - 1])))
+                        ends.append((ri, 2, r, f, float(Sr[j]), float(Sr[j - 1]), set(Hr[j]) | set(Hr[j - 1])))
                     if k < n - 1:
-                        ends.append((ri, 3, r, f, float(Sr[k]), float(Sr[k + 1])))
+                        ends.append((ri, 3, r, f, float(Sr[k]), float(Sr[k + 1]), set(Hr[k]) | set(Hr[k + 1])))
                     j = k + 1
-        if ends:
-            located = _bisect_batch(fd, np.array([e[2] for e in ends]), np.array([e[3] for e in ends]),
-                                    np.array([e[4] for e in ends]), np.array([e[5] for e in ends]))
-            for e, s in zip(ends, located.tolist()):
-                runs[e[0]][e[1]] = s
+        joins = _locate_ends(fd, runs, ends)
         polys = _polyline_batch(fd, runs)
+        for (a, wa), (b, wb) in joins:
+            # consecutive pieces on two faces share their end point (the arrangement conforms)
+            pa, pb = polys[a], polys[b]
+            if pa is None or pb is None:
+                continue
+            ia, ib = (0 if wa == 2 else -1), (0 if wb == 2 else -1)
+            if np.linalg.norm(pa[ia] - pb[ib]) <= tol:
+                m = 0.5 * (pa[ia] + pb[ib])
+                pa[ia] = m
+                pb[ib] = m
         by_range: dict = {}
         for (r, f, lo, hi, _mid), pts in zip(runs, polys):
             if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
@@ -689,7 +695,8 @@ def _x_batch(fd, rows, faces, S):
 
 def _bisect_batch(fd, rows, faces, s_in, s_out):
     """Move each ``s_in`` (its face hit) towards ``s_out`` (not) until the two lines' hits on
-    the face's plane are within tol / 4 (all ends at once); returns the last valid s."""
+    the face's plane are within tol / 4 (all ends at once); returns the last valid s and the
+    first invalid one."""
     tol = fd.tol
     s_in, s_out = s_in.astype(np.float64).copy(), s_out.astype(np.float64).copy()
     todo = np.arange(len(rows))
@@ -710,7 +717,83 @@ def _bisect_batch(fd, rows, faces, s_in, s_out):
         hit = np.array([int(f) in h for f, h in zip(faces[todo].tolist(), H)], dtype=bool)
         s_in[todo[hit]] = m[hit]
         s_out[todo[~hit]] = m[~hit]
-    return s_in
+    return s_in, s_out
+
+
+_MAX_HOPS = 16  # faces crossed between two samples by one run (continuations)
+
+
+def _locate_ends(fd, runs, ends):
+    """Locate every run end by bisection and continue runs across receiving faces.
+
+    A run that ends because the line's receiving face changes (``x`` crosses a face's
+    boundary, or the line starts hitting another receiver) continues on the faces the line
+    hits at the end: when such a face is hit at neither bracketing sample, its run lies
+    between the two samples (shorter than a step, which sampling alone misses) and is added
+    here; both its ends are bisected (towards the two samples) and its far end is treated
+    alike (a run crossing several narrow faces). Ends of runs on different faces that meet
+    (hits on the two planes within ``2 tol``: a hit within ``tol / 2`` of a face counts for
+    it, so neighbours overlap) are joined at the mean of their ``s`` and their polylines
+    later share the end point. Returns the joins ((run, end), (run, end)), ``end`` 2 = low,
+    3 = high (the run list's slots)."""
+    tol = fd.tol
+    joins = []
+    located = {}  # (run, end) -> (row, face, s)
+    pending = [e + (True,) for e in ends]  # (run, end, row, face, s_in, s_out, known, continue?)
+    for _hop in range(_MAX_HOPS):
+        if not pending:
+            break
+        rows = np.array([e[2] for e in pending])
+        s_in, s_out = _bisect_batch(fd, rows, np.array([e[3] for e in pending]),
+                                    np.array([e[4] for e in pending]), np.array([e[5] for e in pending]))
+        for e, s in zip(pending, s_in.tolist()):
+            runs[e[0]][e[1]] = s
+            located[(e[0], e[1])] = (e[2], e[3], s)
+        go = [i for i, e in enumerate(pending) if e[7]]
+        Hb = _faces_batch(fd, np.r_[rows[go], rows[go]], np.r_[s_in[go], s_out[go]])
+        nxt = []
+        for k, i in enumerate(go):
+            ri, which, r, f, _si, s_far, known, _c = pending[i]
+            h_in, h_out = Hb[k], Hb[len(go) + k]
+            for g in sorted((set(h_in) | set(h_out)) - {f} - known):
+                # g's run starts at this end; no sample hits it
+                rj = len(runs)
+                s_g = float(s_in[i]) if g in h_in else float(s_out[i])
+                runs.append([r, g, s_g, s_g, []])
+                joins.append(((ri, which), (rj, 5 - which)))
+                s_back = runs[ri][5 - which]  # a sample on f's side of the end, g not hit there
+                nxt.append((rj, 5 - which, r, g, s_g, s_back, known, False))
+                nxt.append((rj, which, r, g, s_g, s_far, known | {f}, True))
+        pending = nxt
+    # runs of the samples meeting at a face boundary (both pieces longer than a step)
+    joined = {j for pair in joins for j in pair}
+    by_row: dict = {}
+    for key, (r, f, s) in located.items():
+        if key not in joined:
+            by_row.setdefault(r, []).append(key + (f, s))
+    cand = []
+    for r, es in by_row.items():
+        if len(es) < 2:
+            continue
+        X = _x_batch(fd, np.full(len(es), r), np.array([e[2] for e in es]), np.array([e[3] for e in es]))
+        for a in range(len(es)):
+            for b in range(a + 1, len(es)):
+                ea, eb = es[a], es[b]
+                if ea[1] != eb[1] and ea[2] != eb[2]:
+                    dist = float(np.linalg.norm(X[a] - X[b]))
+                    if dist <= 2.0 * tol:
+                        cand.append((dist, ea[:2], eb[:2]))
+    used = set()
+    for _dist, ka, kb in sorted(cand):
+        if ka not in used and kb not in used:
+            used |= {ka, kb}
+            joins.append((ka, kb))
+    for ka, kb in joins:
+        if ka in located and kb in located:
+            m = 0.5 * (located[ka][2] + located[kb][2])
+            runs[ka[0]][ka[1]] = m
+            runs[kb[0]][kb[1]] = m
+    return joins
 
 
 def _polyline_batch(fd, runs):
