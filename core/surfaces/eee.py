@@ -639,16 +639,14 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
                     j = k + 1
         joins = _locate_ends(fd, runs, ends)
         polys = _polyline_batch(fd, runs)
-        for (a, wa), (b, wb) in joins:
-            # consecutive pieces on two faces share their end point (the arrangement conforms)
-            pa, pb = polys[a], polys[b]
-            if pa is None or pb is None:
-                continue
-            ia, ib = (0 if wa == 2 else -1), (0 if wb == 2 else -1)
-            if np.linalg.norm(pa[ia] - pb[ib]) <= tol:
-                m = 0.5 * (pa[ia] + pb[ib])
-                pa[ia] = m
-                pb[ib] = m
+        for ks in joins:
+            # consecutive pieces on faces side by side share their end point (the
+            # arrangement conforms)
+            P = [(polys[a], 0 if w == 2 else -1) for a, w in ks if polys[a] is not None]
+            if P:
+                m = np.mean([pa[i] for pa, i in P], axis=0)
+                for pa, i in P:
+                    pa[i] = m
         by_range: dict = {}
         for (r, f, lo, hi, _mid), pts in zip(runs, polys):
             if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
@@ -732,10 +730,12 @@ def _locate_ends(fd, runs, ends):
     between the two samples (shorter than a step, which sampling alone misses) and is added
     here; both its ends are bisected (towards the two samples) and its far end is treated
     alike (a run crossing several narrow faces). Ends of runs on different faces that meet
-    (hits on the two planes within ``2 tol``: a hit within ``tol / 2`` of a face counts for
-    it, so neighbours overlap) are joined at the mean of their ``s`` and their polylines
-    later share the end point. Returns the joins ((run, end), (run, end)), ``end`` 2 = low,
-    3 = high (the run list's slots)."""
+    (hits on the two planes within ``2 tol``, or overlapping runs whose faces both count at
+    the mean ``s``: a hit within ``tol / 2`` of a face counts for it, so neighbours overlap,
+    along a grazing curve by much more) are joined at the mean of their ``s`` and their polylines
+    later share the end point (every cluster of such ends: a piece between two of them
+    collapses). Returns the clusters, lists of (run, end), ``end`` 2 = low, 3 = high (the
+    run list's slots)."""
     tol = fd.tol
     joins = []
     located = {}  # (run, end) -> (row, face, s)
@@ -765,13 +765,23 @@ def _locate_ends(fd, runs, ends):
                 nxt.append((rj, 5 - which, r, g, s_g, s_back, known, False))
                 nxt.append((rj, which, r, g, s_g, s_far, known | {f}, True))
         pending = nxt
-    # runs of the samples meeting at a face boundary (both pieces longer than a step)
-    joined = {j for pair in joins for j in pair}
+    # ends meeting at a face boundary: clusters (union-find) of the joins above, ends on
+    # different faces within 2 tol, and overlapping ends whose faces both count at the mean s
+    parent = {k: k for k in located}
+
+    def root(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    for ka, kb in joins:
+        if ka in located and kb in located:
+            parent[root(ka)] = root(kb)
     by_row: dict = {}
     for key, (r, f, s) in located.items():
-        if key not in joined:
-            by_row.setdefault(r, []).append(key + (f, s))
-    cand = []
+        by_row.setdefault(r, []).append(key + (f, s))
+    check = []
     for r, es in by_row.items():
         if len(es) < 2:
             continue
@@ -779,21 +789,28 @@ def _locate_ends(fd, runs, ends):
         for a in range(len(es)):
             for b in range(a + 1, len(es)):
                 ea, eb = es[a], es[b]
-                if ea[1] != eb[1] and ea[2] != eb[2]:
-                    dist = float(np.linalg.norm(X[a] - X[b]))
-                    if dist <= 2.0 * tol:
-                        cand.append((dist, ea[:2], eb[:2]))
-    used = set()
-    for _dist, ka, kb in sorted(cand):
-        if ka not in used and kb not in used:
-            used |= {ka, kb}
-            joins.append((ka, kb))
-    for ka, kb in joins:
-        if ka in located and kb in located:
-            m = 0.5 * (located[ka][2] + located[kb][2])
-            runs[ka[0]][ka[1]] = m
-            runs[kb[0]][kb[1]] = m
-    return joins
+                if ea[2] == eb[2]:
+                    continue
+                if float(np.linalg.norm(X[a] - X[b])) <= 2.0 * tol:
+                    parent[root(ea[:2])] = root(eb[:2])
+                elif ea[1] != eb[1]:
+                    hi, lo = (ea, eb) if ea[1] == 3 else (eb, ea)
+                    if runs[lo[0]][2] <= hi[3] and runs[hi[0]][2] < lo[3] and runs[lo[0]][3] > hi[3]:
+                        check.append((r, ea[:2], eb[:2], 0.5 * (ea[3] + eb[3]), ea[2], eb[2]))
+    if check:
+        Hm = _faces_batch(fd, np.array([c[0] for c in check]), np.array([c[3] for c in check]))
+        for (_r, ka, kb, _m, fa, fb), h in zip(check, Hm):
+            if fa in h and fb in h:
+                parent[root(ka)] = root(kb)
+    clusters: dict = {}
+    for k in located:
+        clusters.setdefault(root(k), []).append(k)
+    out = [ks for ks in clusters.values() if len(ks) > 1]
+    for ks in out:
+        m = float(np.mean([located[k][2] for k in ks]))
+        for k in ks:
+            runs[k[0]][k[1]] = m
+    return out
 
 
 def _polyline_batch(fd, runs):

@@ -351,3 +351,101 @@ def test_table_eee_curves_are_real_and_needed():
     without = build_mesh(scene, kinds=NO_EEE)
     st = check_cells(scene, without, per_face=5, max_faces=600, seed=1, horizon=False, eee=False)
     assert st["unexplained"]
+
+
+# ---------------------------------------------------------------------------------------------
+# curves crossing many receiving faces
+
+
+def _grid_floor(step):
+    """The floor of ``_floor`` cut into ``step``-sized cells where the strips' EEE curves run
+    (cell lines at irrational-looking offsets), with wide cells out to +-4."""
+    xs = np.r_[-4.0, np.arange(-0.4, 1.2, step) + 0.0071, 4.0]
+    ys = np.r_[-4.0, np.arange(-1.4, 1.4, step) + 0.0043, 4.0]
+    V = [[x, y, 0.0] for y in ys for x in xs]
+    n = len(xs)
+    F = [[j * n + i, j * n + i + 1, (j + 1) * n + i + 1, (j + 1) * n + i]
+         for j in range(len(ys) - 1) for i in range(n - 1)]
+    return Mesh.from_faces("floor", V, F, occluder=False), xs, ys
+
+
+def _true_eee_points(scene, z0, rows, span, axis, step=0.004):
+    """Independent oracle: points of the floor (z = z0) where a line meets a light edge, an
+    edge of q1 and an edge of q2, on scan lines ``rows`` (coordinate ``1 - axis`` fixed)
+    over ``span`` of coordinate ``axis``. The line through x meeting segments A and B is the
+    intersection of the planes (x, A) and (x, B); its Plücker product with the third line C
+    changes sign where it meets C (found by sampling and bisection), and the point counts
+    when the line meets all three segments 2 % inside their ends."""
+    lv = scene.light.vertices
+    q1, q2 = scene.meshes[1].vertices, scene.meshes[2].vertices
+    segs_l = [(lv[i], lv[(i + 1) % len(lv)]) for i in range(len(lv))]
+    segs_1 = [(q1[i], q1[(i + 1) % 4]) for i in range(4)]
+    segs_2 = [(q2[i], q2[(i + 1) % 4]) for i in range(4)]
+    out = []
+    grid = np.arange(span[0], span[1], step)
+    for C in segs_l:
+        for A in segs_1:
+            for B in segs_2:
+                def side(xy):
+                    x = np.zeros((len(xy), 3))
+                    x[:, axis] = xy[:, 0]
+                    x[:, 1 - axis] = xy[:, 1]
+                    x[:, 2] = z0
+                    na = np.cross(A[1] - A[0], A[0] - x)
+                    nb = np.cross(B[1] - B[0], B[0] - x)
+                    d = np.cross(na, nb)
+                    m = np.cross(x, d)
+                    u = C[1] - C[0]
+                    return d @ np.cross(C[0], u) + m @ u, x, d
+                for r in rows:
+                    xy = np.stack([grid, np.full(len(grid), r)], axis=1)
+                    f, _x, _d = side(xy)
+                    for k in np.flatnonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0):
+                        a, b = grid[k], grid[k + 1]
+                        fa = f[k]
+                        for _ in range(60):
+                            mid = 0.5 * (a + b)
+                            fm = side(np.array([[mid, r]]))[0][0]
+                            if np.sign(fm) == np.sign(fa):
+                                a, fa = mid, fm
+                            else:
+                                b = mid
+                        _f, x, d = side(np.array([[0.5 * (a + b), r]]))
+                        x, d = x[0], d[0] / np.linalg.norm(d[0])
+                        ok = True
+                        for S in (A, B, C):
+                            u, w = S[1] - S[0], S[0] - x
+                            wd, ud = np.cross(w, d), np.cross(u, d)
+                            s = -(wd @ ud) / (ud @ ud)
+                            ok &= 0.02 < s < 0.98 and np.linalg.norm(wd + s * ud) <= 1e-9
+                        if ok:
+                            out.append(x)
+    return out
+
+
+def test_curves_crossing_many_faces_are_whole():
+    """The strips over a floor of small cells (several per sampling step of every EEE
+    curve): every true EEE point where the exact evaluator's topology jumps across it lies
+    within 2 tol of an emitted EEE curve (pieces on faces between two samples are not
+    missed)."""
+    base = strips_scene()
+    floor, _xs, _ys = _grid_floor(0.03)
+    scene = Scene(base.light, [floor] + base.meshes[1:])
+    tol = coplanarity_tolerance(scene)
+    curves = find_eee_curves(scene, tol)
+    assert len(curves) > 16 * 20  # each of the 16 curves of the one-face floor crosses many cells
+    ev = Evaluator(scene)
+    pts = (_true_eee_points(scene, 0.0, np.arange(-1.33, 1.4, 0.1), (-0.45, 1.25), 0)
+           + _true_eee_points(scene, 0.0, np.arange(-0.37, 1.2, 0.1), (-1.45, 1.45), 1))
+    nf = np.array([0.0, 0.0, 1.0])
+    checked = 0
+    for x in pts:
+        for e in (np.array([3 * tol, 0, 0]), np.array([0, 3 * tol, 0])):
+            bp = ev.evaluate(np.array([x + e, x - e]), np.array([nf, nf]), backprojection=True).backprojections
+            if bp[0].topology() != bp[1].topology():
+                break
+        else:
+            continue  # not a visible event there (blocked, or not a silhouette)
+        checked += 1
+        assert _dist_to_curves(x, curves, 0) <= 2 * tol, ("true EEE point off every curve", x.tolist())
+    assert checked >= 100
