@@ -739,7 +739,9 @@ def _locate_ends(fd, runs, ends):
     tol = fd.tol
     joins = []
     located = {}  # (run, end) -> (row, face, s)
-    pending = [e + (True,) for e in ends]  # (run, end, row, face, s_in, s_out, known, continue?)
+    # (run, end, row, face, s_in, s_out, known, continue?, gap between two samples)
+    pending = [e + (True, (e[2], min(e[4], e[5]), max(e[4], e[5]))) for e in ends]
+    spawned = set()  # (gap, face): a gap's piece on a face is found from both its sides
     for _hop in range(_MAX_HOPS):
         if not pending:
             break
@@ -753,17 +755,20 @@ def _locate_ends(fd, runs, ends):
         Hb = _faces_batch(fd, np.r_[rows[go], rows[go]], np.r_[s_in[go], s_out[go]])
         nxt = []
         for k, i in enumerate(go):
-            ri, which, r, f, _si, s_far, known, _c = pending[i]
+            ri, which, r, f, _si, s_far, known, _c, gap = pending[i]
             h_in, h_out = Hb[k], Hb[len(go) + k]
             for g in sorted((set(h_in) | set(h_out)) - {f} - known):
+                if (gap, g) in spawned:
+                    continue
+                spawned.add((gap, g))
                 # g's run starts at this end; no sample hits it
                 rj = len(runs)
                 s_g = float(s_in[i]) if g in h_in else float(s_out[i])
                 runs.append([r, g, s_g, s_g, []])
                 joins.append(((ri, which), (rj, 5 - which)))
                 s_back = runs[ri][5 - which]  # a sample on f's side of the end, g not hit there
-                nxt.append((rj, 5 - which, r, g, s_g, s_back, known, False))
-                nxt.append((rj, which, r, g, s_g, s_far, known | {f}, True))
+                nxt.append((rj, 5 - which, r, g, s_g, s_back, known, False, gap))
+                nxt.append((rj, which, r, g, s_g, s_far, known | {f}, True, gap))
         pending = nxt
     # ends meeting at a face boundary: clusters (union-find) of the joins above, ends on
     # different faces within 2 tol, and overlapping ends whose faces both count at the mean s
