@@ -166,15 +166,16 @@ def main(argv=None):
              f"`python -m benchmarks.propagation --method {a.method}` (2 CPUs shared with other jobs: times are "
              "noisy). Fallbacks: 'check' = updates rejected by the cheap consistency check (the cell is then "
              "seeded by brute force); 'full' = also cells differing from the evaluator in a batched verification "
-             "(cells the mesh does not separate, e.g. EEE events, which the mesh lacks). Re-seeds are brute-force "
+             "(cells the mesh does not quite separate: beside EEE polylines, within their chordal band, or a missed "
+             "event). Re-seeds are brute-force "
              "seeds by design (contact curves, folds of the receiver, D1 planes with several generators). "
              "Corner diff: max |ours - evaluator| / max value over the receiver's corners. Speed: per-corner "
              "brute force (`Evaluator.evaluate` at every output corner) over shading alone (`shade`) and over "
              "propagation (verify='check') + shading; 'ratio cycles' = over shading every corner from the cycles "
              "alone (Lambert's integral over the implied polygons, no brute-force corner); corner fb = corners "
              "`shade` evaluates by brute force (on contact / face-plane D1 curves, where the evaluator's own-face "
-             "rule differs from the cell's limit; in fallback or suspect cells; where the cycles fail the "
-             "per-corner check).", "",
+             "rule differs from the cell's limit, and on every D1 curve; in fallback or suspect cells; where the "
+             "cycles fail the per-corner check, incl. an edge running past its segment's end).", "",
              "| origin | scene | faces | mesh s | receiver | cells | seeds | reseeds | fallbacks check | fallbacks full "
              "| corner diff check | corner diff full | corners | corner fb | brute s | prop s | shade s | ratio cycles "
              "| ratio shade | ratio prop+shade | peer s |",
