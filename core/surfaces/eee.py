@@ -811,11 +811,70 @@ def _locate_ends(fd, runs, ends):
     for k in located:
         clusters.setdefault(root(k), []).append(k)
     out = [ks for ks in clusters.values() if len(ks) > 1]
-    for ks in out:
-        m = float(np.mean([located[k][2] for k in ks]))
+    S = [float(np.mean([located[k][2] for k in ks])) for ks in out]
+    _onto_face_edges(fd, out, S, [located[ks[0]][0] for ks in out], [located[ks[0]][1] for ks in out])
+    for ks, m in zip(out, S):
         for k in ks:
             runs[k[0]][k[1]] = m
     return out
+
+
+def _onto_face_edges(fd, clusters, S, rows, faces):
+    """Move each cluster's ``S`` (in place) to where ``x`` crosses the nearest boundary edge
+    of the face (within ``tol``): the located ends are only ``tol / 4`` from it, farther than
+    the arrangement's snap distance, so a piece could stop short of the face's edge and not
+    split it. The crossing is bracketed by widening steps and bisected on the signed distance
+    of ``x`` from the edge's line (exact, continuous), so the end stays on the conic."""
+    tol = fd.tol
+    n = len(S)
+    if not n:
+        return
+    rows, faces, S0 = np.array(rows), np.array(faces), np.array(S, dtype=np.float64)
+    X = _x_batch(fd, rows, faces, S0)
+    A = np.zeros((n, 3))
+    E = np.zeros((n, 3))
+    ok = np.all(np.isfinite(X), axis=1)
+    for i in np.flatnonzero(ok).tolist():
+        pts = fd.faces.points[faces[i]]
+        a, b = pts, np.roll(pts, -1, axis=0)
+        u = b - a
+        w = np.clip(np.einsum("ij,ij->i", X[i] - a, u) / np.maximum(np.einsum("ij,ij->i", u, u), 1e-300), 0, 1)
+        dist = np.linalg.norm(a + w[:, None] * u - X[i], axis=1)
+        k = int(np.argmin(dist))
+        if dist[k] > tol:
+            ok[i] = False
+            continue
+        A[i], E[i] = a[k], np.cross(u[k], fd.faces.N[faces[i]])
+
+    def side(s):
+        x = _x_batch(fd, rows, faces, s)
+        return np.einsum("ij,ij->i", x - A, E)
+
+    f0 = side(S0)
+    lo = np.full(n, np.nan)
+    hi = np.full(n, np.nan)
+    for w in 10.0 ** np.arange(-12.0, -1.0):
+        for sg in (-1.0, 1.0):
+            s1 = np.clip(S0 + sg * w, 0.0, 1.0)
+            f1 = side(s1)
+            new = ok & np.isnan(lo) & (np.sign(f1) * np.sign(f0) <= 0) & np.isfinite(f1)
+            lo[new], hi[new] = S0[new], s1[new]
+    good = ok & np.isfinite(lo)
+    if not np.any(good):
+        return
+    flo = side(np.where(good, lo, S0))
+    for _ in range(60):
+        m = 0.5 * (lo + hi)
+        fm = side(np.where(good, m, S0))
+        same = np.sign(fm) == np.sign(flo)
+        lo = np.where(good & same, m, lo)
+        flo = np.where(good & same, fm, flo)
+        hi = np.where(good & ~same, m, hi)
+    s_new = np.where(good, 0.5 * (lo + hi), S0)
+    Xn = _x_batch(fd, rows, faces, s_new)
+    move = good & (np.linalg.norm(Xn - X, axis=1) <= tol)
+    for i in np.flatnonzero(move).tolist():
+        S[i] = float(s_new[i])
 
 
 def _polyline_batch(fd, runs):

@@ -427,7 +427,8 @@ def test_curves_crossing_many_faces_are_whole():
     """The strips over a floor of small cells (several per sampling step of every EEE
     curve): every true EEE point where the exact evaluator's topology jumps across it lies
     within 2 tol of an emitted EEE curve (pieces on faces between two samples are not
-    missed), and consecutive pieces share their end points at the cell edges."""
+    missed), and consecutive pieces share their end point, on the cell edge (a piece
+    stopping short of it does not split the face)."""
     base = strips_scene()
     floor, xs, ys = _grid_floor(0.03)
     scene = Scene(base.light, [floor] + base.meshes[1:])
@@ -453,9 +454,11 @@ def test_curves_crossing_many_faces_are_whole():
     # a few ends where a curve grazes a cell edge for a long way may stay apart
     assert len({(c.generators, c.receiver) for c in curves}) == len(curves)
     ends = [(c.generators, p) for c in curves for p in (c.points[0], c.points[-1])]
-    on_edge = shared = 0
+    on_edge = shared = exact = 0
     for g, p in ends:
-        if min(np.min(np.abs(xs - p[0])), np.min(np.abs(ys - p[1]))) <= tol:
+        off = min(np.min(np.abs(xs - p[0])), np.min(np.abs(ys - p[1])))
+        if off <= tol:
             on_edge += 1
             shared += sum(1 for g2, p2 in ends if g2 == g and np.array_equal(p2, p)) >= 2
-    assert on_edge > 300 and shared >= 0.98 * on_edge, (on_edge, shared)
+            exact += off <= 1e-12 * scene.scale  # on the cell edge, not tol / 4 short of it
+    assert on_edge > 300 and shared >= 0.98 * on_edge and exact >= 0.98 * on_edge, (on_edge, shared, exact)
