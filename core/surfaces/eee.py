@@ -62,8 +62,12 @@ Each maximal run of ``s`` with the same receiving face gives one curve. Its poin
 exact hits ``x(s)`` of the lines with the face's plane, refined until the chordal
 deviation of the polyline from the conic is below ``tol / 2`` (midpoint test); its ends
 are located by bisection (a generator end, the light boundary, a silhouette change, an
-occluder starting to block, the face's boundary). A run shorter than the sampling step
-(an event appearing and vanishing between two samples) can be missed.
+occluder starting to block, the face's boundary). Where a run ends because ``x`` passes
+onto another receiving face, the run continues there even when that piece lies between two
+samples (``_locate_ends``); ends meeting at a face boundary share one ``s``, placed exactly
+on the face's edge, and one end point, so the pieces conform. A run shorter than the
+sampling step that touches no other run's end (an event appearing and vanishing between
+two samples) can still be missed.
 
 Pruning ("skip what a scene doesn't need")
 ------------------------------------------
