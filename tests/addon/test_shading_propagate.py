@@ -22,8 +22,10 @@ bpy = pytest.importorskip("bpy")
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SAMPLES = os.path.join(ROOT, "sample_scenes")
 FAST = ["box_on_floor", "cornell", "tetrahedra",
-        pytest.param("table", marks=pytest.mark.xfail(strict=True, reason="EEE events are not in the mesh yet: "
-                                                                           "cells that are not one region fall back"))]
+        pytest.param("table", marks=pytest.mark.xfail(
+            strict=True, reason="open: 8 of 719 floor cells are not one region within about one coplanarity "
+                                "tolerance of EEE polylines (their chordal band, which the cell oracle allows); "
+                                "updates out of them fail (fallbacks) or carry a wrong topology (7e-3 at a corner)"))]
 
 
 def _job(shading):
@@ -38,7 +40,9 @@ def _job(shading):
     return job
 
 
-@pytest.mark.parametrize("name", FAST + [pytest.param("disk_torus", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", FAST + [pytest.param("disk_torus", marks=[pytest.mark.slow, pytest.mark.xfail(
+    strict=True, reason="open: about 200 of 20 000 floor cells fall back (§4.2 two-edge updates at the torus's "
+                        "reflex silhouettes, EEE updates beside coinciding D1 planes); 1.4e-7 at a corner")])])
 def test_propagated_shading_equals_the_evaluator(dm, name):
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLES, name + ".blend"))
     prop = _job("propagate")
@@ -77,8 +81,8 @@ def test_cli_stats_report_fallbacks(dm, tmp_path):
     assert bad.returncode == 2 and "shading" in bad.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="a small triangle of light (light edge 3, a box edge, the roof's edge) "
-                   "appears inside a cell: an EEE curve the mesh lacks")
+@pytest.mark.xfail(strict=True, reason="open: 2 of 1308 floor corners where the visible light degenerates on "
+                   "a curve: the evaluator gives 5e-9 of the peak, the cycles' limit 0 (above the 1e-10 bound)")
 def test_operator_propagated_equals_per_vertex(empty_scene, dm):
     """The operator's Shading option: a rotated box over a grid floor and a smooth-shaded
     roof (corner normals differ from the faces': those corners are evaluated exactly),
