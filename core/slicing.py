@@ -126,6 +126,25 @@ class FaceGrid:
         return np.unique(np.concatenate([self.cell_faces[k] for k in hit]))
 
 
+def _in_plane_edges(key, sides, e):
+    """Mesh edges lying in the cutting plane, grouped by ``key`` (one row per face corner
+    ``e`` on such an edge, ``sides``: the side of the plane its face lies on, -1/0/+1).
+    Returns the unique keys, the first corner of each and whether the solid passes through
+    the plane there (faces on both sides, or a face in the plane) -- then the edge blocks;
+    otherwise it only grazes."""
+    uk, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    plus = np.zeros(len(uk), dtype=bool)
+    minus = np.zeros(len(uk), dtype=bool)
+    zero = np.zeros(len(uk), dtype=bool)
+    np.logical_or.at(plus, inv, sides > 0)
+    np.logical_or.at(minus, inv, sides < 0)
+    np.logical_or.at(zero, inv, sides == 0)
+    first = np.zeros(len(uk), dtype=np.int64)
+    first[inv[::-1]] = e[::-1]
+    return uk, first, (plus & minus) | zero
+
+
 def slice_scene(scene: Scene, n: np.ndarray, d: float, tol: float, grid: FaceGrid | None = None,
                 meshes=None) -> PlaneSlice:
     """Intersect the plane ``n.x = d`` with the scene's faces (see the module docstring).
@@ -172,22 +191,12 @@ def slice_scene(scene: Scene, n: np.ndarray, d: float, tol: float, grid: FaceGri
         mesh_e = mids[face_of[e], 0]
         lo_v, hi_v = np.minimum(va, vb), np.maximum(va, vb)
         key = np.stack([mesh_e, lo_v, hi_v], axis=1)
-        uk, inv = np.unique(key, axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
-        sides = side[face_of[e]]
-        plus = np.zeros(len(uk), dtype=bool)
-        minus = np.zeros(len(uk), dtype=bool)
-        zero = np.zeros(len(uk), dtype=bool)
-        np.logical_or.at(plus, inv, sides > 0)
-        np.logical_or.at(minus, inv, sides < 0)
-        np.logical_or.at(zero, inv, sides == 0)
-        first = np.zeros(len(uk), dtype=np.int64)
-        first[inv[::-1]] = e[::-1]
+        uk, first, through = _in_plane_edges(key, side[face_of[e]], e)
         for k in range(len(uk)):
             j = first[k]
             p, q = P[j], P[nxt[j]]
             kk = (int(uk[k, 0]), int(uk[k, 1]), int(uk[k, 2]))
-            if (plus[k] and minus[k]) or zero[k]:
+            if through[k]:
                 out.segments.append(SliceSegment(p, q, kk[0], -1))  # the solid passes through here
             else:
                 out.grazing_edges[kk] = (p, q)
@@ -378,18 +387,8 @@ def _slice_chunk(grid, N, D, tol, w0, sector=None):
         va, vb = grid.vid[ci[e]], grid.vid[ci[nxt[e]]]
         mesh_e = mids[pair_of[e], 0]
         key = np.stack([pw[pair_of[e]], mesh_e, np.minimum(va, vb), np.maximum(va, vb)], axis=1)
-        uk, inv = np.unique(key, axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
-        sides = side[pair_of[e]]
-        plus = np.zeros(len(uk), dtype=bool)
-        minus = np.zeros(len(uk), dtype=bool)
-        zero = np.zeros(len(uk), dtype=bool)
-        np.logical_or.at(plus, inv, sides > 0)
-        np.logical_or.at(minus, inv, sides < 0)
-        np.logical_or.at(zero, inv, sides == 0)
-        first = np.zeros(len(uk), dtype=np.int64)
-        first[inv[::-1]] = e[::-1]
-        blk = np.flatnonzero((plus & minus) | zero)
+        uk, first, through = _in_plane_edges(key, side[pair_of[e]], e)
+        blk = np.flatnonzero(through)
         if len(blk):
             j = first[blk]
             out_w.append(uk[blk, 0])
