@@ -126,6 +126,18 @@ class FaceGrid:
         return np.unique(np.concatenate([self.cell_faces[k] for k in hit]))
 
 
+def _crossing_points(cross, owner, P, sd, sg, nxt):
+    """Where the plane cuts the selected faces (``cross`` per face, ``owner`` per corner):
+    points on edges whose ends lie strictly on either side, and corners on the plane.
+    Returns the points and their faces (edge points first, then corners)."""
+    sel = cross[owner]
+    zero_v = sel & (sg == 0)
+    i = np.flatnonzero(sel & (sg * sg[nxt] < 0))
+    t = sd[i] / (sd[i] - sd[nxt[i]])
+    pts = np.concatenate([P[i] + t[:, None] * (P[nxt[i]] - P[i]), P[zero_v]])
+    return pts, np.concatenate([owner[i], owner[zero_v]])
+
+
 def _in_plane_edges(key, sides, e):
     """Mesh edges lying in the cutting plane, grouped by ``key`` (one row per face corner
     ``e`` on such an edge, ``sides``: the side of the plane its face lies on, -1/0/+1).
@@ -205,13 +217,7 @@ def slice_scene(scene: Scene, n: np.ndarray, d: float, tol: float, grid: FaceGri
     # between the extreme crossing points along the line), others one by one.
     cross_convex = crossing & grid.convex[cand]
     if np.any(cross_convex):
-        sel = cross_convex[face_of]
-        strict = sel & (sg * sg[nxt] < 0)
-        zero_v = sel & (sg == 0)
-        i = np.flatnonzero(strict)
-        t = sd[i] / (sd[i] - sd[nxt[i]])
-        pts = np.concatenate([P[i] + t[:, None] * (P[nxt[i]] - P[i]), P[zero_v]])
-        fid = np.concatenate([face_of[i], face_of[zero_v]])
+        pts, fid = _crossing_points(cross_convex, face_of, P, sd, sg, nxt)
         line = np.cross(n, grid.normals[cand[fid]])
         par = np.einsum("ij,ij->i", pts, line)
         order = np.lexsort((par, fid))
@@ -402,13 +408,7 @@ def _slice_chunk(grid, N, D, tol, w0, sector=None):
     convex = grid.convex[pf]
     cross_convex = crossing & convex
     if np.any(cross_convex):
-        sel = cross_convex[pair_of]
-        strict = sel & (sg * sg[nxt] < 0)
-        zero_v = sel & (sg == 0)
-        i = np.flatnonzero(strict)
-        t = sd[i] / (sd[i] - sd[nxt[i]])
-        pts = np.concatenate([P[i] + t[:, None] * (P[nxt[i]] - P[i]), P[zero_v]])
-        fid = np.concatenate([pair_of[i], pair_of[zero_v]])
+        pts, fid = _crossing_points(cross_convex, pair_of, P, sd, sg, nxt)
         line = np.cross(N[pw[fid]], grid.normals[pf[fid]])
         par = np.einsum("ij,ij->i", pts, line)
         # The extreme points along the line per face, as a stable sort by (face, par) would

@@ -726,6 +726,21 @@ class _Q:
         return self.n / self.d
 
 
+def _end_orients(pa, pb, Ak, Bk):
+    """Float orientations of points ``Ak`` and ``Bk`` (row-wise) against the lines
+    ``pa -> pb``, and their error bounds (``orient2d``'s filter): ``|o| > e`` decides the
+    sign; otherwise the caller settles it exactly."""
+    import numpy as np
+
+    exx, exy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
+    la = exx * (Ak[:, 1] - pa[:, 1])
+    ra = exy * (Ak[:, 0] - pa[:, 0])
+    lb = exx * (Bk[:, 1] - pa[:, 1])
+    rb = exy * (Bk[:, 0] - pa[:, 0])
+    return (la - ra, lb - rb, _ORIENT_BOUND * (np.abs(la) + np.abs(ra)),
+            _ORIENT_BOUND * (np.abs(lb) + np.abs(rb)))
+
+
 def _lab(v):
     return None if v == -1 else v
 
@@ -1322,14 +1337,7 @@ class Propagator:
             BHa = sg * (dx * (Ak[:, 1] - S0[1]) - dy * (Ak[:, 0] - S0[0]))
             BHb = sg * (dx * (Bk[:, 1] - S0[1]) - dy * (Bk[:, 0] - S0[0]))
             pa, pb = rw["RA"][sel], rw["RB"][sel]
-            exx, exy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
-            la = exx * (Ak[:, 1] - pa[:, 1])
-            ra = exy * (Ak[:, 0] - pa[:, 0])
-            lb = exx * (Bk[:, 1] - pa[:, 1])
-            rb = exy * (Bk[:, 0] - pa[:, 0])
-            oa, ob = la - ra, lb - rb
-            ea = _ORIENT_BOUND * (np.abs(la) + np.abs(ra))
-            eb = _ORIENT_BOUND * (np.abs(lb) + np.abs(rb))
+            oa, ob, ea, eb = _end_orients(pa, pb, Ak, Bk)
             c = (np.abs(oa) > ea) & (np.abs(ob) > eb) & (oa * ob < 0)
             with np.errstate(divide="ignore", invalid="ignore"):
                 tau = oa / (oa - ob)
@@ -2414,15 +2422,8 @@ class Propagator:
             cs = np.concatenate([[0], np.cumsum(ln)[:-1]])
             ki = bo[np.repeat(lo, ln) + (np.arange(tot) - np.repeat(cs, ln))]
             pa, pb = rw["RA"][rr][ri], rw["RB"][rr][ri]
-            exx, exy = pb[:, 0] - pa[:, 0], pb[:, 1] - pa[:, 1]
             Ak, Bk = A[ki], B[ki]
-            la = exx * (Ak[:, 1] - pa[:, 1])
-            ra = exy * (Ak[:, 0] - pa[:, 0])
-            lb = exx * (Bk[:, 1] - pa[:, 1])
-            rb = exy * (Bk[:, 0] - pa[:, 0])
-            oa, ob = la - ra, lb - rb
-            ea = _ORIENT_BOUND * (np.abs(la) + np.abs(ra))
-            eb = _ORIENT_BOUND * (np.abs(lb) + np.abs(rb))
+            oa, ob, ea, eb = _end_orients(pa, pb, Ak, Bk)
             sa, sb = np.abs(oa) > ea, np.abs(ob) > eb
             rel = np.nonzero(~(sa & sb & (oa * ob > 0)))[0]
             ri, ki = ri[rel], ki[rel]
