@@ -86,6 +86,7 @@ class BakeJob:
         self._item = 0
         self._pos = 0
         self.started = time.perf_counter()
+        self._feature_table = None  # core.backprojection3d.FeatureTable, built by the first propagation
         self.prepare_seconds = 0.0
 
     @property
@@ -123,7 +124,7 @@ class BakeJob:
         mid, sub = it["input"].mesh_id, it["sub"]
         scene = self.prepared.scene
         pr = prop.propagate(scene, self.mesh, evaluator=self.evaluator, receivers={mid},
-                            table=getattr(self, "_feature_table", None))
+                            table=self._feature_table)
         self._feature_table = pr.table
         # at the same shading points as "evaluate" (corners beside contact curves moved into
         # their own face, core/shading.py), with the output's own normals

@@ -1116,7 +1116,7 @@ def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps
         if geo.h(xb) <= tol:
             return [], "light-plane"
         return "reseed", "light-plane"
-    curves = _without_degenerate_eee(scene, curves, tol)
+    curves = _without_degenerate_eee(scene, geo, curves, tol)
     if not curves:
         return res, "+".join(kinds) or "mesh-edge"
     ctx = _Ctx(geo, table, xs, xb, n, tol, eps)
@@ -1189,7 +1189,7 @@ def _along_edges(scene, g, geo, tol):
     return out
 
 
-def _without_degenerate_eee(scene, curves, tol):
+def _without_degenerate_eee(scene, geo, curves, tol):
     """Drop EEE curves lying on a D1 curve of the same edge whose plane holds two of the EEE's
     edges: lines meeting two coplanar edges lie in their plane (or pass their crossing), so
     that part of the "quadric" is the D1 surface itself, updated as such (§4)."""
@@ -1198,13 +1198,9 @@ def _without_degenerate_eee(scene, curves, tol):
         if c.kind == CurveKind.D1:
             for gg in c.generators:
                 if gg[0] == "face":
-                    P = scene.meshes[gg[1]].face_points(gg[2])
-                    nrm = np.cross(P[1] - P[0], P[2] - P[0])
-                    for k in range(3, len(P)):
-                        nrm = nrm + np.cross(P[k - 1] - P[0], P[k] - P[0])
-                    ln = np.linalg.norm(nrm)
-                    if ln > 0:
-                        d1_planes.append((nrm / ln, P.mean(axis=0)))
+                    nrm = geo.face_normal(gg[1], gg[2])  # unit Newell normal, 0 if degenerate
+                    if np.any(nrm):
+                        d1_planes.append((nrm, scene.meshes[gg[1]].face_points(gg[2]).mean(axis=0)))
     if not d1_planes:
         return curves
     out = []
