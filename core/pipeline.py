@@ -270,6 +270,11 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     moved: dict = {}
     curves.curves = snap_endpoints(curves.curves, 4.0 * coplanarity_tolerance(scene), moved)
     curves.curves = simplify_polylines(curves.curves, DEFAULT_RELATIVE_TOL * scene.scale)
+    if any(c.kind == CurveKind.EEE for c in curves.curves):
+        from .surfaces.eee_crossings import pin_crossings
+
+        curves.curves = pin_crossings(curves.curves, scene, coplanarity_tolerance(scene),
+                                      DEFAULT_RELATIVE_TOL * scene.scale, stats=curves.eee_stats)
     curves.snapped = {m: np.array(v) for m, v in moved.items()}
     report = progress or _noop
     t0 = time.perf_counter()

@@ -98,6 +98,7 @@ class ReceiverPropagation:
     stats: dict = field(default_factory=dict)
     d0_vertices: frozenset = frozenset()  # output vertices on D0 curves and face-plane D1 traces
     came_from: dict = field(default_factory=dict)  # cell -> (cell, update kind, (face a, face b, edge)) it was propagated from
+    eee_vertices: dict = field(default_factory=dict)  # output vertex on EEE polylines -> their generator lines
 
 
 @dataclass
@@ -469,7 +470,9 @@ def _three_lines_chain(lines, feats):
 
 
 def _beside(ctx: _Ctx):
-    """Points on either side of the shared edge of ``ctx`` (see :func:`update_eee`)."""
+    """Unit vector across the shared edge of ``ctx`` towards cell b, and the largest probe
+    distance for :func:`update_eee` (twice the coplanarity tolerance, the bound on the
+    polyline's deviation from the exact conic, and a quarter of the way to either centroid)."""
     from .surfaces.d1 import coplanarity_tolerance
 
     e = ctx.edge_dir
@@ -479,7 +482,7 @@ def _beside(ctx: _Ctx):
         side = -side
     d = min(2.0 * coplanarity_tolerance(ctx.geo.scene), 0.25 * float(np.linalg.norm(ctx.xa - ctx.xs)),
             0.25 * float(np.linalg.norm(ctx.xb - ctx.xs)))
-    return ctx.xs - d * side, ctx.xs + d * side
+    return side, d
 
 
 def update_eee(cycles, ctx: _Ctx, gens):
@@ -489,8 +492,9 @@ def update_eee(cycles, ctx: _Ctx, gens):
     silhouette through the concurrency point and nothing else is there): a convex region
     whose boundary near the point is a chain ``(a, c)`` (a wedge), ``(a, b, c)`` (its
     corner cut by ``b``), a small triangle, or nothing. The configuration is found on
-    either side of the shared edge (:func:`_beside`: farther than the polyline's deviation
-    from the exact conic) and the one chain replaced by the other -- the same port
+    either side of the shared edge, at the smallest probe distance (growing by 4 from
+    1e-9 of the scene up to :func:`_beside`'s bound) where the two differ: just across the
+    exact conic, which the polyline approximates, and the one chain replaced by the other -- the same port
     reconnection as the EV/VE updates. A chain the cycles do not contain is an event
     hidden by other occluders (checked): nothing changes."""
     geo = ctx.geo
@@ -504,9 +508,18 @@ def update_eee(cycles, ctx: _Ctx, gens):
             raise UpdateError(f"EEE generator {gtag!r}")
     if len(feats) != 3 or len(set(feats)) != 3:
         raise UpdateError("EEE needs three distinct generators")
-    xa, xb = _beside(ctx)
-    ka, ca = _three_lines_chain([_line_visible(ctx, xa, f) for f in feats], feats)
-    kb, cb = _three_lines_chain([_line_visible(ctx, xb, f) for f in feats], feats)
+    side, dmax = _beside(ctx)
+    d = min(1e-9 * geo.scene.scale, dmax)
+    while True:
+        # the smallest probe distance at which the two sides differ: just beyond the exact
+        # conic (within the polyline's deviation of the edge), short of the configuration's
+        # other changes (near a contact vertex the apparent lines turn fast)
+        xa, xb = ctx.xs - d * side, ctx.xs + d * side
+        ka, ca = _three_lines_chain([_line_visible(ctx, xa, f) for f in feats], feats)
+        kb, cb = _three_lines_chain([_line_visible(ctx, xb, f) for f in feats], feats)
+        if (ka, ca) != (kb, cb) or d >= dmax:
+            break
+        d = min(4.0 * d, dmax)
     if (ka, ca) == (kb, cb):
         return list(cycles)  # no change of the local configuration here
     if (ka == "chain") != (kb == "chain") or (ka == "chain" and (ca[0], ca[-1]) != (cb[0], cb[-1])):
@@ -1064,7 +1077,35 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
             R = W - t[..., None] * D[None, :, :]
             near = np.min(np.einsum("vsj,vsj->vs", R, R), axis=1) <= g.tol * g.tol
             d0.update((s0 + np.nonzero(near)[0]).tolist())
-    return ReceiverPropagation(mid, cells, normals, st, frozenset(d0), came_from)
+    return ReceiverPropagation(mid, cells, normals, st, frozenset(d0), came_from, _eee_vertices(scene, g))
+
+
+def _eee_vertices(scene, g: _Graph) -> dict:
+    """Output vertices within the snap tolerance of an EEE polyline -> the generator lines of
+    those curves (``core.surfaces.eee_crossings``), for :func:`shade`'s side check."""
+    from .surfaces.eee_crossings import _generator_lines
+
+    out: dict = {}
+    for cs in g.by_face.values():
+        for cv in cs:
+            if cv.kind != CurveKind.EEE:
+                continue
+            lines = _generator_lines(scene, cv.generators)
+            if lines is None:
+                continue
+            sg = cv.segments()
+            A, D = sg[:, 0], sg[:, 1] - sg[:, 0]
+            lo, hi = cv.points.min(axis=0) - g.tol, cv.points.max(axis=0) + g.tol
+            near = np.flatnonzero(np.all((g.pos >= lo) & (g.pos <= hi), axis=1))
+            if not len(near):
+                continue
+            W = g.pos[near][:, None, :] - A[None]
+            t = np.clip(np.einsum("vsj,sj->vs", W, D) / np.maximum(np.einsum("sj,sj->s", D, D), 1e-300), 0.0, 1.0)
+            R = W - t[..., None] * D[None]
+            on = np.min(np.einsum("vsj,vsj->vs", R, R), axis=1) <= g.tol * g.tol
+            for v in near[on].tolist():
+                out.setdefault(v, []).append(lines)
+    return out
 
 
 def _coplanar(g: _Graph, fa: int, fb: int, tol: float) -> bool:
@@ -1355,6 +1396,31 @@ def _apply_curve_inner(cycles, c, ctx: _Ctx, method):
 
 
 # ---------------------------------------------------------------------------- shading
+def _across_eee(eee_vertices: dict, sub, pos, X) -> np.ndarray:
+    """(C,) True for corners at a vertex of an EEE polyline whose shading point is not
+    strictly on its face's side of the exact conic (the sign of the EEE condition,
+    ``core.surfaces.eee_crossings``, against the face's centroid). The vertex lies on the
+    conic only up to the float32 rounding of the point shaded (and the polyline's chord
+    elsewhere); across it, the cell's cycles are not the backprojection there. Near a
+    contact vertex the apparent edges turn like 1/distance, so that difference reaches
+    1e-8 of the peak (a second-order one elsewhere)."""
+    from .surfaces.eee_crossings import eee_condition
+
+    corners = np.asarray(sub.face_indices)
+    off = np.asarray(sub.face_offsets)
+    cf = sub.corner_face()
+    hit = np.flatnonzero(np.isin(corners, np.fromiter(eee_vertices, dtype=np.int64)))
+    out = np.zeros(len(corners), dtype=bool)
+    for k in hit.tolist():
+        f = int(cf[k])
+        cen = pos[corners[off[f]:off[f + 1]]].mean(axis=0)
+        for lines in eee_vertices[int(corners[k])]:
+            if eee_condition(lines, X[k]) * eee_condition(lines, cen) <= 0:
+                out[k] = True
+                break
+    return out
+
+
 def _at_points(pos, pts, tol):
     """(V,) True for the rows of ``pos`` within ``tol`` of one of ``pts``: candidates from a
     mathutils kd-tree (single precision, so queried with a generous radius), then the exact
@@ -1434,6 +1500,8 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
             on_fb |= np.isin(np.asarray(sub.face_indices), np.fromiter(rp.d0_vertices, dtype=np.int64))
         if curve_ends is not None and mid in curve_ends:
             on_fb |= _at_points(pos, curve_ends[mid], 1e-9 * scene.scale)[np.asarray(sub.face_indices)]
+        if rp.eee_vertices:
+            on_fb |= _across_eee(rp.eee_vertices, sub, pos, X)
         on = np.nonzero(on_fb | diff)[0]
         if len(on):
             F[on] = propagation.evaluator.evaluate(X[on], Nshade[on]).form_factor

@@ -651,6 +651,7 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
                 m = np.mean([pa[i] for pa, i in P], axis=0)
                 for pa, i in P:
                     pa[i] = m
+        _to_contact_vertices(fd, runs, polys)
         by_range: dict = {}
         for (r, f, lo, hi, _mid), pts in zip(runs, polys):
             if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
@@ -666,6 +667,38 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
     st["curves"] = len(out)
     st["seconds"] = time.perf_counter() - t_start
     return out
+
+
+def _to_contact_vertices(fd, runs, polys):
+    """End runs at the contact vertices they stop short of, in place. A generator edge with
+    an endpoint ``c`` on the receiving face (a leg standing on the floor) has exactly one
+    transversal through ``c`` (the line through ``c`` meeting the two other edges' lines),
+    so the conic passes through ``c`` and ends there (beyond it the transversal misses the
+    segment). Sampling stops ``10 tol`` short of every generator (the contact zone, module
+    docstring), which leaves the two sides of the curve joined around its end; every other
+    curve from ``c`` (EV/VE wedges, contact curves) reaches ``c`` exactly, so the run's end
+    is moved onto ``c`` when it lies within the zone of it (``12 tol``: the zone plus the
+    bisection's last step)."""
+    tol = fd.tol
+    R = fd.R
+    for i, ((r, f, _lo, _hi, _mid), pts) in enumerate(zip(runs, polys)):
+        if pts is None or len(pts) < 1:
+            continue
+        code = int(R["code"][r])
+        es = [int(R["e1"][r]), int(R["e2"][r])] + ([int(R["e0"][r])] if code in (1, 3) else [])
+        n, cf = fd.faces.N[f], fd.faces.C[f]
+        for e in es:
+            for v in (fd.P[e], fd.Q[e]):
+                if abs(float(n @ v) - cf) > tol:
+                    continue
+                for end in (0, -1):
+                    d = float(np.linalg.norm(pts[end] - v))
+                    if d <= 12.0 * tol and d > 0.0:
+                        other = pts[1] if end == 0 and len(pts) > 1 else (pts[-2] if len(pts) > 1 else None)
+                        if other is not None and np.linalg.norm(other - v) < d:
+                            continue  # the run passes c towards its other end: not this end
+                        pts = np.vstack([v[None], pts]) if end == 0 else np.vstack([pts, v[None]])
+        polys[i] = pts
 
 
 def _tag(fd, e):

@@ -21,11 +21,7 @@ bpy = pytest.importorskip("bpy")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SAMPLES = os.path.join(ROOT, "sample_scenes")
-FAST = ["box_on_floor", "cornell", "tetrahedra",
-        pytest.param("table", marks=pytest.mark.xfail(
-            strict=True, reason="open: 8 of 719 floor cells are not one region within about one coplanarity "
-                                "tolerance of EEE polylines (their chordal band, which the cell oracle allows); "
-                                "updates out of them fail (fallbacks) or carry a wrong topology (7e-3 at a corner)"))]
+FAST = ["box_on_floor", "cornell", "tetrahedra", "table"]
 
 
 def _job(shading):
@@ -47,6 +43,7 @@ def test_propagated_shading_equals_the_evaluator(dm, name):
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLES, name + ".blend"))
     prop = _job("propagate")
     exact = _job("evaluate")
+    evaluated = total = 0
     for a, b in zip(prop.items, exact.items):
         assert a["input"].obj_name == b["input"].obj_name
         np.testing.assert_array_equal(a["points"], b["points"])
@@ -56,9 +53,12 @@ def test_propagated_shading_equals_the_evaluator(dm, name):
         assert err <= 1e-10, f"{name}/{a['input'].obj_name}: propagated shading differs by {err:.2e}"
         st = a["propagation"]
         assert st is not None and st["cells"] > 0
-        # not everything brute force: the cycles shade most corners
-        assert st["corners_evaluated"] < len(ref)
+        evaluated += st["corners_evaluated"]
+        total += len(ref)
         assert st["fallbacks"] == 0, f"{name}/{a['input'].obj_name}: {st}"
+    # not everything brute force: the cycles shade most corners (a receiver can have every
+    # corner on a contact curve, e.g. a table leg between the floor and the top)
+    assert evaluated < 0.5 * total, (evaluated, total)
 
 
 def test_cli_stats_report_fallbacks(dm, tmp_path):
@@ -81,8 +81,6 @@ def test_cli_stats_report_fallbacks(dm, tmp_path):
     assert bad.returncode == 2 and "shading" in bad.stderr
 
 
-@pytest.mark.xfail(strict=True, reason="open: 2 of 1308 floor corners where the visible light degenerates on "
-                   "a curve: the evaluator gives 5e-9 of the peak, the cycles' limit 0 (above the 1e-10 bound)")
 def test_operator_propagated_equals_per_vertex(empty_scene, dm):
     """The operator's Shading option: a rotated box over a grid floor and a smooth-shaded
     roof (corner normals differ from the faces': those corners are evaluated exactly),
