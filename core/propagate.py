@@ -1083,14 +1083,14 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
 def _eee_vertices(scene, g: _Graph) -> dict:
     """Output vertices within the snap tolerance of an EEE polyline -> the generator lines of
     those curves (``core.surfaces.eee_crossings``), for :func:`shade`'s side check."""
-    from .surfaces.eee_crossings import _generator_lines
+    from .surfaces.eee_crossings import generator_lines
 
     out: dict = {}
     for cs in g.by_face.values():
         for cv in cs:
             if cv.kind != CurveKind.EEE:
                 continue
-            lines = _generator_lines(scene, cv.generators)
+            lines = generator_lines(scene, cv.generators)
             if lines is None:
                 continue
             sg = cv.segments()
@@ -1404,20 +1404,24 @@ def _across_eee(eee_vertices: dict, sub, pos, X) -> np.ndarray:
     elsewhere); across it, the cell's cycles are not the backprojection there. Near a
     contact vertex the apparent edges turn like 1/distance, so that difference reaches
     1e-8 of the peak (a second-order one elsewhere)."""
-    from .surfaces.eee_crossings import eee_condition
+    from .surfaces.eee_crossings import condition_rows
 
     corners = np.asarray(sub.face_indices)
     off = np.asarray(sub.face_offsets)
     cf = sub.corner_face()
-    hit = np.flatnonzero(np.isin(corners, np.fromiter(eee_vertices, dtype=np.int64)))
     out = np.zeros(len(corners), dtype=bool)
-    for k in hit.tolist():
-        f = int(cf[k])
-        cen = pos[corners[off[f]:off[f + 1]]].mean(axis=0)
-        for lines in eee_vertices[int(corners[k])]:
-            if eee_condition(lines, X[k]) * eee_condition(lines, cen) <= 0:
-                out[k] = True
-                break
+    hit = np.flatnonzero(np.isin(corners, np.fromiter(eee_vertices, dtype=np.int64)))
+    if not len(hit):
+        return out
+    rows = [(k, ln) for k in hit.tolist() for ln in eee_vertices[int(corners[k])]]
+    K = np.array([k for k, _ in rows])
+    P = np.array([ln[0] for _, ln in rows])
+    D = np.array([ln[1] for _, ln in rows])
+    sizes = np.diff(off)
+    cen = np.add.reduceat(pos[corners], off[:-1], axis=0) / sizes[:, None]
+    f_x = condition_rows(P, D, X[K][:, None, :])[:, 0]
+    f_c = condition_rows(P, D, cen[cf[K]][:, None, :])[:, 0]
+    np.logical_or.at(out, K, f_x * f_c <= 0)
     return out
 
 

@@ -34,12 +34,12 @@ import numpy as np
 
 from ..curves import Curve, CurveKind
 
-__all__ = ["pin_crossings"]
+__all__ = ["pin_crossings", "eee_condition", "condition_rows", "generator_lines"]
 
 _BISECT = 80
 
 
-def _generator_lines(scene, gens):
+def generator_lines(scene, gens):
     """(P, D): the three generator lines of an EEE curve (light edge first when there is one)."""
     P, D = [], []
     lv = scene.light.vertices
@@ -80,37 +80,46 @@ def eee_condition(lines, x):
     return np.einsum("...j,...j->...", P[0] - x, np.cross(t, D[0]))
 
 
-def _root_on_segment(lines, a, b, s0, w):
-    """The root of ``f(a + s (b - a))`` nearest ``s0`` within ``[s0 - w, s0 + w]`` (clipped to
-    [0, 1]), or ``None``."""
-    lo, hi = max(0.0, s0 - w), min(1.0, s0 + w)
-    if hi <= lo:
-        return None
-    S = np.linspace(lo, hi, 33)
-    F = eee_condition(lines, a + S[:, None] * (b - a))
+def condition_rows(P, D, x):
+    """``f`` for rows of lines ``P, D`` (J, 3, 3) at points ``x`` (J, ..., 3)."""
+    sh = (P.shape[0],) + (1,) * (x.ndim - 2) + (3,)
+    p0, p1, p2 = (P[:, k].reshape(sh) for k in range(3))
+    d0, d1, d2 = (D[:, k].reshape(sh) for k in range(3))
+    n1 = np.cross(d1, p1 - x)
+    n2 = np.cross(d2, p2 - x)
+    return np.einsum("...j,...j->...", p0 - x, np.cross(np.cross(n1, n2), d0))
+
+
+def _roots_on_segments(P, D, A, B, s0, w):
+    """Per row, the root of ``f(A + s (B - A))`` nearest ``s0`` within ``s0 +- w`` (clipped to
+    [0, 1]): the sign change nearest ``s0`` on a grid of 33, then bisection (all rows at
+    once). (J,) parameters, nan where there is none."""
+    J = len(A)
+    lo, hi = np.maximum(0.0, s0 - w), np.minimum(1.0, s0 + w)
+    K = 33
+    S = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, K)[None, :]
+    U = B - A
+    F = condition_rows(P, D, A[:, None, :] + S[..., None] * U[:, None, :])
     sg = np.sign(F)
-    idx = np.flatnonzero(sg[:-1] * sg[1:] <= 0)
-    if not len(idx):
-        return None
-    mids = 0.5 * (S[idx] + S[idx + 1])
-    k = int(idx[np.argmin(np.abs(mids - s0))])
-    s_lo, s_hi, f_lo = S[k], S[k + 1], F[k]
-    if F[k] == 0:
-        return float(S[k])
-    if F[k + 1] == 0:
-        return float(S[k + 1])
+    change = sg[:, :-1] * sg[:, 1:] <= 0
+    mids = 0.5 * (S[:, :-1] + S[:, 1:])
+    dist = np.where(change, np.abs(mids - s0[:, None]), np.inf)
+    k = np.argmin(dist, axis=1)
+    ok = np.isfinite(dist[np.arange(J), k]) & (hi > lo)
+    r = np.arange(J)
+    s_lo, s_hi = S[r, k], S[r, k + 1]
+    f_lo, f_hi = F[r, k], F[r, k + 1]
+    exact_lo, exact_hi = f_lo == 0, f_hi == 0
     for _ in range(_BISECT):
         m = 0.5 * (s_lo + s_hi)
-        if m <= s_lo or m >= s_hi:
-            break
-        fm = eee_condition(lines, a + m * (b - a))
-        if fm == 0:
-            return float(m)
-        if (fm > 0) == (f_lo > 0):
-            s_lo, f_lo = m, fm
-        else:
-            s_hi = m
-    return float(0.5 * (s_lo + s_hi))
+        fm = condition_rows(P, D, (A + m[:, None] * U)[:, None, :])[:, 0]
+        same = (fm > 0) == (f_lo > 0)
+        s_lo = np.where(same, m, s_lo)
+        f_lo = np.where(same, fm, f_lo)
+        s_hi = np.where(same, s_hi, m)
+    out = 0.5 * (s_lo + s_hi)
+    out = np.where(exact_lo, S[r, k], np.where(exact_hi, S[r, k + 1], out))
+    return np.where(ok, out, np.nan)
 
 
 def _common_root(l1, l2, x0, e1, e2, w):
@@ -169,8 +178,9 @@ def pin_crossings(curves: list, scene, tol: float, eps: float, stats: dict | Non
     if not new_pts:
         return curves
     inserts: dict = {i: [] for i in new_pts}  # curve -> [(chord, t, point)]
-    lines = {i: _curved(_generator_lines(scene, curves[i].generators), tol) for i in new_pts}
+    lines = {i: _curved(generator_lines(scene, curves[i].generators), tol) for i in new_pts}
     n_pinned = n_missed = 0
+    jobs = []  # (EEE curve, chord, other segment's ends, s at the chords' crossing, window)
     for rec, idx in by_face.items():
         eees = [i for i in idx if i in new_pts and lines[i] is not None]
         if not eees:
@@ -200,8 +210,8 @@ def pin_crossings(curves: list, scene, tol: float, eps: float, stats: dict | Non
                 if min(np.linalg.norm(x0 - P[a]), np.linalg.norm(x0 - P[a + 1])) <= eps:
                     continue  # at a knot: exact already (or an end snapped onto the other curve)
                 w_len = 2.0 * tol / max(float(sn), 0.05)
-                if other.kind == CurveKind.EEE:
-                    if j_owner < i or lines.get(j_owner) is None:
+                if other.kind == CurveKind.EEE and lines.get(j_owner) is not None:
+                    if j_owner < i:
                         continue  # each pair once
                     z = _common_root(lines[i], lines[j_owner], x0, e1, e2, w_len)
                     if z is None:
@@ -214,16 +224,27 @@ def pin_crossings(curves: list, scene, tol: float, eps: float, stats: dict | Non
                 else:
                     qa, qb = SA[k], SB[k]
                     L = float(np.linalg.norm(qb - qa))
-                    if L <= 0:
-                        continue
-                    sr = _root_on_segment(lines[i], qa, qb, float(sb), w_len / L)
-                    if sr is None:
-                        n_missed += 1
-                        continue
-                    z = qa + sr * (qb - qa)
+                    if L > 0:
+                        jobs.append((i, int(a), qa, qb, float(sb), w_len / L))
+                    continue
                 u = P[a + 1] - P[a]
                 inserts[i].append((int(a), float((z - P[a]) @ u / (u @ u)), z))
                 n_pinned += 1
+    if jobs:
+        Pj = np.array([lines[i][0] for i, *_ in jobs])
+        Dj = np.array([lines[i][1] for i, *_ in jobs])
+        A = np.array([j[2] for j in jobs])
+        B = np.array([j[3] for j in jobs])
+        sr = _roots_on_segments(Pj, Dj, A, B, np.array([j[4] for j in jobs]), np.array([j[5] for j in jobs]))
+        for (i, a, qa, qb, _s0, _w), r in zip(jobs, sr):
+            if not np.isfinite(r):
+                n_missed += 1
+                continue
+            z = qa + r * (qb - qa)
+            P = curves[i].points
+            u = P[a + 1] - P[a]
+            inserts[i].append((a, float((z - P[a]) @ u / (u @ u)), z))
+            n_pinned += 1
     out = list(curves)
     for i, ins in inserts.items():
         if not ins:
