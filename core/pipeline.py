@@ -224,6 +224,59 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None) -> list:
     return [c for c in out if c.length > tol]
 
 
+def snap_to_contact_vertices(curves: list, scene: Scene, tol: float, radius: float,
+                             moved: dict | None = None) -> list:
+    """Move curve ends onto the *contact vertices* of their generators, within ``radius``.
+
+    A generator vertex (of an EV / EEV wedge) or an end of a generator edge (VE, EEV, a
+    two-edge D1 plane) that lies on the receiving face's plane (within ``tol``) is on every
+    one of its critical surfaces, so their curves pass through it; casting stops a
+    tolerance short of generators (module docstring of ``snap_endpoints``), which would
+    leave a gap at the point, and the cells on the two sides of the curves would join
+    around their ends (a slanted riser of the peer scene ``well`` standing on its step).
+    For another mesh the D0 footprint supplies such an endpoint; a receiver's own vertex
+    (self-contact, faces of one mesh meeting along an edge) has no contact curve, hence
+    this rule. EEE curves have their own (``eee._to_contact_vertices``)."""
+    from .curves import Curve
+
+    out = list(curves)
+    normals = {}
+    for i, c in enumerate(curves):
+        if c.kind in (CurveKind.D0, CurveKind.EEE):
+            continue
+        pts = []
+        for g in c.generators:
+            if g[0] == "vertex":
+                pts.append(scene.meshes[int(g[1])].vertices[int(g[2])])
+            elif g[0] == "edge":
+                V = scene.meshes[int(g[1])].vertices
+                pts.extend([V[int(g[2])], V[int(g[3])]])
+        if not pts:
+            continue
+        m, f = c.receiver
+        if (m, f) not in normals:
+            mesh = scene.meshes[m]
+            n = mesh.face_normals()[f]
+            n = n / max(float(np.linalg.norm(n)), 1e-300)
+            normals[(m, f)] = (n, float(n @ mesh.face_points(f).mean(axis=0)))
+        n, d = normals[(m, f)]
+        P = c.points.copy()
+        changed = False
+        for v in pts:
+            if abs(float(n @ v) - d) > tol:
+                continue
+            for k in (0, len(P) - 1):
+                dist = float(np.linalg.norm(P[k] - v))
+                if 0.0 < dist <= radius:
+                    P[k] = v
+                    changed = True
+                    if moved is not None:
+                        moved.setdefault(m, []).append(np.array(v, dtype=np.float64))
+        if changed and np.linalg.norm(P[-1] - P[0]) > tol:
+            out[i] = Curve(c.kind, P, c.receiver, c.generators, c.surface)
+    return out
+
+
 def _douglas_peucker(p: np.ndarray, eps: float) -> np.ndarray:
     if len(p) <= 2:
         return p
@@ -268,7 +321,9 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     # Casting stays ``tol`` clear of generators along two directions at once, so an endpoint
     # can sit up to ~1.5 tol from the point it stands for: merge within 4 tol.
     moved: dict = {}
-    curves.curves = snap_endpoints(curves.curves, 4.0 * coplanarity_tolerance(scene), moved)
+    ctol = coplanarity_tolerance(scene)
+    curves.curves = snap_to_contact_vertices(curves.curves, scene, ctol, 4.0 * ctol, moved)
+    curves.curves = snap_endpoints(curves.curves, 4.0 * ctol, moved)
     curves.curves = simplify_polylines(curves.curves, DEFAULT_RELATIVE_TOL * scene.scale)
     if any(c.kind == CurveKind.EEE for c in curves.curves):
         from .surfaces.eee_crossings import pin_crossings

@@ -204,3 +204,37 @@ def test_eee_crossings_are_exact_knots(seed):
         assert np.linalg.norm(knot - zr) <= 1e-10 * scene.scale, (c.generators, o.kind, np.linalg.norm(knot - zr))
         checked += 1
     assert checked >= 1, f"no EEE crossing in random scene {seed}"
+
+
+def _cells_uniform(scene, mr, mid):
+    """Cells of receiver ``mid`` whose faces' centroids do not all have one backprojection."""
+    ev = Evaluator(scene)
+    g = _Graph(scene, mid, mr.subdivisions[mid], mr.curves.for_mesh(mid), 1e-6 * scene.scale)
+    faces = np.arange(len(g.off) - 1)
+    n = g.fn[g.origin[faces]]
+    topo = [b.topology() for b in ev.evaluate(g.centroid[faces], n, backprojection=True).backprojections]
+    return [c for c, fs in g.cells.items() if len({topo[f] for f in fs}) > 1]
+
+
+@pytest.mark.parametrize("f32", [False, True])
+def test_wedge_curves_end_at_a_touching_vertex(f32):
+    """One mesh: a floor square and a slanted triangle leaning over it from one of the
+    floor's corners (the faces share only that vertex, so there is no contact curve). The
+    VE wedges of the triangle's two edges through the corner pass through it, and their
+    curves must end there, or the lit and the shadowed sides of them join around their
+    ends (the slanted risers of the peer scene ``well``)."""
+    from core.scene import Light, Mesh, Scene
+
+    V = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0], [1.0, 0.3, 0.8], [0.3, 1.0, 0.75]], dtype=np.float64)
+    if f32:
+        V = (V + [0.1234567, -0.0765432, 0.0]).astype(np.float32).astype(np.float64)
+    mesh = Mesh.from_faces("m", V, [[0, 1, 2, 3], [0, 4, 5]])
+    scene = Scene(Light.rectangle([-1.0, -0.8, 3.0], [-0.05, 0.5, 0.1], [0.4, 0.05, 0]), [mesh])
+    mr = build_mesh(scene)
+    tol = coplanarity_tolerance(scene)
+    near = [c for c in mr.curves.for_mesh(0) if c.kind in (CurveKind.VE, CurveKind.EV) and c.receiver[1] == 0
+            and min(np.linalg.norm(c.points[[0, -1]] - V[0], axis=1)) <= 10 * tol]
+    assert len(near) >= 4
+    gaps = [float(min(np.linalg.norm(c.points[[0, -1]] - V[0], axis=1))) for c in near]
+    assert max(gaps) <= 1e-12 * scene.scale, gaps
+    assert not _cells_uniform(scene, mr, 0)
