@@ -670,6 +670,32 @@ def _sliver_obstacles(ctx: _Ctx, C2, dl, lo, hi, skip_feats, skip_pts):
     return merged
 
 
+def _two_edge_probes(ctx: _Ctx, pts):
+    """Points on either side of the shared edge at which a §4.2 D1 surface of edges ``ab``
+    and ``cd`` (``pts`` = 3D ``a, b, c, d``; ``c, d`` a light edge's vertices or an occluder
+    edge's) shows the configuration of that side: beyond the four D2 planes ``acd``,
+    ``bcd``, ``cab``, ``dab`` of Lemma 1's jitter, whose signs fix it. The mesh has one D1
+    curve for generators within the coplanarity tolerance of one plane, so those planes
+    need not pass through x* (their traces lie within about that tolerance of the curve):
+    a point just next to x* may still be on the far side of some of them. Only the four
+    points' projections are evaluated there (no cell membership), so the probes may lie
+    beyond the cells' faces."""
+    side = np.cross(ctx.n, ctx.edge_dir)
+    side /= np.linalg.norm(side)
+    xs = ctx.xs
+    if (ctx.xb - xs) @ side < 0:
+        side = -side
+    ts = [0.0]
+    A, B, C, D = (np.asarray(p, dtype=np.float64) for p in pts)
+    for P, Q, R in ((A, C, D), (B, C, D), (C, A, B), (D, A, B)):
+        nn = np.cross(Q - P, R - P)
+        den = float(nn @ side)
+        if abs(den) > 1e-9 * float(np.linalg.norm(nn)):
+            ts.append(-float(nn @ (xs - P)) / den)
+    base = 1e-7 * ctx.geo.scene.scale
+    return xs - max(-2.0 * min(ts), base) * side, xs + max(2.0 * max(ts), base) * side
+
+
 def update_two_edges(cycles, ctx: _Ctx, gens):
     """§4.2, Lemma 1: a D1 surface of two separate coplanar edges ``ab`` and ``cd`` (an
     occluder edge and a light edge, or two occluder edges), in constant time.
@@ -680,7 +706,9 @@ def update_two_edges(cycles, ctx: _Ctx, gens):
     (the limit of §4.2's jittered EV surfaces, whose four crossings in a realizable order
     compose to this), the sliver is an exact small arrangement: the line of ``cd`` (with
     the light, or ``cd``'s occluder, on its side), ``ab``'s line through the offsets of
-    ``a`` and ``b`` measured next to x* in cell b (negated on the other side), and, as
+    ``a`` and ``b`` measured on each side (:func:`_two_edge_probes`: beyond the four
+    jittered D2 planes, which for edges coplanar only within the tolerance need not pass
+    through x*; exactly coplanar, one side's offsets are the other's negated), and, as
     walls across the sliver, the boundary rays at ``a``, ``b`` (their silhouette
     neighbours) and at ``c``, ``d`` (the adjacent light edges or silhouette neighbours).
     Its boundary chains on the two sides (:func:`core.d1_update.sliver_chains`) are
@@ -691,7 +719,6 @@ def update_two_edges(cycles, ctx: _Ctx, gens):
     if len(eds) + len(les) != 2 or len(gens) != 2 or len(eds) == 0:
         raise UpdateError(f"D1 of generators {tuple(g[0] for g in gens)}: no two-edge update")
     xs = ctx.xs
-    xq = xs + 1e-3 * (ctx.xb - xs)
     _, m1, a, b = eds[0]
     M1 = geo.scene.meshes[m1].vertices
     A3, B3 = M1[a], M1[b]
@@ -700,13 +727,12 @@ def update_two_edges(cycles, ctx: _Ctx, gens):
     if les:
         i = les[0][1]
         C2, D2 = geo.L2[i], geo.L2[(i + 1) % k]
-        Cq, Dq = C2, D2
+        C3, D3 = geo.scene.light.vertices[i], geo.scene.light.vertices[(i + 1) % k]
     else:
         _, m2, c, d = eds[1]
         M2 = geo.scene.meshes[m2].vertices
         C3, D3 = M2[c], M2[d]
         C2, D2 = geo.proj(xs, C3), geo.proj(xs, D3)
-        Cq, Dq = geo.proj(xq, C3), geo.proj(xq, D3)
         fcd = geo.edge_name(m2, c, d)
     dl = D2 - C2
     ll = float(dl @ dl)
@@ -717,18 +743,27 @@ def update_two_edges(cycles, ctx: _Ctx, gens):
     th = math.atan2(tdir[1], tdir[0])
     ta = float((geo.proj(xs, A3) - C2) @ dl) / ll
     tb = float((geo.proj(xs, B3) - C2) @ dl) / ll
-    dq = Dq - Cq
-    lq = float(np.hypot(dq[0], dq[1]))
 
-    def off(P):
-        w = P - Cq
-        return float(dq[0] * w[1] - dq[1] * w[0]) / lq
+    def offsets(xq):
+        """a's and b's offsets from cd's line seen from xq (common scale dropped)."""
+        if les:
+            Cq, Dq = C2, D2
+        else:
+            Cq, Dq = geo.proj(xq, C3), geo.proj(xq, D3)
+        dq = Dq - Cq
+        lq = float(np.hypot(dq[0], dq[1]))
 
-    ya, yb = off(geo.proj(xq, A3)), off(geo.proj(xq, B3))
-    sc = max(abs(ya), abs(yb))
-    if sc == 0.0:
-        raise UpdateError("edge does not leave the D1 line")
-    ya, yb = ya / sc, yb / sc
+        def off(P):
+            w = P - Cq
+            return float(dq[0] * w[1] - dq[1] * w[0]) / lq
+
+        ya, yb = off(geo.proj(xq, A3)), off(geo.proj(xq, B3))
+        sc = max(abs(ya), abs(yb))
+        if sc == 0.0:
+            raise UpdateError("edge does not leave the D1 line")
+        return ya / sc, yb / sc
+
+    xqa, xqb = _two_edge_probes(ctx, (A3, B3, C3, D3))
     ln, occ = _edge_line(ctx, xs, fab)
     sig_o = 1.0 if float((ln[:2] * occ) @ nleft) > 0 else -1.0
     ra, tau_a = _wall_at(geo, ctx, m1, a, fab, th)
@@ -766,8 +801,8 @@ def update_two_edges(cycles, ctx: _Ctx, gens):
     for t1, t2, f1, f2 in obst:
         owalls += [((t1, -Y), (t1, Y), f1), ((t2, -Y), (t2, Y), f2)]
 
-    def model(s):
-        ua, ub = s * ya, s * yb
+    def model(xq):
+        ua, ub = offsets(xq)
         segs = walls + owalls + [((ta, ua), (tb, ub), fab), ((ta, ua), (ta, ua + sig_o * Y), ra),
                                  ((tb, ub), (tb, ub + sig_o * Y), rb)]
 
@@ -783,7 +818,7 @@ def update_two_edges(cycles, ctx: _Ctx, gens):
 
         return d1u.sliver_chains(segs, vis, lambda p: abs(p[1]) >= 0.999 * Y)
 
-    old, new = model(-1.0), model(1.0)
+    old, new = model(xqa), model(xqb)
     lo, hi = max(lo_ab, 0.0), min(hi_ab, 1.0)
     P2 = C2 + dl * (0.5 * (lo + hi))
     return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
