@@ -323,6 +323,47 @@ def _pt_seg(p, a, b):
     return float(np.linalg.norm(p - (a + t * d)))
 
 
+def _beyond(ctx: _Ctx, P, Q, R) -> bool:
+    """Is x* measurably off the event plane through ``P, Q, R`` (beyond rounding: 1e-10 of
+    the scene), on x_b's side? (See :func:`_to_side`.)"""
+    P = np.asarray(P, dtype=np.float64)
+    nn = np.cross(np.asarray(Q) - P, np.asarray(R) - P)
+    ln = float(np.linalg.norm(nn))
+    if ln == 0.0:
+        return False
+    ds, db = float((ctx.xs - P) @ nn) / ln, float((ctx.xb - P) @ nn) / ln
+    return abs(ds) > 1e-10 * ctx.geo.scene.scale and ds * db > 0.0
+
+
+def _to_side(cycles, old, new, locate, beyond=False):
+    """A D2 update (EV, EEV, VE) to the configuration of cell b's side: the local model
+    ``new`` is the one at x_b (the side of the event found there exactly), ``old`` the
+    other side's; the cycles' ``old`` chains are replaced by the ``new`` ones.
+
+    ``beyond``: x* itself lies off the event's plane, on x_b's side (:func:`_beyond`).
+    In an exact mesh the shared edge lies on the plane; it does not where the arrangement
+    moved a curve's end (``snap_endpoints`` in core/pipeline.py merges ends within a few
+    coplanarity tolerances, turning the segment off its plane by up to that distance):
+    the plane then runs beside the shared edge and the crossing of the edge may not cross
+    it. If the cycles then already hold the ``new`` configuration (its chains, and not
+    the ``old`` ones, or those less specifically: a chain of one feature is found wherever
+    that feature is), nothing changes."""
+    if beyond:
+        def holds(model):
+            try:
+                d1u.apply_chains(cycles, model, model, locate)
+            except UpdateError:
+                return False
+            return True
+
+        def size(model):
+            return sum(len(f) for f, _ in model[0].values()) + sum(len(lp) for lp in model[1])
+
+        if holds(new) and (not holds(old) or size(new) > size(old)):
+            return [tuple(c) for c in cycles]
+    return d1u.apply_chains(cycles, old, new, locate)
+
+
 def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int, meets=None):
     """EV: occluder vertex ``v`` of mesh ``m`` crosses light edge ``i`` (module docstring).
     ``meets``: rays along the light edge in a §4.2 decomposition
@@ -338,7 +379,8 @@ def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int, meets=None):
     ell = Feature("light", -1, -1, i)
     old, new = _two_models(arcs, ell, sB, "EV", meets)
     P2 = geo.proj(ctx.xs, V)
-    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
+    lv = geo.scene.light.vertices
+    return _to_side(cycles, old, new, ctx.locator(cycles, P2), _beyond(ctx, lv[i], lv[(i + 1) % geo.k], V))
 
 
 def _two_models(arcs, ell, sB, mode, meets):
@@ -410,7 +452,8 @@ def update_eev(cycles, ctx: _Ctx, mv: int, v: int, me: int, a: int, b: int, meet
     sB = 1.0 if -occB * (lnB[0] * PB[0] + lnB[1] * PB[1] + lnB[2]) > 0 else -1.0
     old, new = _two_models(arcs, feat, sB, "EV", meets)
     P2 = geo.proj(ctx.xs, V)
-    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, P2))
+    Me = geo.scene.meshes[me].vertices
+    return _to_side(cycles, old, new, ctx.locator(cycles, P2), _beyond(ctx, V, Me[a], Me[b]))
 
 
 def _line_visible(ctx: _Ctx, x, feat: Feature):
@@ -531,7 +574,8 @@ def update_eee(cycles, ctx: _Ctx, gens):
         raise
 
 
-def _update_corner(cycles, ctx: _Ctx, feat: Feature, Pt, out_dir, out_feat, back_dir, back_feat, meets=None):
+def _update_corner(cycles, ctx: _Ctx, feat: Feature, Pt, out_dir, out_feat, back_dir, back_feat, meets=None,
+                   beyond=False):
     """An occluder edge ``feat`` crosses a corner of the (clipped) light at ``Pt``: its
     outgoing boundary ray ``out_dir`` (feature ``out_feat``) and the reversed incoming one
     ``back_dir`` (``back_feat``); the corner's interior runs CCW from the first to the
@@ -545,7 +589,7 @@ def _update_corner(cycles, ctx: _Ctx, feat: Feature, Pt, out_dir, out_feat, back
     lnB, occB = _edge_line(ctx, ctx.xb, feat)
     sB = 1.0 if occB * (lnB[0] * Pt[0] + lnB[1] * Pt[1] + lnB[2]) > 0 else -1.0
     old, new = _two_models(arcs, feat, sB, "VE", meets)
-    return d1u.apply_chains(cycles, old, new, ctx.locator(cycles, Pt))
+    return _to_side(cycles, old, new, ctx.locator(cycles, Pt), beyond)
 
 
 def update_ve(cycles, ctx: _Ctx, j: int, m: int, a: int, b: int, meets=None):
@@ -553,9 +597,11 @@ def update_ve(cycles, ctx: _Ctx, j: int, m: int, a: int, b: int, meets=None):
     geo = ctx.geo
     k = geo.k
     Lj = geo.L2[j]
+    M = geo.scene.meshes[m].vertices
     return _update_corner(cycles, ctx, geo.edge_name(m, a, b), Lj,
                           geo.L2[(j + 1) % k] - Lj, Feature("light", -1, -1, j),
-                          geo.L2[(j - 1) % k] - Lj, Feature("light", -1, -1, (j - 1) % k), meets)
+                          geo.L2[(j - 1) % k] - Lj, Feature("light", -1, -1, (j - 1) % k), meets,
+                          _beyond(ctx, geo.scene.light.vertices[j], M[a], M[b]))
 
 
 def update_hve(cycles, ctx: _Ctx, i: int, m: int, a: int, b: int):
