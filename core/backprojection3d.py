@@ -27,10 +27,12 @@ direction that keeps the visible side on its left).
 
 from __future__ import annotations
 
+from itertools import chain
+
 import numpy as np
 
 from .culling import build_parts
-from .lambert import edge_terms
+from .lambert import _INV_2PI, edge_terms
 from .scene import Scene
 from .visibility import HORIZON, Feature
 from .visibility import light_frame as visibility_light_frame
@@ -273,8 +275,270 @@ def form_factors(bps, X, Nrm, table: FeatureTable | None = None) -> np.ndarray:
     return grouped_form_factors(objs, group, X, Nrm, table)
 
 
+def _gff_tables(table: FeatureTable):
+    """Per-feature data of :func:`grouped_form_factors`, built once per table (light frame
+    ``(u, v, nL)`` at ``o``: coordinates ``(s, t, h)``): occluder edges' ``P, Q, W1, W2``
+    (world) and the heights ``h`` of ``P`` and ``Q`` (14, F); constant lines and visible sides (4, F) (light edges, pierce lines, the
+    horizon's side); each light edge's end vertex (2, F) and whether it counts as outside
+    the light (the test of the reference, on the exact light vertex); feature kinds, light
+    edge indices, and integer ids of the occluder edges' endpoints (equal id = equal point)."""
+    cache = table.__dict__.get("_gff")
+    if cache is not None:
+        return cache
+    kind = table.kind
+    Fr = np.stack([table.u, table.v, table.nL])
+    fr = lambda A: (A - table.o) @ Fr.T  # noqa: E731
+    # world coordinates, as the reference: N = (P - x) x (Q - x) cancels when x is near
+    # the line PQ, and rounding the points into the frame first would be amplified there
+    geo = np.hstack([table.P, table.Q, table.W1, table.W2, fr(table.P)[:, 2:], fr(table.Q)[:, 2:]])
+    side = np.where(kind == _LIGHT, np.sign(table.line[:, 2]), np.where(kind == _HORIZON, 1.0, 0.0))
+    const = np.vstack([table.line.T, side])
+    fedge = np.array([f.edge for f in table.features], dtype=np.int64)
+    L2, k = table.L2, table.k
+    light = kind == _LIGHT
+    lvert = np.zeros((2, len(kind)))
+    lvert[:, light] = L2[(fedge[light] + 1) % k].T
+    V = lvert[:, light]
+    Ed = np.roll(L2, -1, axis=0) - L2
+    lens = np.hypot(Ed[:, 0], Ed[:, 1])
+    slack = 1e-7 * float(np.max(lens))
+    val = (Ed[:, 0:1] * (V[1][None, :] - L2[:, 1:2]) - Ed[:, 1:2] * (V[0][None, :] - L2[:, 0:1])) / lens[:, None]
+    lout = np.zeros(len(kind), dtype=bool)
+    lout[light] = np.any(val < -slack, axis=0)
+    # exact point equality as integer ids (+ 0.0 folds -0.0 onto 0.0, like ==)
+    pts = np.vstack([table.P, table.Q]) + 0.0
+    _, vid = np.unique(pts, axis=0, return_inverse=True)
+    vid = vid.reshape(-1)
+    F = len(kind)
+    cache = table._gff = dict(geo=np.ascontiguousarray(geo.T), const=np.ascontiguousarray(const),
+                              lvert=lvert, lout=lout, kind=kind, fedge=fedge, vidP=vid[:F], vidQ=vid[F:],
+                              frame=Fr, Ed=Ed, lens=lens, slack=slack)
+    return cache
+
+
+# slot classes of grouped_form_factors, in their order along the (point, slot) arrays
+_C_SEG_P, _C_SEG_Q, _C_SEG_X, _C_LIGHT_X, _C_HORIZON, _C_PIERCE, _C_LIGHT_V = range(7)
+
+
 def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: float | None = None):
     """F at points ``X`` (N, 3) (unit normals ``Nrm``), point ``i`` seeing the light through
+    backprojection ``objs[group[i]]`` (None or no cycles: 0).
+
+    All (point, generator) pairs at once, with no Python loop over cells, cycles or points
+    (Ghali & Stewart 1996, §1: the visible polygon is implied by the cyclic sequence of
+    generators; §2.2: one backprojection per cell, valid at all its points). The cycles of
+    all groups are flattened into one array of generator ids with cycle offsets (next /
+    previous slot); every slot is repeated for the points of its group (``np.repeat``),
+    the pairs ordered by slot class (occluder edges ending on a shared vertex, the other
+    occluder edges, light edges ending on an apparent crossing, horizon, pierce lines,
+    light edges ending on a light vertex) so each class's work is done on one contiguous
+    slice. Per pair, in light-frame coordinates ``(s, t, h)`` (origin the light's centroid):
+    the generator's line on the light plane (constant for light edges and pierce lines; for
+    an occluder edge ``PQ`` the trace of the plane through ``x``, ``P``, ``Q``; for the
+    horizon that of the tangent plane), the vertex ending the slot's edge (the crossing of
+    consecutive lines, or where known symbolically the projection of a shared occluder
+    vertex or the light vertex), and Lambert's edge term (:mod:`core.lambert`; the edges
+    lie in the light plane, so the cross product has the closed form used below), summed
+    per point with ``np.bincount``.
+
+    With ``check_eps`` it returns ``(F, valid)``: ``valid[i]`` is False where the polygon is
+    not a valid visible region at ``X[i]`` (an edge running against its generator's visible
+    side by more than ``check_eps``, the test of :func:`consistent`; a vertex outside the
+    light or undefined; an occluder-edge slot's edge running past the projection of its own
+    segment, :func:`_beyond_segment`): the cycles do not hold there, e.g. an EEE event
+    inside the cell, which the mesh does not contain.
+
+    Same outputs as :func:`_grouped_form_factors_reference` (the formulation with the
+    generic helpers, kept as the tests' oracle) up to rounding."""
+    N = len(X)
+    chk = check_eps is not None
+    empty = (np.zeros(N), np.ones(N, dtype=bool)) if chk else np.zeros(N)
+    if N == 0 or not objs:
+        return empty
+    cyc = [bp.cycles if bp is not None else () for bp in objs]
+    flat = list(chain.from_iterable(cyc))
+    if not flat:
+        return empty
+    G = len(cyc)
+    ncyc = np.fromiter(map(len, cyc), dtype=np.int64, count=G)
+    clen = np.fromiter(map(len, flat), dtype=np.int64, count=len(flat))
+    cum = np.zeros(len(clen) + 1, dtype=np.int64)
+    np.cumsum(clen, out=cum[1:])
+    S = int(cum[-1])
+    cfid = np.fromiter(map(table.index.__getitem__, chain.from_iterable(flat)), dtype=np.int64, count=S)
+    co = np.zeros(G + 1, dtype=np.int64)
+    np.cumsum(ncyc, out=co[1:])
+    sizes = np.diff(cum[co])
+    tb = _gff_tables(table)
+    fkind, fedge, vidP, vidQ = tb["kind"], tb["fedge"], tb["vidP"], tb["vidQ"]
+    # ---- group slots: next / previous slot of the same cycle, symbolic vertices, class
+    pos = np.arange(S)
+    ln = np.repeat(clen, clen)
+    loc = pos - np.repeat(cum[:-1], clen)
+    gnxt = pos + ((loc + 1) % ln - loc)
+    gprv = pos + ((loc - 1) % ln - loc)
+    fa, fb = cfid, cfid[gnxt]
+    ka, kb = fkind[fa], fkind[fb]
+    seg2 = (ka == _SEG) & (kb == _SEG) & (fa != fb)
+    pa, qa, pb, qb = vidP[fa], vidQ[fa], vidP[fb], vidQ[fb]
+    # as implied_vertices: the slot's own P (else Q) when shared with the next edge
+    cls = np.where(ka == _SEG, np.where(seg2 & ((pa == pb) | (pa == qb)), _C_SEG_P,
+                                        np.where(seg2 & ((qa == pb) | (qa == qb)), _C_SEG_Q, _C_SEG_X)),
+                   np.where(ka == _HORIZON, _C_HORIZON, np.where(ka == _PIERCE, _C_PIERCE, _C_LIGHT_X)))
+    lt2 = (ka == _LIGHT) & (kb == _LIGHT)
+    cls[lt2 & (fedge[fb] == (fedge[fa] + 1) % table.k)] = _C_LIGHT_V
+    # ---- (point, slot) pairs, ordered by class, then slot, then point
+    group = np.asarray(group, dtype=np.int64)
+    ng = np.bincount(group, minlength=G)
+    cnt = ng[np.repeat(np.arange(G), sizes)]  # points per slot
+    so = np.argsort(cls, kind="stable")
+    cs = cnt[so]
+    T = int(cs.sum())
+    if T == 0:
+        return empty
+    jb = np.cumsum(cs) - cs  # first pair of each (sorted) slot
+    jbase = np.empty(S, dtype=np.int64)
+    jbase[so] = jb
+    bounds = np.zeros(8, dtype=np.int64)
+    np.cumsum(np.bincount(cls, weights=cnt, minlength=7).astype(np.int64), out=bounds[1:])
+    b1, b2, b3, b4, b5, b6 = (int(b) for b in bounds[1:7])
+    corder = np.argsort(group, kind="stable")
+    cstart = np.cumsum(ng) - ng
+    base = cstart[np.repeat(np.arange(G), sizes)]
+    tpos = np.arange(T)
+    own = corder[tpos + np.repeat(base[so] - jb, cs)]
+    nxt = tpos + np.repeat(jbase[gnxt[so]] - jb, cs)
+    prv = tpos + np.repeat(jbase[gprv[so]] - jb, cs)
+    fid = np.repeat(cfid[so], cs)
+    # ---- per point: light-frame position and normal
+    Fr = tb["frame"]
+    X = np.asarray(X, dtype=np.float64)
+    Nrm = np.asarray(Nrm, dtype=np.float64)
+    PC = np.hstack([(X - table.o) @ Fr.T, Nrm @ Fr.T]).T.take(own, axis=1)
+    x, n = PC[:3], PC[3:]  # light frame
+    h = x[2]
+    o, u, v = table.o, table.u, table.v
+    with np.errstate(all="ignore"):
+        # generator lines (a s + b t + c = 0), FeatureTable.lines in this frame
+        L = np.empty((3, T))
+        L[:, b3:] = tb["const"][:3].take(fid[b3:], axis=1)
+        if b3:
+            g4 = tb["geo"].take(fid[:b3], axis=1)
+            xw = X.T.take(own[:b3], axis=1)  # world
+            A, B = g4[0:3] - xw, g4[3:6] - xw
+            Ns = _cross3(A, B)  # normal of the plane through x, P, Q
+            L[0, :b3] = _dot3(Ns, u)
+            L[1, :b3] = _dot3(Ns, v)
+            L[2, :b3] = _dot3(Ns, o[:, None] - xw)
+        if b5 > b4:
+            nh, xh = n[:, b4:b5], x[:, b4:b5]
+            L[:2, b4:b5] = nh[:2]
+            L[2, b4:b5] = -_dot3(nh, xh)
+        # the vertex ending each slot's edge
+        V = np.empty((2, T))
+        if b6 > b2:  # apparent crossings: this line x the next one
+            Hc = _cross3(L[:, b2:b6], L.take(nxt[b2:b6], axis=1))
+            V[:, b2:b6] = Hc[:2] / Hc[2]
+        if b3:  # projections of the occluder edges' endpoints from x onto the light plane
+            hs = h[:b3]
+            tP = hs / (hs - g4[12])
+            tQ = hs / (hs - g4[13])
+            yP = xw + A * tP - o[:, None]
+            yQ = xw + B * tQ - o[:, None]
+            eP = np.stack([_dot3(yP, u), _dot3(yP, v)])
+            eQ = np.stack([_dot3(yQ, u), _dot3(yQ, v)])
+            V[:, :b1] = eP[:, :b1]
+            V[:, b1:b2] = eQ[:, b1:b2]
+        V[:, b6:] = tb["lvert"].take(fid[b6:], axis=1)
+        # every vertex of a visible polygon lies in the light: one far outside (or
+        # undefined) is the crossing of (nearly) coincident consecutive lines (x on or
+        # next to a D1 plane): both edges lie on (almost) one line, the next vertex
+        # replaces it (symbolic vertices are exact)
+        L2, Ed, lens = table.L2, tb["Ed"], tb["lens"]
+        Vn = V[:, :b6]
+        val = (Ed[:, 0:1] * (Vn[1][None, :] - L2[:, 1:2]) - Ed[:, 1:2] * (Vn[0][None, :] - L2[:, 0:1])) / lens[:, None]
+        outside = np.empty(T, dtype=bool)
+        outside[:b6] = np.any(val < -tb["slack"], axis=0)
+        outside[b6:] = tb["lout"][fid[b6:]]
+        fin = np.isfinite(V[0]) & np.isfinite(V[1])
+        bad = ~fin
+        bad[b2:b6] |= outside[b2:b6]
+        for _ in range(4):
+            bi = np.nonzero(bad)[0]
+            if not len(bi):
+                break
+            V[:, bi] = V[:, nxt[bi]]
+            fin = np.isfinite(V[0]) & np.isfinite(V[1])
+            bad = ~fin
+        a = V.take(prv, axis=1)
+        d = V - a
+        # Lambert's edge terms (core.lambert.edge_terms): r0 = a - x = (sa, ta, -h),
+        # e = (d_s, d_t, 0), c = r0 x e = (h d_t, -h d_s, sa d_t - ta d_s)
+        sa = a[0] - x[0]
+        ta = a[1] - x[1]
+        c2 = sa * d[1] - ta * d[0]
+        hh = h * h
+        s = np.sqrt(hh * (d[0] * d[0] + d[1] * d[1]) + c2 * c2)
+        theta = np.arctan2(s, sa * (sa + d[0]) + ta * (ta + d[1]) + hh)
+        ratio = np.divide(theta, s, out=np.zeros(T), where=s > 0)
+        t = (-_INV_2PI * ratio) * (h * (n[0] * d[1] - n[1] * d[0]) + n[2] * c2)
+        t[~np.isfinite(t)] = 0.0
+        F = np.bincount(own, weights=t, minlength=N)
+        if not chk:
+            return F
+        # visible sides (FeatureTable.visible_sides): the face next to an occluder edge lies
+        # on the side of sign N . (W - x), W its points beside the edge
+        side = np.empty(T)
+        side[b3:] = tb["const"][3].take(fid[b3:])
+        if b3:
+            v1 = _dot3(Ns, g4[6:9] - xw)
+            v2 = _dot3(Ns, g4[9:12] - xw)
+            a1, a2 = np.abs(v1), np.abs(v2)
+            best = np.where(a1 > -1.0, -np.sign(v1), 0.0)
+            score = np.maximum(-1.0, a1)
+            best = np.where(a2 > score, -np.sign(v2), best)
+            score = np.maximum(score, a2)
+            side[:b3] = np.where(score > 0, best, 0.0)
+        g = L[:2] / np.maximum(np.sqrt(L[0] * L[0] + L[1] * L[1]), 1e-300)
+        along = side * (d[0] * g[1] - d[1] * g[0])
+        badslot = (along < -check_eps) | ~fin | outside
+        if b3:  # an occluder-edge slot's edge past its own segment's projection (_beyond_segment)
+            lim = 1e-12 * np.maximum(np.abs(hs), 1e-300)
+            ok = np.isfinite(tP) & np.isfinite(tQ) & (tP > 0) & (tQ > 0)
+            ok &= (np.abs(hs - g4[12]) > lim) & (np.abs(hs - g4[13]) > lim)
+            dv = eQ - eP
+            dd = dv[0] * dv[0] + dv[1] * dv[1]
+            ok &= dd > 0
+            lnv = np.sqrt(np.where(ok, dd, 1.0))
+            for W, fw in ((a[:, :b3], fin.take(prv[:b3])), (V[:, :b3], fin[:b3])):
+                sw = ((W[0] - eP[0]) * dv[0] + (W[1] - eP[1]) * dv[1]) / lnv
+                badslot[:b3] |= ok & fw & ((sw < -check_eps) | (sw > lnv + check_eps))
+    valid = np.ones(N, dtype=bool)
+    valid[own[badslot]] = False
+    return F, valid
+
+
+def _cross3(a, b):
+    """Cross products of component rows ``a``, ``b`` (3, M) (``np.cross``'s arithmetic)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out
+
+
+def _dot3(a, b):
+    """Dot products of component rows ``a``, ``b`` (3, M)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _grouped_form_factors_reference(objs, group, X, Nrm, table: FeatureTable, check_eps: float | None = None):
+    """Reference (oracle) implementation of :func:`grouped_form_factors`, kept for the tests
+    (tests/core/test_grouped_form_factors.py): same outputs, computed with the generic
+    helpers (:meth:`FeatureTable.lines`, :func:`polygon_points`, :func:`implied_vertices`,
+    :meth:`FeatureTable.visible_sides`, :func:`_beyond_segment`).
+
+    F at points ``X`` (N, 3) (unit normals ``Nrm``), point ``i`` seeing the light through
     backprojection ``objs[group[i]]`` (None or no cycles: 0). All points of all groups at
     once: each group's slot arrays (generator per slot, next, previous) are expanded to its
     points with ``np.repeat``, then the polygon vertices (intersections of consecutive
