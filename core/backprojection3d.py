@@ -277,43 +277,55 @@ def form_factors(bps, X, Nrm, table: FeatureTable | None = None) -> np.ndarray:
 
 def _gff_tables(table: FeatureTable):
     """Per-feature data of :func:`grouped_form_factors`, built once per table (light frame
-    ``(u, v, nL)`` at ``o``: coordinates ``(s, t, h)``): occluder edges' ``P, Q, W1, W2``
-    (world) and the heights ``h`` of ``P`` and ``Q`` (14, F); constant lines and visible sides (4, F) (light edges, pierce lines, the
-    horizon's side); each light edge's end vertex (2, F) and whether it counts as outside
-    the light (the test of the reference, on the exact light vertex); feature kinds, light
-    edge indices, and integer ids of the occluder edges' endpoints (equal id = equal point)."""
+    ``(u, v, nL)`` at ``o``: coordinates ``(s, t, h)``, ``h`` the height below the light):
+    occluder edges' ``P, Q`` (world) and their heights (8, F) and the points ``W1, W2``
+    beside them (6, F); the constant lines of light edges and pierce lines (3, F); their
+    visible side (1, F) and that side times the unit line normal (2, F); each light edge's
+    end vertex (2, F) and whether it counts as outside the light (the reference's test, on
+    the exact light vertex); feature kinds, light edge indices, and integer ids of the
+    occluder edges' endpoints (equal id = equal point)."""
     cache = table.__dict__.get("_gff")
     if cache is not None:
         return cache
     kind = table.kind
+    F = len(kind)
     Fr = np.stack([table.u, table.v, table.nL])
-    fr = lambda A: (A - table.o) @ Fr.T  # noqa: E731
     # world coordinates, as the reference: N = (P - x) x (Q - x) cancels when x is near
     # the line PQ, and rounding the points into the frame first would be amplified there
-    geo = np.hstack([table.P, table.Q, table.W1, table.W2, fr(table.P)[:, 2:], fr(table.Q)[:, 2:]])
+    hP, hQ = (table.P - table.o) @ table.nL, (table.Q - table.o) @ table.nL
+    pq = np.vstack([table.P.T, table.Q.T, hP, hQ])
+    w12 = np.vstack([table.W1.T, table.W2.T])
     side = np.where(kind == _LIGHT, np.sign(table.line[:, 2]), np.where(kind == _HORIZON, 1.0, 0.0))
-    const = np.vstack([table.line.T, side])
+    Lc = table.line.T
+    with np.errstate(invalid="ignore"):
+        g = Lc[:2] / np.maximum(np.sqrt(Lc[0] * Lc[0] + Lc[1] * Lc[1]), 1e-300)
     fedge = np.array([f.edge for f in table.features], dtype=np.int64)
     L2, k = table.L2, table.k
     light = kind == _LIGHT
-    lvert = np.zeros((2, len(kind)))
+    lvert = np.zeros((2, F))
     lvert[:, light] = L2[(fedge[light] + 1) % k].T
-    V = lvert[:, light]
     Ed = np.roll(L2, -1, axis=0) - L2
     lens = np.hypot(Ed[:, 0], Ed[:, 1])
     slack = 1e-7 * float(np.max(lens))
-    val = (Ed[:, 0:1] * (V[1][None, :] - L2[:, 1:2]) - Ed[:, 1:2] * (V[0][None, :] - L2[:, 0:1])) / lens[:, None]
-    lout = np.zeros(len(kind), dtype=bool)
-    lout[light] = np.any(val < -slack, axis=0)
+    lout = _outside(lvert, L2, Ed, lens, slack) & light
     # exact point equality as integer ids (+ 0.0 folds -0.0 onto 0.0, like ==)
     pts = np.vstack([table.P, table.Q]) + 0.0
     _, vid = np.unique(pts, axis=0, return_inverse=True)
     vid = vid.reshape(-1)
-    F = len(kind)
-    cache = table._gff = dict(geo=np.ascontiguousarray(geo.T), const=np.ascontiguousarray(const),
+    cache = table._gff = dict(pq=np.ascontiguousarray(pq), w12=np.ascontiguousarray(w12),
+                              Lc=np.ascontiguousarray(Lc), side=side, sg=np.ascontiguousarray(side * g),
                               lvert=lvert, lout=lout, kind=kind, fedge=fedge, vidP=vid[:F], vidQ=vid[F:],
                               frame=Fr, Ed=Ed, lens=lens, slack=slack)
     return cache
+
+
+def _outside(V, L2, Ed, lens, slack):
+    """(M,) True where the points ``V`` (2, M) lie outside the light polygon by more than
+    ``slack`` (the reference's test: signed distances to every light edge's line)."""
+    val = Ed[:, 0:1] * (V[1][None, :] - L2[:, 1:2])
+    val -= Ed[:, 1:2] * (V[0][None, :] - L2[:, 0:1])
+    val /= lens[:, None]
+    return (val < -slack).any(axis=0)
 
 
 # slot classes of grouped_form_factors, in their order along the (point, slot) arrays
@@ -338,8 +350,8 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     horizon that of the tangent plane), the vertex ending the slot's edge (the crossing of
     consecutive lines, or where known symbolically the projection of a shared occluder
     vertex or the light vertex), and Lambert's edge term (:mod:`core.lambert`; the edges
-    lie in the light plane, so the cross product has the closed form used below), summed
-    per point with ``np.bincount``.
+    lie in the light plane, so the cross product has a closed form, and the receiver normal
+    enters linearly: its three components multiply three per-point sums, ``np.bincount``).
 
     With ``check_eps`` it returns ``(F, valid)``: ``valid[i]`` is False where the polygon is
     not a valid visible region at ``X[i]`` (an edge running against its generator's visible
@@ -372,11 +384,11 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     tb = _gff_tables(table)
     fkind, fedge, vidP, vidQ = tb["kind"], tb["fedge"], tb["vidP"], tb["vidQ"]
     # ---- group slots: next / previous slot of the same cycle, symbolic vertices, class
-    pos = np.arange(S)
-    ln = np.repeat(clen, clen)
-    loc = pos - np.repeat(cum[:-1], clen)
-    gnxt = pos + ((loc + 1) % ln - loc)
-    gprv = pos + ((loc - 1) % ln - loc)
+    cs0, ce = cum[:-1][clen > 0], cum[1:][clen > 0] - 1  # first / last slot of each cycle
+    gnxt = np.arange(1, S + 1)
+    gnxt[ce] = cs0
+    gprv = np.arange(-1, S - 1)
+    gprv[cs0] = ce
     fa, fb = cfid, cfid[gnxt]
     ka, kb = fkind[fa], fkind[fb]
     seg2 = (ka == _SEG) & (kb == _SEG) & (fa != fb)
@@ -385,12 +397,12 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     cls = np.where(ka == _SEG, np.where(seg2 & ((pa == pb) | (pa == qb)), _C_SEG_P,
                                         np.where(seg2 & ((qa == pb) | (qa == qb)), _C_SEG_Q, _C_SEG_X)),
                    np.where(ka == _HORIZON, _C_HORIZON, np.where(ka == _PIERCE, _C_PIERCE, _C_LIGHT_X)))
-    lt2 = (ka == _LIGHT) & (kb == _LIGHT)
-    cls[lt2 & (fedge[fb] == (fedge[fa] + 1) % table.k)] = _C_LIGHT_V
+    cls[(ka == _LIGHT) & (kb == _LIGHT) & (fedge[fb] == (fedge[fa] + 1) % table.k)] = _C_LIGHT_V
     # ---- (point, slot) pairs, ordered by class, then slot, then point
     group = np.asarray(group, dtype=np.int64)
     ng = np.bincount(group, minlength=G)
-    cnt = ng[np.repeat(np.arange(G), sizes)]  # points per slot
+    sgrp = np.repeat(np.arange(G), sizes)  # group of each slot
+    cnt = ng[sgrp]  # points per slot
     so = np.argsort(cls, kind="stable")
     cs = cnt[so]
     T = int(cs.sum())
@@ -401,118 +413,184 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     jbase[so] = jb
     bounds = np.zeros(8, dtype=np.int64)
     np.cumsum(np.bincount(cls, weights=cnt, minlength=7).astype(np.int64), out=bounds[1:])
-    b1, b2, b3, b4, b5, b6 = (int(b) for b in bounds[1:7])
+    b1, b2, b3, b4, b5, b6 = bounds[1:7].tolist()
     corder = np.argsort(group, kind="stable")
     cstart = np.cumsum(ng) - ng
-    base = cstart[np.repeat(np.arange(G), sizes)]
     tpos = np.arange(T)
-    own = corder[tpos + np.repeat(base[so] - jb, cs)]
+    own = corder[tpos + np.repeat(cstart[sgrp[so]] - jb, cs)]
     nxt = tpos + np.repeat(jbase[gnxt[so]] - jb, cs)
     prv = tpos + np.repeat(jbase[gprv[so]] - jb, cs)
     fid = np.repeat(cfid[so], cs)
-    # ---- per point: light-frame position and normal
+    del tpos
+    # ---- per point: light-frame position (normals enter per point, at the end)
     Fr = tb["frame"]
+    o, UV = table.o, Fr[:2]
     X = np.asarray(X, dtype=np.float64)
     Nrm = np.asarray(Nrm, dtype=np.float64)
-    PC = np.hstack([(X - table.o) @ Fr.T, Nrm @ Fr.T]).T.take(own, axis=1)
-    x, n = PC[:3], PC[3:]  # light frame
-    h = x[2]
-    o, u, v = table.o, table.u, table.v
+    xf = np.ascontiguousarray(((X - o) @ Fr.T).T)
+    Lc = tb["Lc"]
+    # (arrays are released as soon as they are spent: the peak memory is what costs)
     with np.errstate(all="ignore"):
-        # generator lines (a s + b t + c = 0), FeatureTable.lines in this frame
-        L = np.empty((3, T))
-        L[:, b3:] = tb["const"][:3].take(fid[b3:], axis=1)
-        if b3:
-            g4 = tb["geo"].take(fid[:b3], axis=1)
-            xw = X.T.take(own[:b3], axis=1)  # world
-            A, B = g4[0:3] - xw, g4[3:6] - xw
-            Ns = _cross3(A, B)  # normal of the plane through x, P, Q
-            L[0, :b3] = _dot3(Ns, u)
-            L[1, :b3] = _dot3(Ns, v)
-            L[2, :b3] = _dot3(Ns, o[:, None] - xw)
-        if b5 > b4:
-            nh, xh = n[:, b4:b5], x[:, b4:b5]
-            L[:2, b4:b5] = nh[:2]
-            L[2, b4:b5] = -_dot3(nh, xh)
-        # the vertex ending each slot's edge
+        # generator lines (a s + b t + c = 0) of the pairs before the light-vertex class
+        # (FeatureTable.lines in this frame; the others are constant, read when needed)
+        L = np.empty((3, b6))
+        L[:, b3:] = Lc.take(fid[b3:b6], axis=1)
         V = np.empty((2, T))
-        if b6 > b2:  # apparent crossings: this line x the next one
-            Hc = _cross3(L[:, b2:b6], L.take(nxt[b2:b6], axis=1))
-            V[:, b2:b6] = Hc[:2] / Hc[2]
-        if b3:  # projections of the occluder edges' endpoints from x onto the light plane
-            hs = h[:b3]
-            tP = hs / (hs - g4[12])
-            tQ = hs / (hs - g4[13])
-            yP = xw + A * tP - o[:, None]
-            yQ = xw + B * tQ - o[:, None]
-            eP = np.stack([_dot3(yP, u), _dot3(yP, v)])
-            eQ = np.stack([_dot3(yQ, u), _dot3(yQ, v)])
+        if b3:
+            pq = tb["pq"].take(fid[:b3], axis=1)
+            xw = X.T.take(own[:b3], axis=1)  # world
+            A, B = pq[0:3] - xw, pq[3:6] - xw
+            Ns = _cross3(A, B)  # normal of the plane through x, P, Q
+            L[:2, :b3] = UV @ Ns
+            L[2, :b3] = _dot3(Ns, o[:, None] - xw)
+            # projections of the edge's endpoints from x onto the light plane
+            hs = xf[2].take(own[:b3])
+            tP = hs / (hs - pq[6])
+            tQ = hs / (hs - pq[7])
+            A *= tP
+            A += xw
+            A -= o[:, None]
+            B *= tQ
+            B += xw
+            B -= o[:, None]
+            eP = UV @ A
+            eQ = UV @ B
+            del A, B
             V[:, :b1] = eP[:, :b1]
             V[:, b1:b2] = eQ[:, b1:b2]
+            if chk:
+                # past its own segment (_beyond_segment): where the ends project properly
+                lim = 1e-12 * np.maximum(np.abs(hs), 1e-300)
+                ok = np.isfinite(tP) & np.isfinite(tQ) & (tP > 0) & (tQ > 0)
+                ok &= (np.abs(hs - pq[6]) > lim) & (np.abs(hs - pq[7]) > lim)
+                del lim
+                eQ -= eP  # the projected segment's direction
+                dd = eQ[0] * eQ[0] + eQ[1] * eQ[1]
+                ok &= dd > 0
+                lnv = np.sqrt(np.where(ok, dd, 1.0))
+                del dd
+                # visible sides (FeatureTable.visible_sides): the face next to an occluder
+                # edge lies on the side of sign N . (W - x), W its points beside the edge
+                w12 = tb["w12"].take(fid[:b3], axis=1)
+                v1 = _dot3(Ns, w12[0:3] - xw)
+                v2 = _dot3(Ns, w12[3:6] - xw)
+                del w12
+                a1, a2 = np.abs(v1), np.abs(v2)
+                best = np.where(a1 > -1.0, -np.sign(v1), 0.0)
+                score = np.maximum(-1.0, a1)
+                best = np.where(a2 > score, -np.sign(v2), best)
+                score = np.maximum(score, a2)
+                side = np.where(score > 0, best, 0.0)
+                del v1, v2, a1, a2, best, score
+            del pq, xw, Ns, tP, tQ, hs
+        if b5 > b4:  # horizon: the tangent plane's trace
+            nh = Nrm.T.take(own[b4:b5], axis=1)
+            xh = X.T.take(own[b4:b5], axis=1)
+            L[:2, b4:b5] = UV @ nh
+            L[2, b4:b5] = _dot3(nh, o[:, None] - xh)
+            del nh, xh
+        # the vertex ending each slot's edge
+        if b6 > b2:  # apparent crossings: this line x the next one
+            nx = nxt[b2:b6]
+            Ln = np.where(nx < b6, L.take(np.minimum(nx, b6 - 1), axis=1), Lc.take(fid.take(nx), axis=1))
+            Hc = _cross3(L[:, b2:b6], Ln)
+            V[:, b2:b6] = Hc[:2] / Hc[2]
+            del Ln, Hc, nx
         V[:, b6:] = tb["lvert"].take(fid[b6:], axis=1)
+        if chk:
+            # visible side times the unit line normal: along an edge d, side (d x g) < 0
+            # runs against the visible side
+            sg = np.empty((2, T))
+            sg[:, b6:] = tb["sg"].take(fid[b6:], axis=1)
+            if b6:
+                sg[:, :b6] = L[:2] / np.maximum(np.sqrt(L[0] * L[0] + L[1] * L[1]), 1e-300)
+                if b3:
+                    sg[:, :b3] *= side
+                    del side
+                sg[:, b3:b6] *= tb["side"].take(fid[b3:b6])
+        del L
         # every vertex of a visible polygon lies in the light: one far outside (or
         # undefined) is the crossing of (nearly) coincident consecutive lines (x on or
         # next to a D1 plane): both edges lie on (almost) one line, the next vertex
         # replaces it (symbolic vertices are exact)
-        L2, Ed, lens = table.L2, tb["Ed"], tb["lens"]
-        Vn = V[:, :b6]
-        val = (Ed[:, 0:1] * (Vn[1][None, :] - L2[:, 1:2]) - Ed[:, 1:2] * (Vn[0][None, :] - L2[:, 0:1])) / lens[:, None]
         outside = np.empty(T, dtype=bool)
-        outside[:b6] = np.any(val < -tb["slack"], axis=0)
-        outside[b6:] = tb["lout"][fid[b6:]]
+        outside[:b6] = _outside(V[:, :b6], table.L2, tb["Ed"], tb["lens"], tb["slack"])
+        outside[b6:] = tb["lout"].take(fid[b6:])
+        del fid
         fin = np.isfinite(V[0]) & np.isfinite(V[1])
         bad = ~fin
         bad[b2:b6] |= outside[b2:b6]
         for _ in range(4):
             bi = np.nonzero(bad)[0]
-            if not len(bi):
+            if not bi.size:
                 break
             V[:, bi] = V[:, nxt[bi]]
             fin = np.isfinite(V[0]) & np.isfinite(V[1])
             bad = ~fin
+        del bad, nxt
         a = V.take(prv, axis=1)
+        if chk:
+            badslot = ~fin
+            badslot |= outside
+            del outside
+            if b3:
+                # either end of the edge past the segment's projected ends (by check_eps)
+                fa_ = fin.take(prv[:b3])
+                for W, fw in ((a[:, :b3], fa_), (V[:, :b3], fin[:b3])):
+                    sw = ((W[0] - eP[0]) * eQ[0] + (W[1] - eP[1]) * eQ[1]) / lnv
+                    badslot[:b3] |= ok & fw & ((sw < -check_eps) | (sw > lnv + check_eps))
+                del fa_, sw, eP, eQ, ok, lnv
+        del prv, fin
         d = V - a
+        del V
+        if chk:
+            along = d[0] * sg[1]
+            along -= d[1] * sg[0]
+            badslot |= along < -check_eps
+            del along, sg
         # Lambert's edge terms (core.lambert.edge_terms): r0 = a - x = (sa, ta, -h),
-        # e = (d_s, d_t, 0), c = r0 x e = (h d_t, -h d_s, sa d_t - ta d_s)
+        # e = (d_s, d_t, 0), c = r0 x e = (h d_t, -h d_s, sa d_t - ta d_s); the term is
+        # w (n . c), w = -theta / (2 pi |c|), so F = h (n_s S_t - n_t S_s) + n_h S_c with
+        # per-point sums S_t, S_s, S_c of w d_t, w d_s, w c_h
+        x = xf.take(own, axis=1)
         sa = a[0] - x[0]
         ta = a[1] - x[1]
-        c2 = sa * d[1] - ta * d[0]
-        hh = h * h
-        s = np.sqrt(hh * (d[0] * d[0] + d[1] * d[1]) + c2 * c2)
-        theta = np.arctan2(s, sa * (sa + d[0]) + ta * (ta + d[1]) + hh)
-        ratio = np.divide(theta, s, out=np.zeros(T), where=s > 0)
-        t = (-_INV_2PI * ratio) * (h * (n[0] * d[1] - n[1] * d[0]) + n[2] * c2)
-        t[~np.isfinite(t)] = 0.0
-        F = np.bincount(own, weights=t, minlength=N)
-        if not chk:
-            return F
-        # visible sides (FeatureTable.visible_sides): the face next to an occluder edge lies
-        # on the side of sign N . (W - x), W its points beside the edge
-        side = np.empty(T)
-        side[b3:] = tb["const"][3].take(fid[b3:])
-        if b3:
-            v1 = _dot3(Ns, g4[6:9] - xw)
-            v2 = _dot3(Ns, g4[9:12] - xw)
-            a1, a2 = np.abs(v1), np.abs(v2)
-            best = np.where(a1 > -1.0, -np.sign(v1), 0.0)
-            score = np.maximum(-1.0, a1)
-            best = np.where(a2 > score, -np.sign(v2), best)
-            score = np.maximum(score, a2)
-            side[:b3] = np.where(score > 0, best, 0.0)
-        g = L[:2] / np.maximum(np.sqrt(L[0] * L[0] + L[1] * L[1]), 1e-300)
-        along = side * (d[0] * g[1] - d[1] * g[0])
-        badslot = (along < -check_eps) | ~fin | outside
-        if b3:  # an occluder-edge slot's edge past its own segment's projection (_beyond_segment)
-            lim = 1e-12 * np.maximum(np.abs(hs), 1e-300)
-            ok = np.isfinite(tP) & np.isfinite(tQ) & (tP > 0) & (tQ > 0)
-            ok &= (np.abs(hs - g4[12]) > lim) & (np.abs(hs - g4[13]) > lim)
-            dv = eQ - eP
-            dd = dv[0] * dv[0] + dv[1] * dv[1]
-            ok &= dd > 0
-            lnv = np.sqrt(np.where(ok, dd, 1.0))
-            for W, fw in ((a[:, :b3], fin.take(prv[:b3])), (V[:, :b3], fin[:b3])):
-                sw = ((W[0] - eP[0]) * dv[0] + (W[1] - eP[1]) * dv[1]) / lnv
-                badslot[:b3] |= ok & fw & ((sw < -check_eps) | (sw > lnv + check_eps))
+        hh = x[2] * x[2]
+        del a, x
+        c2 = sa * d[1]
+        c2 -= ta * d[0]
+        s = d[0] * d[0]
+        s += d[1] * d[1]
+        s *= hh
+        s += c2 * c2
+        np.sqrt(s, out=s)
+        sa *= sa + d[0]
+        ta *= ta + d[1]
+        sa += ta
+        sa += hh
+        del ta, hh
+        w = np.arctan2(s, sa)
+        del sa
+        np.divide(w, s, out=w, where=s > 0)
+        w[s == 0] = 0.0
+        del s
+        w *= -_INV_2PI
+        d *= w
+        c2 *= w
+        del w
+        bt = ~np.isfinite(d[0] + d[1] + c2)  # as the reference: a non-finite term is 0
+        if bt.any():
+            d[:, bt] = 0.0
+            c2[bt] = 0.0
+        Sd0 = np.bincount(own, weights=d[0], minlength=N)
+        Sd1 = np.bincount(own, weights=d[1], minlength=N)
+        Sc = np.bincount(own, weights=c2, minlength=N)
+        del d, c2
+        nf = Nrm @ Fr.T
+        F = xf[2] * (nf[:, 0] * Sd1 - nf[:, 1] * Sd0) + nf[:, 2] * Sc
+        F[~np.isfinite(F)] = 0.0
+    if not chk:
+        return F
     valid = np.ones(N, dtype=bool)
     valid[own[badslot]] = False
     return F, valid
