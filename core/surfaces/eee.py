@@ -65,7 +65,10 @@ are located by bisection (a generator end, the light boundary, a silhouette chan
 occluder starting to block, the face's boundary). Where a run ends because ``x`` passes
 onto another receiving face, the run continues there even when that piece lies between two
 samples (``_locate_ends``); ends meeting at a face boundary share one ``s``, placed exactly
-on the face's edge, and one end point, so the pieces conform. A run shorter than the
+on the face's edge, and one end point, so the pieces conform. A run that stops in the
+contact zone of a generator standing on its face ends exactly at the contact vertex
+(``_to_contact_vertices``: the one transversal through it); where other curves cross an
+arc, ``eee_crossings.py`` pins the arc to the exact crossing. A run shorter than the
 sampling step that touches no other run's end (an event appearing and vanishing between
 two samples) can still be missed.
 
