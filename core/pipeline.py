@@ -167,7 +167,7 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
 
         eee = [c for c in res.curves if c.kind == CurveKind.EEE]
         rest = [c for c in res.curves if c.kind != CurveKind.EEE]
-        kept = drop_shadowed_duplicates(eee, rest, 2.0 * tol)
+        kept = drop_shadowed_duplicates(eee, rest, 0.2 * tol)
         res.eee_stats["dropped_duplicates"] = len(eee) - len(kept)
         res.curves = rest + kept
     res.seconds["casting"] = time.perf_counter() - t0

@@ -974,9 +974,11 @@ def drop_shadowed_duplicates(eee: list, others: list, dist: float) -> list:
     """EEE curves minus those running within ``dist`` of curves already kept on the same
     receiving face along their whole length (points and chord midpoints). Near a D1 plane
     the event of an occluder edge nearly parallel to a light edge and that of the light edge
-    itself lie a fraction of ``tol`` apart: one curve stands for both (within the snapping
-    distance the cell oracle allows), and the face splitter is spared two polylines crossing
-    at grazing angles. ``others`` are kept first, then EEE curves with a light edge, then the
+    itself lie a small fraction of the coplanarity tolerance apart (below 0.1 of it on the
+    peer scenes): one curve stands for both, and the face splitter is spared two polylines
+    crossing at grazing angles. The pipeline passes ``0.2 tol``: an EEE arc running beside a
+    VE/EV curve of one of its own edges about one tolerance away is a separate event (the
+    thin cell between them has its own backprojection: peer scene ``temple``), kept. ``others`` are kept first, then EEE curves with a light edge, then the
     rest, in order."""
     by_face: dict = {}  # receiver -> [list of (k, 2, 3) segment blocks, concatenation or None]
     for c in others:

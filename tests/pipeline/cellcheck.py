@@ -28,6 +28,8 @@ samples disagree is a *mixed cell*. Each mixed cell is then explained or not:
   coplanarity tolerances, ``core.pipeline.snap_endpoints``) of a curve of the mesh on that
   receiver: the discontinuity is in the mesh, moved by at most the stated snap distance
   (or the sample fell between the exact curve and the cell's float boundary);
+* it is a *sliver edge* when one of the changed features is an occluder edge shorter than
+  the snapping distance (a corner split into two vertices): a known limitation, counted;
 * it is an *evaluator defect* when one of the two backprojections is not a valid boundary
   (an empty topology while F > 0, or a loop that does not close): the oracle cannot judge
   there, and the count is reported (tests/core covers the evaluator's own invariants);
@@ -255,6 +257,20 @@ def _horizon_neighbours(topo):
     return out
 
 
+def sliver_edge_explains(scene, changed, dist):
+    """Is one of the changed features an occluder edge shorter than ``dist`` (the endpoint
+    snapping distance)? Its two ends are one point to the mesher (their curves' ends are
+    merged), and the silhouette tests at its ends depend on the sliver faces beside it (the
+    rim of the peer scene ``well``: a corner split into two vertices 1.4e-4 apart, 1.1
+    coplanarity tolerances): the EV events of such a corner are not guaranteed. Counted
+    separately ("sliver"); a known limitation (README)."""
+    for f in changed:
+        seg = _edge_of(scene, f)
+        if f.kind == "occluder" and seg is not None and np.linalg.norm(seg[1] - seg[0]) <= dist:
+            return True
+    return False
+
+
 def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=True, eee=True):
     """Returns a dict of counters and the list of unexplained mixed cells. ``eee=False``
     drops the EEE explanation (for meshes with the EEE curves of ``core/surfaces/eee.py``)."""
@@ -262,7 +278,7 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=Tr
     ev = Evaluator(scene)
     R = max(scene.scale, float(max(np.abs(m.vertices).max() for m in scene.meshes)))
     stats = {"faces": 0, "points": 0, "mixed": 0, "eee": 0, "horizon": 0, "evaluator": 0, "band": 0,
-             "contact": 0, "snapping": 0, "unexplained": []}
+             "contact": 0, "snapping": 0, "sliver": 0, "unexplained": []}
     ctol = coplanarity_tolerance(scene)
     curves = result.curves.curves
     for mid, sub in result.subdivisions.items():
@@ -321,6 +337,8 @@ def check_cells(scene, result, *, per_face=5, max_faces=None, seed=0, horizon=Tr
                 stats["contact"] += 1
             elif on_curve(curves, mid, x, 4.0 * ctol):
                 stats["snapping"] += 1
+            elif sliver_edge_explains(scene, changed, 4.0 * ctol):
+                stats["sliver"] += 1
             else:
                 stats["unexplained"].append((mid, int(f), x, t1, t2, a, b, nrm))
     return stats
