@@ -20,9 +20,12 @@ homogeneous coordinates, one cross product per vertex, and Lambert's contour int
 
 :class:`FeatureTable` maps every feature the evaluator can emit to its geometry (built
 from :func:`core.culling.build_parts`, whose feature numbering defines the names).
-:func:`cycle_polygons` evaluates a cycle set at points; :func:`consistent` is the cheap
-local validity check used by the propagation (every edge of the polygon must run in the
-direction that keeps the visible side on its left).
+:func:`grouped_form_factors` shades many points, each through its cell's cycles, in one
+numpy pass over all (point, generator) pairs of all cells, with a per-point validity
+check (:func:`_grouped_form_factors_reference` is the same computation through the generic
+helpers below, kept as the tests' oracle); :func:`consistent` is the cheap local validity
+check used by the propagation (every edge of the polygon must run in the direction that
+keeps the visible side on its left).
 """
 
 from __future__ import annotations
@@ -312,11 +315,16 @@ def _gff_tables(table: FeatureTable):
     pts = np.vstack([table.P, table.Q]) + 0.0
     _, vid = np.unique(pts, axis=0, return_inverse=True)
     vid = vid.reshape(-1)
-    cache = table._gff = dict(pq=np.ascontiguousarray(pq), w12=np.ascontiguousarray(w12),
+    cls = np.choose(kind, [_C_LIGHT_X, _C_SEG_X, _C_HORIZON, _C_PIERCE]).astype(np.int64)
+    cache = table._gff = dict(cls=cls, pq=np.ascontiguousarray(pq), w12=np.ascontiguousarray(w12),
                               Lc=np.ascontiguousarray(Lc), side=side, sg=np.ascontiguousarray(side * g),
                               lvert=lvert, lout=lout, kind=kind, fedge=fedge, vidP=vid[:F], vidQ=vid[F:],
                               frame=Fr, Ed=Ed, lens=lens, slack=slack)
     return cache
+
+
+def _gff_empty(N, chk):
+    return (np.zeros(N), np.ones(N, dtype=bool)) if chk else np.zeros(N)
 
 
 def _outside(V, L2, Ed, lens, slack):
@@ -361,16 +369,48 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     inside the cell, which the mesh does not contain.
 
     Same outputs as :func:`_grouped_form_factors_reference` (the formulation with the
-    generic helpers, kept as the tests' oracle) up to rounding."""
+    generic helpers, kept as the tests' oracle) up to rounding. Many points go in blocks of
+    about ``_GFF_BLOCK`` pairs (points taken group by group), which bounds the memory
+    (~200 bytes per pair)."""
+    N = len(X)
+    if N > _GFF_SPLIT and objs:
+        group = np.asarray(group, dtype=np.int64)
+        sizes = np.fromiter((sum(map(len, bp.cycles)) if bp is not None else 0 for bp in objs),
+                            dtype=np.int64, count=len(objs))
+        per = sizes[group]
+        if int(per.sum()) > 2 * _GFF_BLOCK:
+            order = np.argsort(group, kind="stable")
+            cum = np.cumsum(per[order])
+            cut = np.unique(np.searchsorted(cum, np.arange(_GFF_BLOCK, int(cum[-1]), _GFF_BLOCK)))
+            F = np.zeros(N)
+            valid = np.ones(N, dtype=bool)
+            for idx in np.split(order, cut):
+                if not len(idx):
+                    continue
+                ug, gi = np.unique(group[idx], return_inverse=True)
+                r = _grouped_block([objs[g] for g in ug.tolist()], gi, X[idx], Nrm[idx], table, check_eps)
+                if check_eps is None:
+                    F[idx] = r
+                else:
+                    F[idx], valid[idx] = r
+            return F if check_eps is None else (F, valid)
+    return _grouped_block(objs, group, X, Nrm, table, check_eps)
+
+
+_GFF_SPLIT = 16384  # points beyond which grouped_form_factors may go in blocks
+_GFF_BLOCK = 1 << 18  # (point, slot) pairs per block
+
+
+def _grouped_block(objs, group, X, Nrm, table: FeatureTable, check_eps: float | None):
+    """:func:`grouped_form_factors` on one block of points."""
     N = len(X)
     chk = check_eps is not None
-    empty = (np.zeros(N), np.ones(N, dtype=bool)) if chk else np.zeros(N)
     if N == 0 or not objs:
-        return empty
+        return _gff_empty(N, chk)
     cyc = [bp.cycles if bp is not None else () for bp in objs]
     flat = list(chain.from_iterable(cyc))
     if not flat:
-        return empty
+        return _gff_empty(N, chk)
     G = len(cyc)
     ncyc = np.fromiter(map(len, cyc), dtype=np.int64, count=G)
     clen = np.fromiter(map(len, flat), dtype=np.int64, count=len(flat))
@@ -380,23 +420,25 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     cfid = np.fromiter(map(table.index.__getitem__, chain.from_iterable(flat)), dtype=np.int64, count=S)
     co = np.zeros(G + 1, dtype=np.int64)
     np.cumsum(ncyc, out=co[1:])
-    sizes = np.diff(cum[co])
+    sizes = cum[co[1:]] - cum[co[:-1]]  # slots per group
     tb = _gff_tables(table)
     fkind, fedge, vidP, vidQ = tb["kind"], tb["fedge"], tb["vidP"], tb["vidQ"]
     # ---- group slots: next / previous slot of the same cycle, symbolic vertices, class
-    cs0, ce = cum[:-1][clen > 0], cum[1:][clen > 0] - 1  # first / last slot of each cycle
+    cs0, ce = cum[:-1], cum[1:] - 1  # first / last slot of each cycle
+    if not clen.all():
+        cs0, ce = cs0[clen > 0], ce[clen > 0]
     gnxt = np.arange(1, S + 1)
     gnxt[ce] = cs0
     gprv = np.arange(-1, S - 1)
     gprv[cs0] = ce
     fa, fb = cfid, cfid[gnxt]
     ka, kb = fkind[fa], fkind[fb]
-    seg2 = (ka == _SEG) & (kb == _SEG) & (fa != fb)
-    pa, qa, pb, qb = vidP[fa], vidQ[fa], vidP[fb], vidQ[fb]
-    # as implied_vertices: the slot's own P (else Q) when shared with the next edge
-    cls = np.where(ka == _SEG, np.where(seg2 & ((pa == pb) | (pa == qb)), _C_SEG_P,
-                                        np.where(seg2 & ((qa == pb) | (qa == qb)), _C_SEG_Q, _C_SEG_X)),
-                   np.where(ka == _HORIZON, _C_HORIZON, np.where(ka == _PIERCE, _C_PIERCE, _C_LIGHT_X)))
+    cls = tb["cls"][fa]  # the class when the vertex is a crossing
+    seg2 = np.nonzero((ka == _SEG) & (kb == _SEG) & (fa != fb))[0]
+    if seg2.size:  # as implied_vertices: the slot's own P (else Q) shared with the next edge
+        pa, qa, pb, qb = vidP[fa[seg2]], vidQ[fa[seg2]], vidP[fb[seg2]], vidQ[fb[seg2]]
+        cls[seg2] = np.where((pa == pb) | (pa == qb), _C_SEG_P,
+                             np.where((qa == pb) | (qa == qb), _C_SEG_Q, _C_SEG_X))
     cls[(ka == _LIGHT) & (kb == _LIGHT) & (fedge[fb] == (fedge[fa] + 1) % table.k)] = _C_LIGHT_V
     # ---- (point, slot) pairs, ordered by class, then slot, then point
     group = np.asarray(group, dtype=np.int64)
@@ -407,7 +449,7 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     cs = cnt[so]
     T = int(cs.sum())
     if T == 0:
-        return empty
+        return _gff_empty(N, chk)
     jb = np.cumsum(cs) - cs  # first pair of each (sorted) slot
     jbase = np.empty(S, dtype=np.int64)
     jbase[so] = jb
@@ -416,12 +458,18 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     b1, b2, b3, b4, b5, b6 = bounds[1:7].tolist()
     corder = np.argsort(group, kind="stable")
     cstart = np.cumsum(ng) - ng
-    tpos = np.arange(T)
-    own = corder[tpos + np.repeat(cstart[sgrp[so]] - jb, cs)]
-    nxt = tpos + np.repeat(jbase[gnxt[so]] - jb, cs)
-    prv = tpos + np.repeat(jbase[gprv[so]] - jb, cs)
-    fid = np.repeat(cfid[so], cs)
-    del tpos
+    # per pair: point (own), next and previous pair of its cycle, generator id
+    rows = np.empty((4, S), dtype=np.int64)
+    rows[0] = cstart[sgrp[so]]
+    rows[1] = jbase[gnxt[so]]
+    rows[2] = jbase[gprv[so]]
+    rows[:3] -= jb
+    rows[3] = cfid[so]
+    rows = rows.repeat(cs, axis=1)
+    rows[:3] += np.arange(T)
+    own = corder.take(rows[0])
+    nxt, prv, fid = rows[1], rows[2], rows[3]
+    del rows
     # ---- per point: light-frame position (normals enter per point, at the end)
     Fr = tb["frame"]
     o, UV = table.o, Fr[:2]

@@ -242,3 +242,20 @@ def test_empty_and_unlit_groups():
                                     check_eps=1e-9)
     assert F.shape == (0,) and valid.shape == (0,)
     assert grouped_form_factors([], np.zeros(0, dtype=np.int64), np.zeros((0, 3)), np.zeros((0, 3)), table).shape == (0,)
+
+
+def test_blocks_change_nothing(built, monkeypatch):
+    """Many points go in blocks of (point, slot) pairs (memory bound): with tiny blocks the
+    values and the validity are those of one pass."""
+    import core.backprojection3d as b3
+
+    sc, _, pr, recs, _ = built
+    eps = 1e-9 * sc.scale
+    mid, X, objs, inv, Nc = max(recs, key=lambda r: len(r[1]))
+    F0, v0 = grouped_form_factors(objs, inv, X, Nc, pr.table, check_eps=eps)
+    monkeypatch.setattr(b3, "_GFF_SPLIT", 10)
+    monkeypatch.setattr(b3, "_GFF_BLOCK", 97)
+    F1, v1 = grouped_form_factors(objs, inv, X, Nc, pr.table, check_eps=eps)
+    F2 = grouped_form_factors(objs, inv, X, Nc, pr.table)
+    assert np.array_equal(v0, v1) and np.array_equal(F1, F2)
+    assert np.max(np.abs(F1 - F0)) <= 1e-15 * max(float(np.max(np.abs(F0))), 1e-300)
