@@ -414,20 +414,27 @@ def _side_normals(X, light_verts):
     return Ns / np.linalg.norm(Ns, axis=2, keepdims=True)
 
 
-def _pair_tests(parts, X, Nrm, H, SN, nL, pi, fi, llo, lhi, tol):
-    """Conservative per-pair tests (identical in both culling modes), strongest first,
-    compacting after each: the part's bounding sphere wholly outside a side plane of
-    the pyramid (x, light), the horizon or the light plane; the part's plane within
-    ``tol`` of ``x`` (coplanar); ``x`` and the light on one side of it; ``x`` in front
-    of a face of a closed mesh (only back faces count, see ``_closed_orientation``);
-    the AABBs of part and pyramid disjoint."""
-    c = parts.center[fi] - X[pi]
-    r = parts.radius[fi] + tol
-    for i in range(SN.shape[1]):
-        keep = np.einsum("mk,mk->m", c, SN[pi, i]) >= -r
-        pi, fi, c, r = pi[keep], fi[keep], c[keep], r[keep]
-    keep = (np.einsum("mk,mk->m", c, Nrm[pi]) >= -r) & (H[pi] + c @ nL >= -r)
-    pi, fi = pi[keep], fi[keep]
+def _pair_tests(parts, X, Nrm, H, SN, nL, pts, cand, llo, lhi, tol, pre):
+    """Conservative per-pair tests (identical in both culling modes) of every point
+    ``pts`` against every part ``cand``; returns the surviving pairs (point, part).
+
+    First, densely over the (part, point) table (three small matrix products): the
+    part's bounding sphere wholly outside a side plane of the pyramid (x, light), the
+    horizon or the light plane (signed distances ``center . n - x . n``, with the
+    per-point ``x . n`` in ``pre``); then, on the surviving pairs: the part's plane within
+    ``tol`` of ``x`` (coplanar); ``x`` and the light on one side of it; ``x`` in front of a
+    face of a closed mesh (only back faces count, see ``_closed_orientation``); the
+    AABBs of part and pyramid disjoint."""
+    xs, xn, hx = pre  # (N, k) x . SN_i, (N,) x . n, (N,) h - x . nL
+    C = parts.center[cand]
+    r = (parts.radius[cand] + tol)[:, None]
+    t = len(pts)
+    k = SN.shape[1]
+    keep = np.all((C @ SN[pts].reshape(t * k, 3).T).reshape(len(cand), t, k) - xs[pts][None] >= -r[..., None], axis=2)
+    keep &= C @ Nrm[pts].T - xn[pts][None, :] >= -r
+    keep &= (C @ nL)[:, None] + hx[pts][None, :] >= -r
+    mi, ti = np.nonzero(keep)
+    pi, fi = pts[ti], cand[mi]
     dx = np.einsum("mk,mk->m", parts.normal[fi], X[pi]) - parts.offset[fi]
     ls = parts.light_side[fi]
     cl = parts.closed[fi]
@@ -437,6 +444,41 @@ def _pair_tests(parts, X, Nrm, H, SN, nL, pi, fi, llo, lhi, tol):
     phi = np.maximum(X[pi], lhi)
     keep = np.all(parts.lo[fi] <= phi + tol, axis=1) & np.all(parts.hi[fi] >= plo - tol, axis=1)
     return pi[keep], fi[keep]
+
+
+def _tile_culled(parts, cand, corners, light_verts, o_nL, nL, tol):
+    """Parts ``cand`` that :func:`_pair_tests` culls for *every* point of a tile whose
+    bounding box has the 8 ``corners``, by the bounding sphere wholly behind the light
+    plane or wholly outside one side plane of the pyramid (x, light).
+
+    Side plane i through ``x`` and light edge ``a -> b`` has the normal
+    ``n(x) = (b - x) x (a - x) = b x a + x x (b - a)``, affine in ``x``; the test keeps the
+    pair iff ``g(x) = (c - x) . n(x) + r |n(x)| >= 0`` (``c, r`` the sphere), where
+    ``(c - x) . n(x) = det(c - x, b - c, a - c)`` is affine too, so ``g`` is convex and its
+    maximum over the box is at a corner: ``g < 0`` at the 8 corners means every point of
+    the tile drops the pair. The light-plane test ``(c - x) . nL + h(x) >= -r`` depends on
+    ``x`` only through ``x . nL - h(x)`` (the light plane's offset ``o_nL``, up to rounding;
+    the largest over the tile is passed). Both are applied with the radius enlarged by ``1e-3 tol``
+    (``1e-9 R``), far above the rounding of either computation, so the per-pair tests
+    (which run on the survivors) would drop every part dropped here: the pairs are the
+    same as without this test, and as with the full scan."""
+    c = parts.center[cand]
+    r = parts.radius[cand] + tol + 1e-3 * tol
+    gone = c @ nL - o_nL < -r
+    k = len(light_verts)
+    a = light_verts[None, :, :] - corners[:, None, :]  # (8, k, 3)
+    b = np.roll(light_verts, -1, axis=0)[None, :, :] - corners[:, None, :]
+    n = np.cross(b, a)
+    ln = np.linalg.norm(n, axis=2)
+    # a corner (nearly) on a light edge's line has no reliable plane: no tile culling by it
+    ok = np.all(ln > 1e-9 * np.linalg.norm(a, axis=2) * np.linalg.norm(b, axis=2), axis=0)  # (k,)
+    if not np.any(ok):
+        return gone
+    n = n[:, ok] / ln[:, ok, None]  # (8, k', 3) unit
+    off = np.einsum("cik,ck->ci", n, corners)  # (8, k')
+    d = (c @ n.reshape(-1, 3).T).reshape(len(cand), 8, -1) - off[None]  # (m, 8, k')
+    gone |= np.any(np.all(d < -r[:, None, None], axis=1), axis=1)
+    return gone
 
 
 def candidate_pairs(parts, grid, X, Nrm, H, light_verts, tol, tile: int = 64):
@@ -455,6 +497,7 @@ def candidate_pairs(parts, grid, X, Nrm, H, light_verts, tol, tile: int = 64):
     SN = _side_normals(X, light_verts)
     nL = _newell(light_verts)
     nL = nL / np.linalg.norm(nL)
+    pre = (np.einsum("nk,nik->ni", X, SN), np.einsum("nk,nk->n", X, Nrm), H - X @ nL)
     if grid is not None:
         tile = int(np.clip(200_000 // max(P, 1), tile, 4096))
         lo, hi = X.min(axis=0), X.max(axis=0)
@@ -482,14 +525,18 @@ def candidate_pairs(parts, grid, X, Nrm, H, light_verts, tol, tile: int = 64):
                 gone = ((ls > 0) & (dmin > tol)) | ((ls < 0) & (dmax < -tol))
                 gone |= ((cl > 0) & (dmin > tol)) | ((cl < 0) & (dmax < -tol))
                 gone |= (dmax < tol) & (dmin > -tol)
+                # tile-level versions of the per-pair AABB, light-plane and side-plane
+                # tests (see _tile_culled): only parts every point of the tile would lose
+                gone |= np.any(parts.lo[cand] > np.maximum(thi, lhi) + tol, axis=1)
+                gone |= np.any(parts.hi[cand] < np.minimum(tlo, llo) - tol, axis=1)
+                o_nL = float(np.max(X[pts] @ nL - H[pts]))  # the light plane's offset, as H sees it
+                gone |= _tile_culled(parts, cand, corners, light_verts, o_nL, nL, tol)
                 cand = cand[~gone]
         else:
             cand = allp
         if len(cand) == 0:
             continue
-        pi = np.repeat(pts, len(cand))
-        fi = np.tile(cand, len(pts))
-        pi, fi = _pair_tests(parts, X, Nrm, H, SN, nL, pi, fi, llo, lhi, tol)
+        pi, fi = _pair_tests(parts, X, Nrm, H, SN, nL, pts, cand, llo, lhi, tol, pre)
         out_p.append(pi)
         out_f.append(fi)
     if not out_p:
@@ -525,17 +572,22 @@ def clip_padded(P, T, cnt, f, plane_tag):
     Pn = P[rows, nxt]
     X = P + t[..., None] * (Pn - P)
     tagx = np.where(ins, plane_tag[:, None], T)
-    # interleave: slot 2j = vertex j, slot 2j+1 = crossing on edge j
-    P2 = np.stack([P, X], axis=2).reshape(M, 2 * W, P.shape[2])
-    T2 = np.stack([T, tagx], axis=2).reshape(M, 2 * W)
+    # interleave: slot 2j = vertex j, slot 2j+1 = crossing on edge j; the kept slots, in
+    # row-major order, fill the first newcnt slots of each output row
+    D = P.shape[2]
     V2 = np.stack([keep_v, cross], axis=2).reshape(M, 2 * W)
     newcnt = V2.sum(axis=1)
     W2 = max(int(newcnt.max()), 3)
-    order = np.argsort(~V2, axis=1, kind="stable")[:, :W2]
-    P3 = np.take_along_axis(P2, order[..., None], axis=1)
-    T3 = np.take_along_axis(T2, order, axis=1)
     ok3 = np.arange(W2)[None, :] < newcnt[:, None]
-    P3 = np.where(ok3[..., None], P3, P3[:, :1])
+    P3 = np.zeros((M, W2, D))
+    P3[ok3] = np.stack([P, X], axis=2).reshape(M, 2 * W, D)[V2]
+    T3 = np.zeros((M, W2), dtype=T.dtype)
+    T3[ok3] = np.stack([T, tagx], axis=2).reshape(M, 2 * W)[V2]
+    pad = ~ok3
+    if np.any(pad):  # invalid slots: copies of vertex 0 (and its tag)
+        pr = np.nonzero(pad)[0]
+        P3[pad] = P3[pr, 0]
+        T3[pad] = T3[pr, 0]
     return P3, T3, newcnt
 
 
@@ -569,13 +621,21 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.
     h = H[pi]
     nrm = Nrm[pi]
 
+    # unit side-plane normals per distinct point (the same arithmetic as per pair)
+    upts, uinv = np.unique(pi, return_inverse=True)
+    SN = _side_normals(X[upts], light)  # (U, k, 3)
+
     def step(fvals, tag):
-        nonlocal Q, T, cnt, rows, x, h, nrm
+        """Clip the live rows by ``fvals >= 0`` (``tag``: per-row tag of the new edge);
+        a row with no vertex strictly inside is dropped before clipping."""
+        nonlocal Q, T, cnt, rows, uinv
         valid = np.arange(fvals.shape[1])[None, :] < cnt[:, None]
-        some_out = np.any((fvals < 0) & valid, axis=1)
-        some_in = np.any((fvals >= 0) & valid, axis=1)
         alive = np.any((fvals > 0) & valid, axis=1)
-        cr = np.nonzero(some_out & some_in)[0]
+        if not np.all(alive):
+            Q, T, cnt, rows, uinv = Q[alive], T[alive], cnt[alive], rows[alive], uinv[alive]
+            fvals, tag, valid = fvals[alive], tag[alive], valid[alive]
+        # alive rows have a vertex inside: those with one outside cross the plane
+        cr = np.nonzero(np.any((fvals < 0) & valid, axis=1))[0]
         if len(cr):
             Qc, Tc, cc = clip_padded(Q[cr], T[cr], cnt[cr], fvals[cr], tag[cr])
             Wn = max(Q.shape[1], Qc.shape[1])
@@ -585,13 +645,10 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.
             if Qc.shape[1] < Wn:
                 Qc = np.concatenate([Qc, np.repeat(Qc[:, :1], Wn - Qc.shape[1], axis=1)], axis=1)
                 Tc = np.concatenate([Tc, np.repeat(Tc[:, :1], Wn - Tc.shape[1], axis=1)], axis=1)
-            Q = Q.copy()
-            T = T.copy()
-            cnt = cnt.copy()
-            Q[cr], T[cr], cnt[cr] = Qc, Tc, cc
-            alive = alive & (cnt >= 3)
-        if not np.all(alive):
-            Q, T, cnt, rows, x, h, nrm = Q[alive], T[alive], cnt[alive], rows[alive], x[alive], h[alive], nrm[alive]
+            Q[cr], T[cr], cnt[cr] = Qc, Tc, cc  # Q, T, cnt are this function's own arrays
+            if np.any(cc < 3):
+                ok = cnt >= 3
+                Q, T, cnt, rows, uinv = Q[ok], T[ok], cnt[ok], rows[ok], uinv[ok]
 
     # horizon: q . n >= 0, vertices within tol snapped onto the plane
     fh = np.einsum("mwk,mk->mw", Q, nrm)
@@ -602,18 +659,15 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.
     step(fh, np.full(len(rows), horizon_tag))
     # light plane: q . nL + h >= 0
     if len(rows):
-        step(Q @ nL + h[:, None], parts.pierce[fi[rows]])
+        step(Q @ nL + h[rows][:, None], parts.pierce[fi[rows]])
     # side planes through x and light edge i: q . ((a_{i+1} - x) x (a_i - x)) >= 0
     for i in range(k):
         if not len(rows):
             break
-        ra = light[i][None, :] - x
-        rb = light[(i + 1) % k][None, :] - x
-        Ni = np.cross(rb, ra)
-        Ni /= np.linalg.norm(Ni, axis=1)[:, None]
-        step(np.einsum("mwk,mk->mw", Q, Ni), np.full(len(rows), i))
+        step(np.einsum("mwk,mk->mw", Q, SN[uinv, i]), np.full(len(rows), i))
     if not len(rows):
         return rows, np.zeros((0, 3, 2)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    x, h = x[rows], h[rows]
     delta = np.maximum(-(Q @ nL), 1e-300)
     scale = (h[:, None] / delta)[..., None]
     Y = x[:, None, :] - o + Q * scale  # on the light plane, relative to o
