@@ -375,6 +375,8 @@ def grouped_form_factors(objs, group, X, Nrm, table: FeatureTable, check_eps: fl
     N = len(X)
     if N > _GFF_SPLIT and objs:
         group = np.asarray(group, dtype=np.int64)
+        X = np.asarray(X, dtype=np.float64)
+        Nrm = np.asarray(Nrm, dtype=np.float64)
         sizes = np.fromiter((sum(map(len, bp.cycles)) if bp is not None else 0 for bp in objs),
                             dtype=np.int64, count=len(objs))
         per = sizes[group]
