@@ -525,13 +525,14 @@ def _grouped_block(objs, group, X, Nrm, table: FeatureTable, check_eps: float | 
                 v1 = _dot3(Ns, w12[0:3] - xw)
                 v2 = _dot3(Ns, w12[3:6] - xw)
                 del w12
+                # the larger |N . (W - x)| decides (W1 on ties); none: unknown (0), also
+                # where either is undefined (as the reference's running maximum)
                 a1, a2 = np.abs(v1), np.abs(v2)
-                best = np.where(a1 > -1.0, -np.sign(v1), 0.0)
-                score = np.maximum(-1.0, a1)
-                best = np.where(a2 > score, -np.sign(v2), best)
-                score = np.maximum(score, a2)
-                side = np.where(score > 0, best, 0.0)
-                del v1, v2, a1, a2, best, score
+                side = np.where(a2 > a1, v2, v1)
+                np.sign(side, out=side)
+                np.negative(side, out=side)
+                side[~(np.maximum(a1, a2) > 0)] = 0.0
+                del v1, v2, a1, a2
             del pq, xw, Ns, tP, tQ, hs
         if b5 > b4:  # horizon: the tangent plane's trace
             nh = Nrm.T.take(own[b4:b5], axis=1)
