@@ -20,6 +20,25 @@ For every receiving face ``R`` (mesh with ``receiver=True``) and every face ``F`
   continues in the plane (a subdivided box bottom) bound no contact region and are
   skipped; ``R``'s own boundary edges inside ``F`` are mesh edges already and are not
   emitted.
+* **touching over an area** (``F`` not in ``R``'s plane, not passing through the slab
+  ``|distance to plane(R)| <= tol``, but inside that slab over a region wider than
+  ``_AREA = 4`` tolerances across its level lines: a lid resting on one edge and tilted by
+  a little more than ``tol`` over its length), in addition to the crossing line: the
+  boundary of that *contact region* (the part of ``F`` inside the slab, projected onto
+  ``R`` and clipped to ``R``), i.e. the pieces of ``F``'s edges inside the slab (skipping
+  edges across which a face of ``F``'s mesh continues the contact on the other side: it
+  lies in the plane, or touches it over an area itself) and the iso-line where ``F``
+  leaves the slab (distance exactly ``tol``). Inside such a region the occluder is within
+  the tolerance of the receiver, where the other curves stop (casting stays ``tol`` clear
+  of generators, ``core/cast_wedge.py``): the VE curves of ``F``'s lifted edges start
+  inside the region and cross its iso-line, so the lit and the shadowed sides of them no
+  longer join through the gap between their ends and the crossing line (the thin wall of
+  the peer scene ``wall``, whose bottom is lifted by 16 tolerances and touches the floor
+  only at its ends). Below ``_AREA`` tolerances the region's boundary would lie within the
+  pipeline's endpoint-merging distance (4 tolerances, ``core/pipeline.py``) of the
+  crossing line, where the ends of the other curves are merged onto it anyway. Two faces
+  of one mesh meeting at a vertex position (neighbours across an unwelded seam) get no
+  such boundary, as neighbours sharing a vertex are not paired.
 
 If both meshes are receivers (and both occluders), each receives its own curve on its own
 face. Within one mesh (a joined object, an OBJ group holding several boxes) faces that share
@@ -51,8 +70,15 @@ not longer than ``tol`` are dropped. So float32-rounded and rigidly rotated inpu
 contact, not a sliver penetration or a miss. Geometry off by more than ``tol`` is treated
 as what it is (a real, shallow penetration or a real gap). Faces tilted against each
 other by just over ``tol`` across their extent meet along a line that is ill-defined
-across the sliver; the curve then runs within ``tol`` of both planes, but its position
-inside that sliver is not otherwise specified.
+across the sliver; the crossing curve then runs within ``tol`` of both planes, but its
+position inside that sliver is not otherwise specified. The contact region of a face
+touching over an area is bounded exactly, by a stated choice: its iso-line is where the
+face is at distance *exactly* ``tol`` from the receiving plane (the level line in ``F``'s
+plane, ends computed on ``F``'s edges, oriented by vertex index so that two faces sharing
+an edge give the same point), and the edge pieces end there. The receiver inside the
+region is treated as in contact although light may reach it through the sub-tolerance
+gap: curves there (VE curves starting a tolerance short of their lifted generator edge)
+may end inside it.
 
 Candidate pairs
 ---------------
@@ -255,25 +281,146 @@ def _coincident(frame_r, fg, g: int, tol: float) -> list:
         length = np.linalg.norm(dq)
         if length <= tol:
             continue
-        own, others = fg.neighbours(g, c)
-        flat = False
-        for h, w in others:
-            ph = fg.mesh.face_points(h)
-            if np.all(np.abs(ph @ n - d) <= tol) and (own is None or float(own @ w) < 0.0):
-                flat = True
-                break
-        if flat:
+        if _continues(fg, g, c, n, d, tol):
             continue
-        # Cut the edge at R's vertices on its line and R's edges crossing it (in R's plane).
-        u = dq / length
-        side = _cross(n, u)  # in-plane normal of the edge's line
-        s = (pts_r - p) @ side
-        cuts = [p, q]
-        for x in _breaks(pts_r, s, tol):
-            t = float((x - p) @ u)
-            if -tol < t < length + tol:
-                cuts.append(p + min(max(t, 0.0), length) * u)
-        out.extend(_pieces(cuts, u, lambda m: _in_face(frame_r, m, tol), tol))
+        out.extend(_clip_to_face(frame_r, p, q, tol))
+    return out
+
+
+def _clip_to_face(frame_r, p: np.ndarray, q: np.ndarray, tol: float) -> list:
+    """Pieces of segment ``p q`` (within ``tol`` of receiving face ``frame_r``'s plane)
+    inside that face: cut at the face's vertices on its line and its edges crossing it (in
+    the face's plane), keep the pieces whose midpoint is inside."""
+    pts_r, n = frame_r[0], frame_r[1]
+    dq = q - p
+    length = np.linalg.norm(dq)
+    if length <= tol:
+        return []
+    u = dq / length
+    side = _cross(n, u)  # in-plane normal of the edge's line
+    s = (pts_r - p) @ side
+    cuts = [p, q]
+    for x in _breaks(pts_r, s, tol):
+        t = float((x - p) @ u)
+        if -tol < t < length + tol:
+            cuts.append(p + min(max(t, 0.0), length) * u)
+    return _pieces(cuts, u, lambda m: _in_face(frame_r, m, tol), tol)
+
+
+# -- contact over an area: faces lying within tol of the receiver's plane over a region -----
+_AREA = 4.0  # a slab region is an area when wider than this many tolerances (see docstring)
+
+
+def _slab_wide(n_r: np.ndarray, n_f: np.ndarray, s: np.ndarray, tol: float) -> bool:
+    """Whether a face (unit normal ``n_f``, vertex distances ``s`` to the receiving plane of
+    unit normal ``n_r``) *touches* that plane over an area: it does not pass through the
+    slab ``|s| <= tol`` (a penetrating face meets the plane along its exact crossing line)
+    and its part inside the slab is wider than ``_AREA * tol`` across the level lines of
+    ``s``, projected onto the receiving plane. The distance grows by ``tan(angle)`` per unit
+    of projected length, so that width is ``span / tan(angle)`` with ``span`` the range of
+    ``s`` inside the slab."""
+    lo, hi = float(s.min()), float(s.max())
+    if lo < -tol and hi > tol:
+        return False
+    span = min(tol, hi) - max(-tol, lo)
+    if span <= 0.0:
+        return False
+    cos = abs(float(n_f @ n_r))
+    sin = float(np.linalg.norm(_cross(n_f, n_r)))
+    return span * cos > _AREA * tol * sin
+
+
+def _continues(fg, g: int, corner: int, n: np.ndarray, d: float, tol: float) -> bool:
+    """Whether a face of ``g``'s mesh across edge ``corner`` of ``g`` continues the contact
+    with the plane ``(n, d)`` beyond that edge: it lies on the plane (all vertices within
+    ``tol``) or within the slab over an area (:func:`_slab_wide`), and it lies on the other
+    side of the edge (not folded back onto ``g``). Such an edge bounds no contact region."""
+    own, others = fg.neighbours(g, corner)
+    for h, w in others:
+        if own is not None and float(own @ w) >= 0.0:
+            continue
+        sh = fg.mesh.face_points(h) @ n - d
+        if np.all(np.abs(sh) <= tol):
+            return True
+        if fg.valid[h] and _slab_wide(n, fg.normals[h], sh, tol):
+            return True
+    return False
+
+
+def _share_position(pa: np.ndarray, pb: np.ndarray, tol: float) -> bool:
+    """Whether two faces (vertex arrays) have a vertex each within ``tol`` of each other."""
+    return bool(np.any(np.linalg.norm(pa[:, None, :] - pb[None, :, :], axis=2) <= tol))
+
+
+def _slab(frame_r, fg, g: int, s: np.ndarray, tol: float) -> list:
+    """Boundary of the contact region of occluder face ``g`` (a :class:`_Faces` ``fg``;
+    vertex distances ``s`` to receiving face ``frame_r``'s plane) when ``g`` is not in that
+    plane but lies within ``tol`` of it over an area (:func:`_slab_wide`): the pieces of
+    ``g``'s edges inside the slab ``|s| <= tol`` (skipping edges across which ``g``'s mesh
+    continues the contact, :func:`_continues`) and the iso-lines ``s = +-tol`` inside ``g``,
+    clipped to the receiving face. 3D point pairs (the caller projects them).
+
+    Points on an edge at a level are computed from the edge oriented by vertex index, so
+    the two faces sharing it give the very same point."""
+    pts_r, n, d = frame_r[0], frame_r[1], frame_r[2]
+    fr_g = fg.frame(g)
+    pts = fr_g[0]
+    if not fg.valid[g] or not _slab_wide(n, fg.normals[g], s, tol):
+        return []
+    idx = fg.mesh.face(g)
+    k = len(pts)
+
+    def at(i, j, level):
+        # point of edge (i, j) where s == level, edge oriented by vertex index
+        if idx[j] < idx[i]:
+            i, j = j, i
+        t = (level - s[i]) / (s[j] - s[i])
+        return pts[i] + t * (pts[j] - pts[i])
+
+    out = []
+    # g's edges inside the slab.
+    for c in range(k):
+        i, j = c, (c + 1) % k
+        si, sj = float(s[i]), float(s[j])
+        if si == sj:
+            if abs(si) > tol:
+                continue
+            a, b = pts[i], pts[j]
+        else:
+            ta, tb = (-tol - si) / (sj - si), (tol - si) / (sj - si)
+            lo, hi = max(0.0, min(ta, tb)), min(1.0, max(ta, tb))
+            if hi <= lo:
+                continue
+            a = pts[i] if lo == 0.0 else at(i, j, -tol if lo == ta else tol)
+            b = pts[j] if hi == 1.0 else at(i, j, -tol if hi == ta else tol)
+        if _continues(fg, g, c, n, d, tol):
+            continue
+        a = a - (a @ n - d) * n
+        b = b - (b @ n - d) * n
+        out.extend(_clip_to_face(frame_r, a, b, tol))
+    # The iso-lines where g leaves the slab: level lines of s, parallel to the plane.
+    u = _cross(fg.normals[g], n)
+    ul = np.linalg.norm(u)
+    if ul == 0.0:
+        return out
+    u = u / ul
+    side = _cross(n, u)
+    for level in (tol, -tol):
+        if not (np.any(s > level) and np.any(s < level)):
+            continue
+        cuts = [pts[i] for i in range(k) if s[i] == level]
+        for i in range(k):
+            j = (i + 1) % k
+            if (s[i] - level) * (s[j] - level) < 0.0:
+                cuts.append(at(i, j, level))
+        if len(cuts) < 2:
+            continue
+        x0 = cuts[0]
+        x0r = x0 - (x0 @ n - d) * n  # its projection; the line is parallel to the plane
+        for y in _breaks(pts_r, (pts_r - x0r) @ side, tol):
+            cuts.append(x0 + float((y - x0r) @ u) * u)
+        for p, q in _pieces(cuts, u, lambda m: _in_face(fr_g, m, tol) and _in_face(frame_r, m, tol), tol):
+            out.append((p, q))
     return out
 
 
@@ -414,12 +561,13 @@ def find_contact_curves(scene: Scene, *, tol: float | None = None) -> list[Curve
                 emit(mb, fb, frb, _coincident(frb, A, fa, tol), face_tag(ma, fa))
             continue
         segs = _crossing(fra, frb, sa_b, sb_a, tol)
-        if not segs:
-            continue
+        # Contact over an area; not between faces of one mesh meeting at a vertex position
+        # (neighbours across an unwelded seam, like neighbours sharing a vertex).
+        area = ma != mb or not _share_position(fra[0], frb[0], tol)
         if a_gets:
-            emit(ma, fa, fra, segs, face_tag(mb, fb))
+            emit(ma, fa, fra, segs + (_slab(fra, B, fb, sa_b, tol) if area else []), face_tag(mb, fb))
         if b_gets:
-            emit(mb, fb, frb, segs, face_tag(ma, fa))
+            emit(mb, fb, frb, segs + (_slab(frb, A, fa, sb_a, tol) if area else []), face_tag(ma, fa))
 
     curves = []
     for key in sorted(per_face):
