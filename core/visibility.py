@@ -396,7 +396,7 @@ class Evaluator:
                 bps[act[i]] = self._backprojection_of(Lp[i], LT[i], Lc[i], Brows, over)
         Fout[act] = F
 
-    def _overlapping_pairs(self, bpt, Q2, Qc, area, g, max_pairs=400_000):
+    def _overlapping_pairs(self, bpt, Q2, Qc, area, g, max_pairs=50_000):
         """Pairs (r, s), r < s, of projected polygons of the same point whose interiors
         overlap (more than eps). Conservative: bounding boxes, then the separating-axis
         test on edges longer than 1e-6 R (a short edge's direction is too uncertain to
@@ -448,8 +448,14 @@ class Evaluator:
                 continue
             sep = np.zeros(len(r), dtype=bool)
             for x, y in ((r, s2), (s2, r)):
-                f = la[x][:, :, None] * Q2[y][:, None, :, 0] + lb[x][:, :, None] * Q2[y][:, None, :, 1] + lc[x][:, :, None]
-                sep |= np.any(okl[x] & np.all(f <= eps, axis=2), axis=1)
+                # edge i of x separates when all of y's vertices (padding: copies of
+                # vertex 0) are on its outer side; one edge at a time keeps it in cache
+                Qy = Q2[y]
+                Qy0, Qy1 = Qy[..., 0], Qy[..., 1]
+                lax, lbx, lcx, okx = la[x], lb[x], lc[x], okl[x]
+                for i in range(int(Qc[x].max())):
+                    f = lax[:, i, None] * Qy0 + lbx[:, i, None] * Qy1 + lcx[:, i, None]
+                    sep |= okx[:, i] & np.all(f <= eps, axis=1)
             out_r.append(r[~sep])
             out_s.append(s2[~sep])
         if not out_r:
@@ -484,45 +490,64 @@ class Evaluator:
             return FU, r_over, s_over
         o = np.lexsort((r_over, s_over))
         r_over, s_over = r_over[o], s_over[o]
-        Q2_l = Q2.tolist()
-        cache = {}
-
-        def poly(r):
-            got = cache.get(r)
-            if got is None:
-                P = [tuple(p) for p in Q2_l[r][: Qc[r]]]
-                if area[r] < 0:
-                    P = P[::-1]
-                P, _ = _dedup(P, [0] * len(P), eps)
-                got = (P, poly2d.edge_lines(P))
-                cache[r] = got
-            return got
-
-        ept, ea, eb = [], [], []
-        bounds = np.searchsorted(s_over, np.arange(len(bpt) + 1))
-        for srow in np.nonzero(dirty)[0].tolist():
-            P, _ = poly(srow)
-            frags = [P] if len(P) >= 3 else []
-            for r in r_over[bounds[srow] : bounds[srow + 1]].tolist():
-                if not frags:
-                    break
-                Br, Bl = poly(r)
-                if len(Br) < 3:
-                    continue
-                new = []
-                for fr in frags:
-                    new.extend(poly2d.subtract(fr, Br, Bl, poly2d.edge_lines(fr), eps))
-                frags = new
-            i = int(bpt[srow])
-            for fr in frags:
-                m = len(fr)
-                for jj in range(m):
-                    ept.append(i)
-                    ea.append(fr[jj])
-                    eb.append(fr[(jj + 1) % m])
-        if ept:
-            FU += self._edges_lambert(W0, Nrm, np.array(ept, dtype=np.int64), np.array(ea), np.array(eb), n)
+        FU += self._subtract_overlaps(W0, Nrm, bpt, Q2, Qc, area, np.nonzero(dirty)[0], r_over, s_over, n)
         return FU, r_over, s_over
+
+    def _subtract_overlaps(self, W0, Nrm, bpt, Q2, Qc, area, srows, r_over, s_over, n):
+        """Per point: the sum over the rows ``s`` in ``srows`` of F(B_s minus the earlier
+        B_r overlapping it), the pairs ``(r_over, s_over)`` sorted by (s, r).
+
+        The same computation as :func:`core.polygon.subtract` applied in turn (each B CCW
+        and deduplicated; every fragment of ``B_s`` minus each ``B_r`` in increasing ``r``:
+        separated pairs pass unchanged, else the fragment is split by ``B_r``'s edge lines
+        in order, the outer parts kept), vectorised over all rows and fragments at once:
+        round ``l`` subtracts the ``l``-th ``B_r`` of every row from its fragments, one
+        edge line at a time. Identical arithmetic (``math.hypot`` for the line norms),
+        so identical pieces; each fragment carries its rank in the sequential order
+        (parent's rank, then the edge line that cut it off), so the Lambert terms are
+        summed in the same order too: bitwise the sequential result."""
+        eps = self.eps
+        need = np.unique(np.concatenate([srows, r_over]))
+        loc = np.full(len(bpt), -1, dtype=np.int64)
+        loc[need] = np.arange(len(need))
+        P, C = _ccw_dedup(Q2[need], Qc[need], area[need], eps)
+        Lines = _edge_lines_padded(P, C)
+        start = np.searchsorted(s_over, srows, side="left")
+        nover = np.searchsorted(s_over, srows, side="right") - start
+        own = np.nonzero(C[loc[srows]] >= 3)[0]  # index into srows
+        FP, FC = P[loc[srows[own]]], C[loc[srows[own]]]
+        rank = np.arange(len(own))
+        S = P.shape[1] + 1  # more than any piece index (an edge slot of a B)
+        done = []
+        for lvl in range(int(nover.max()) if len(nover) else 0):
+            fin = nover[own] <= lvl
+            if np.any(fin):
+                done.append((FP[fin], FC[fin], own[fin], rank[fin]))
+                FP, FC, own, rank = FP[~fin], FC[~fin], own[~fin], rank[~fin]
+            if not len(own):
+                break
+            b = loc[r_over[start[own] + lvl]]
+            use = C[b] >= 3  # a B that deduplicates below 3 vertices is skipped
+            parts = [(FP[~use], FC[~use], own[~use], rank[~use] * S)]
+            u = np.nonzero(use)[0]
+            if len(u):
+                parts.extend(_subtract_batch(FP[u], FC[u], own[u], rank[u] * S, b[u], P, C, Lines, eps))
+            FP, FC, own, key = _cat_padded(parts)
+            rank = np.empty(len(key), dtype=np.int64)
+            rank[np.argsort(key, kind="stable")] = np.arange(len(key))
+        done.append((FP, FC, own, rank))
+        FP, FC, own, rank = _cat_padded(done)
+        if not len(own):
+            return np.zeros(n)
+        # the sequential order: rows in order, each row's fragments in its list order
+        # (all fragments of one row finish in one round, so their ranks compare)
+        o = np.lexsort((rank, own))
+        FP, FC, own = FP[o], FC[o], own[o]
+        W = FP.shape[1]
+        ok = np.arange(W)[None, :] < FC[:, None]
+        nxt = np.take_along_axis(FP, _next_slot(FC, W)[..., None], axis=1)
+        pt = np.repeat(bpt[srows[own]], FC)
+        return self._edges_lambert(W0, Nrm, pt, FP[ok], nxt[ok], n)
 
     # ----------------------------------------------------------------- backprojection
     def _backprojection_of(self, Lrow, LTrow, Lcnt, Brows, over=None) -> Backprojection:
@@ -617,6 +642,146 @@ class Evaluator:
                 )
             out.append(edges)
         return Backprojection(out)
+
+
+# --------------------------------------------------------------------------- padded polygons
+# Rows of convex polygons in (K, W, 2) arrays with counts (K,); slots past the count hold
+# copies of vertex 0. The kernels below do what core.polygon does per polygon, with the
+# same floating-point operations.
+
+
+def _next_slot(cnt, W):
+    j = np.arange(W)[None, :]
+    return np.where(j + 1 < cnt[:, None], j + 1, 0)
+
+
+def _compact(P, keep):
+    """The slots of rows ``P`` (K, S, D) where ``keep`` (K, S), in order, re-padded."""
+    K, S, D = P.shape
+    cnt = keep.sum(axis=1)
+    W = max(int(cnt.max()) if K else 0, 3)
+    ok = np.arange(W)[None, :] < cnt[:, None]
+    out = np.zeros((K, W, D))
+    out[ok] = P[keep]
+    pad = ~ok
+    if np.any(pad):
+        out[pad] = out[np.nonzero(pad)[0], 0]
+    return out, cnt
+
+
+def _cat_padded(parts):
+    """Concatenate ``(P, C, *per-row arrays)`` tuples of padded rows (widths made equal)."""
+    parts = [p for p in parts if len(p[1])]
+    if not parts:
+        return (np.zeros((0, 3, 2)),) + (np.zeros(0, dtype=np.int64),) * 3
+    W = max(p[0].shape[1] for p in parts)
+    Ps = []
+    for p in parts:
+        P = p[0]
+        if P.shape[1] < W:
+            P = np.concatenate([P, np.repeat(P[:, :1], W - P.shape[1], axis=1)], axis=1)
+        Ps.append(P)
+    return (np.concatenate(Ps),) + tuple(np.concatenate([p[i] for p in parts]) for i in range(1, len(parts[0])))
+
+
+def _ccw_dedup(Q, c, area, eps):
+    """Rows made CCW (reversed where ``area < 0``) and deduplicated as :func:`_dedup`
+    (vertex j dropped when within ``eps`` of vertex j+1 in both coordinates)."""
+    K, W, _ = Q.shape
+    j = np.arange(W)[None, :]
+    valid = j < c[:, None]
+    src = np.where(valid, np.where(area[:, None] < 0, c[:, None] - 1 - j, j), 0)
+    P = np.take_along_axis(Q, src[..., None], axis=1)
+    Pn = np.take_along_axis(P, _next_slot(c, W)[..., None], axis=1)
+    dup = (np.abs(P[..., 0] - Pn[..., 0]) <= eps) & (np.abs(P[..., 1] - Pn[..., 1]) <= eps)
+    return _compact(P, valid & ~dup)
+
+
+def _edge_lines_padded(P, C):
+    """:func:`core.polygon.edge_lines` per row: (a, b, c, ok) (K, W) per edge slot; ``ok``
+    False for padding and zero-length edges (which edge_lines skips)."""
+    K, W, _ = P.shape
+    Pn = np.take_along_axis(P, _next_slot(C, W)[..., None], axis=1)
+    dx = Pn[..., 0] - P[..., 0]
+    dy = Pn[..., 1] - P[..., 1]
+    ln = np.array(list(map(math.hypot, dx.ravel().tolist(), dy.ravel().tolist()))).reshape(K, W)
+    ok = (np.arange(W)[None, :] < C[:, None]) & (ln != 0.0)
+    ln = np.where(ok, ln, 1.0)
+    a = -dy / ln
+    b = dx / ln
+    return a, b, -(a * P[..., 0] + b * P[..., 1]), ok
+
+
+def _split_padded(R, RC, f, side):
+    """:func:`core.polygon.split` of rows crossing their line (``f`` the line's values at
+    the vertices, ``side`` -1/0/+1 beyond ``eps``): (inside, inside counts, outside,
+    outside counts)."""
+    K, W, _ = R.shape
+    nxt = _next_slot(RC, W)
+    valid = np.arange(W)[None, :] < RC[:, None]
+    fn = np.take_along_axis(f, nxt, axis=1)
+    sn = np.take_along_axis(side, nxt, axis=1)
+    cross = valid & (side * sn < 0)
+    t = np.where(cross, f / np.where(cross, f - fn, 1.0), 0.0)
+    Rn = np.take_along_axis(R, nxt[..., None], axis=1)
+    X = R + t[..., None] * (Rn - R)
+    P2 = np.stack([R, X], axis=2).reshape(K, 2 * W, 2)
+    Pin, cin = _compact(P2, np.stack([valid & (side >= 0), cross], axis=2).reshape(K, 2 * W))
+    Pout, cout = _compact(P2, np.stack([valid & (side <= 0), cross], axis=2).reshape(K, 2 * W))
+    return Pin, cin, Pout, cout
+
+
+def _subtract_batch(A, AC, own, key, b, P, C, Lines, eps):
+    """Fragments ``A`` minus polygons ``P[b]`` (:func:`core.polygon.subtract` per row):
+    a list of ``(pieces, counts, owners, keys)``; a piece's key is its fragment's ``key``
+    plus the slot of the edge line of B that cut it off (0 if B is separated)."""
+    la, lb, lc, lok = Lines
+    BP, BC = P[b], C[b]
+    Bla, Blb, Blc, Blok = la[b], lb[b], lc[b], lok[b]
+    Ala, Alb, Alc, Alok = _edge_lines_padded(A, AC)
+    sep = np.zeros(len(A), dtype=bool)
+    for e in range(int(BC.max())):  # A wholly outside an edge line of B (padding = vertex 0)
+        f = Bla[:, e, None] * A[..., 0] + Blb[:, e, None] * A[..., 1] + Blc[:, e, None]
+        sep |= Blok[:, e] & np.all(f <= eps, axis=1)
+    for e in range(int(AC.max())):  # or B wholly outside an edge line of A
+        f = Ala[:, e, None] * BP[..., 0] + Alb[:, e, None] * BP[..., 1] + Alc[:, e, None]
+        sep |= Alok[:, e] & np.all(f <= eps, axis=1)
+    out = [(A[sep], AC[sep], own[sep], key[sep])]
+    w = ~sep
+    R, RC, Rown, Rb, Rkey = A[w], AC[w], own[w], b[w], key[w]
+    for e in range(int(BC.max())):
+        if not len(R):
+            break
+        idx = np.nonzero(lok[Rb, e])[0]
+        if not len(idx):
+            continue
+        Ri, RCi = R[idx], RC[idx]
+        be = Rb[idx]
+        f = la[be, e][:, None] * Ri[..., 0] + lb[be, e][:, None] * Ri[..., 1] + lc[be, e][:, None]
+        valid = np.arange(R.shape[1])[None, :] < RCi[:, None]
+        side = np.where(f > eps, 1, np.where(f < -eps, -1, 0))
+        has_out = np.any(valid & (side < 0), axis=1)
+        has_in = np.any(valid & (side > 0), axis=1)
+        whole = has_out & ~has_in  # wholly outside this line: a piece, and R is spent
+        both = has_out & has_in
+        if np.any(whole):
+            out.append((Ri[whole], RCi[whole], Rown[idx[whole]], Rkey[idx[whole]] + e))
+        dead = np.zeros(len(R), dtype=bool)
+        dead[idx[whole]] = True
+        if np.any(both):
+            Pin, cin, Pout, cout = _split_padded(Ri[both], RCi[both], f[both], side[both])
+            big = cout >= 3
+            out.append((Pout[big], cout[big], Rown[idx[both]][big], Rkey[idx[both]][big] + e))
+            rb = idx[both]
+            if Pin.shape[1] > R.shape[1]:
+                R = np.concatenate([R, np.repeat(R[:, :1], Pin.shape[1] - R.shape[1], axis=1)], axis=1)
+            elif Pin.shape[1] < R.shape[1]:
+                Pin = np.concatenate([Pin, np.repeat(Pin[:, :1], R.shape[1] - Pin.shape[1], axis=1)], axis=1)
+            R[rb], RC[rb] = Pin, cin
+            dead[rb[cin < 3]] = True
+        if np.any(dead):
+            R, RC, Rown, Rb, Rkey = R[~dead], RC[~dead], Rown[~dead], Rb[~dead], Rkey[~dead]
+    return out
 
 
 def _line_of(p, q):
