@@ -449,13 +449,22 @@ class Evaluator:
             sep = np.zeros(len(r), dtype=bool)
             for x, y in ((r, s2), (s2, r)):
                 # edge i of x separates when all of y's vertices (padding: copies of
-                # vertex 0) are on its outer side; one edge at a time keeps it in cache
+                # vertex 0) are on its outer side; one edge at a time keeps it in cache,
+                # pairs sorted by x's vertex count so edge i concerns a prefix only
+                po = np.argsort(-Qc[x], kind="stable")
+                x, y = x[po], y[po]
                 Qy = Q2[y]
                 Qy0, Qy1 = Qy[..., 0], Qy[..., 1]
                 lax, lbx, lcx, okx = la[x], lb[x], lc[x], okl[x]
-                for i in range(int(Qc[x].max())):
-                    f = lax[:, i, None] * Qy0 + lbx[:, i, None] * Qy1 + lcx[:, i, None]
-                    sep |= okx[:, i] & np.all(f <= eps, axis=1)
+                nx = np.searchsorted(-Qc[x], -np.arange(1, Wd + 1), side="right")  # rows with > i edges
+                sp = np.zeros(len(x), dtype=bool)
+                for i in range(Wd):
+                    m = int(nx[i])
+                    if m == 0:
+                        break
+                    f = lax[:m, i, None] * Qy0[:m] + lbx[:m, i, None] * Qy1[:m] + lcx[:m, i, None]
+                    sp[:m] |= okx[:m, i] & np.all(f <= eps, axis=1)
+                sep[po] |= sp
             out_r.append(r[~sep])
             out_s.append(s2[~sep])
         if not out_r:
