@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["OccluderParts", "build_parts", "UniformGrid", "candidate_pairs", "clip_padded", "clip_to_pyramids"]
+__all__ = ["OccluderParts", "build_parts", "UniformGrid", "candidate_pairs", "clip_padded", "clip_to_pyramids", "compact_rows"]
 
 
 @dataclass
@@ -574,21 +574,29 @@ def clip_padded(P, T, cnt, f, plane_tag):
     tagx = np.where(ins, plane_tag[:, None], T)
     # interleave: slot 2j = vertex j, slot 2j+1 = crossing on edge j; the kept slots, in
     # row-major order, fill the first newcnt slots of each output row
-    D = P.shape[2]
     V2 = np.stack([keep_v, cross], axis=2).reshape(M, 2 * W)
-    newcnt = V2.sum(axis=1)
-    W2 = max(int(newcnt.max()), 3)
-    ok3 = np.arange(W2)[None, :] < newcnt[:, None]
-    P3 = np.zeros((M, W2, D))
-    P3[ok3] = np.stack([P, X], axis=2).reshape(M, 2 * W, D)[V2]
-    T3 = np.zeros((M, W2), dtype=T.dtype)
-    T3[ok3] = np.stack([T, tagx], axis=2).reshape(M, 2 * W)[V2]
-    pad = ~ok3
-    if np.any(pad):  # invalid slots: copies of vertex 0 (and its tag)
-        pr = np.nonzero(pad)[0]
-        P3[pad] = P3[pr, 0]
-        T3[pad] = T3[pr, 0]
-    return P3, T3, newcnt
+    P3, newcnt = compact_rows(np.stack([P, X], axis=2).reshape(M, 2 * W, P.shape[2]), V2)
+    T3, _ = compact_rows(np.stack([T, tagx], axis=2).reshape(M, 2 * W, 1), V2)
+    return P3, T3[..., 0], newcnt
+
+
+def compact_rows(P, keep):
+    """The slots of rows ``P`` (K, S, D) where ``keep`` (K, S), in order, in a new
+    (K, max(kept, 3), D) array; slots past a row's count hold copies of its slot 0 (zeros
+    if it keeps none). Returns (rows, counts). Slots move as opaque D-item records
+    (a void view: plain copies, much faster than indexing the last axis along)."""
+    K, S, D = P.shape
+    cnt = keep.sum(axis=1)
+    W = max(int(cnt.max()) if K else 0, 3)
+    ok = np.arange(W)[None, :] < cnt[:, None]
+    out = np.zeros((K, W, D), dtype=P.dtype)
+    rec = np.dtype((np.void, P.dtype.itemsize * D))
+    ov = out.view(rec).reshape(K, W)
+    ov[ok] = np.ascontiguousarray(P).view(rec).reshape(K, S)[keep]
+    pad = ~ok
+    if np.any(pad):
+        ov[pad] = ov[np.nonzero(pad)[0], 0]
+    return out, cnt
 
 
 def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.0):

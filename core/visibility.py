@@ -87,7 +87,7 @@ from typing import Callable, NamedTuple, Optional
 import numpy as np
 
 from . import polygon as poly2d
-from .culling import UniformGrid, build_parts, candidate_pairs, clip_padded, clip_to_pyramids
+from .culling import UniformGrid, build_parts, candidate_pairs, clip_padded, clip_to_pyramids, compact_rows
 from .lambert import edge_terms
 from .scene import Scene, SceneError
 
@@ -666,16 +666,7 @@ def _next_slot(cnt, W):
 
 def _compact(P, keep):
     """The slots of rows ``P`` (K, S, D) where ``keep`` (K, S), in order, re-padded."""
-    K, S, D = P.shape
-    cnt = keep.sum(axis=1)
-    W = max(int(cnt.max()) if K else 0, 3)
-    ok = np.arange(W)[None, :] < cnt[:, None]
-    out = np.zeros((K, W, D))
-    out[ok] = P[keep]
-    pad = ~ok
-    if np.any(pad):
-        out[pad] = out[np.nonzero(pad)[0], 0]
-    return out, cnt
+    return compact_rows(P, keep)
 
 
 def _cat_padded(parts):
@@ -713,9 +704,11 @@ def _edge_lines_padded(P, C):
     Pn = np.take_along_axis(P, _next_slot(C, W)[..., None], axis=1)
     dx = Pn[..., 0] - P[..., 0]
     dy = Pn[..., 1] - P[..., 1]
-    ln = np.array(list(map(math.hypot, dx.ravel().tolist(), dy.ravel().tolist()))).reshape(K, W)
-    ok = (np.arange(W)[None, :] < C[:, None]) & (ln != 0.0)
-    ln = np.where(ok, ln, 1.0)
+    valid = np.arange(W)[None, :] < C[:, None]
+    ln = np.ones((K, W))
+    ln[valid] = list(map(math.hypot, dx[valid].tolist(), dy[valid].tolist()))
+    ok = valid & (ln != 0.0)
+    ln[~ok] = 1.0
     a = -dy / ln
     b = dx / ln
     return a, b, -(a * P[..., 0] + b * P[..., 1]), ok
