@@ -632,6 +632,15 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.
     # unit side-plane normals per distinct point (the same arithmetic as per pair)
     upts, uinv = np.unique(pi, return_inverse=True)
     SN = _side_normals(X[upts], light)  # (U, k, 3)
+    # a part with every vertex more than 2 tol outside one side plane dies below anyway:
+    # the horizon snap moves a vertex by at most tol and clipping only makes convex
+    # combinations (to rounding), so no vertex ever gets strictly inside that plane
+    far = 2.0 * tol + 1e-9 * float(np.abs(Q).max())
+    out = np.any(np.all(np.einsum("mwj,mij->mwi", Q, SN[uinv]) < -far, axis=1), axis=1)
+    if np.any(out):
+        keep = ~out
+        Q, T, cnt, rows, uinv = Q[keep], T[keep], cnt[keep], rows[keep], uinv[keep]
+        nrm = nrm[keep]
 
     def step(fvals, tag):
         """Clip the live rows by ``fvals >= 0`` (``tag``: per-row tag of the new edge);
