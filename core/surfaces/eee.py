@@ -153,23 +153,51 @@ class _Faces:
         on one side of the plane through the line and the edge; a face with points on both
         sides (one the line enters at the point) blocks it. Faces of other generators
         through the same point (crossing edges) are exempt."""
+        # plain floats decide what they can; numpy (the reference arithmetic) decides the
+        # values within a rounding guard band of a threshold, so the outcome is the same
+        n = len(G)
+        Gl = G.tolist()
+        close = {}
+        for i in range(n):
+            for k in range(i + 1, n):
+                a, b = Gl[i], Gl[k]
+                d2 = (b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2 + (b[2] - a[2]) ** 2
+                if abs(d2 - tol * tol) <= 1e-9 * (d2 + tol * tol):
+                    close[i, k] = bool(np.linalg.norm(G[k] - G[i]) <= tol)
+                else:
+                    close[i, k] = d2 < tol * tol
+        pts = self.__dict__.get("_points_list")
+        if pts is None:
+            pts = self._points_list = [[tuple(q) for q in P.tolist()] for P in self.points]
+            # rounding of a 3-term dot of differences of coordinates (each <= 2 max|c|)
+            ext = max((float(np.abs(P).max()) for P in self.points), default=0.0)
+            self._dot_guard = 6e-12 * ext + 1e-300
+        band = self._dot_guard
+        lo_in, hi_in = tol - band, tol + band
         out = []
-        for i in range(len(G)):
-            m = M[i]
+        for i in range(n):
             exempt = set()
-            for k in range(len(G)):
-                if k != i and np.linalg.norm(G[k] - G[i]) <= tol:
+            for k in range(n):
+                if k != i and close[min(i, k), max(i, k)]:
                     exempt |= own[k]
             here = self.near(G[i], 0.5 * tol) | own[i]
+            g0, g1, g2 = Gl[i]
+            m0, m1, m2 = M[i].tolist()
             pos = neg = False
             for j in here - exempt:
-                r = (self.points[j] - G[i]) @ m
-                if r.max() > tol:
-                    pos = True
-                if r.min() < -tol:
-                    neg = True
-            if pos and neg:
-                return None
+                for p0, p1, p2 in pts[j]:
+                    r = (p0 - g0) * m0 + (p1 - g1) * m1 + (p2 - g2) * m2
+                    if lo_in <= r <= hi_in or lo_in <= -r <= hi_in:
+                        rr = (self.points[j] - G[i]) @ M[i]
+                        pos |= bool(rr.max() > tol)
+                        neg |= bool(rr.min() < -tol)
+                        break
+                    if r > tol:
+                        pos = True
+                    elif r < -tol:
+                        neg = True
+                if pos and neg:
+                    return None
             out.append(here)
         return out
 
@@ -182,24 +210,31 @@ class _Faces:
         t_last = max(t_edges)
         out = {}
         t0 = tol
-        dv = Vector(d.tolist())
+        y0, y1, y2 = y.tolist()
+        d0, d1, d2 = d.tolist()
+        dv = Vector((d0, d1, d2))
+        at_gen = set().union(*(fs for fs, _te in gen_faces))
+        cast, nearest = self.tree.ray_cast, self.tree.find_nearest_range
         for _ in range(_MAX_HITS):
-            o = y + t0 * d
-            loc, _n, idx, dist = self.tree.ray_cast(Vector(o.tolist()), dv, far - t0)
+            # the origin y + t0 d, as numpy would compute it (elementwise)
+            loc, _n, idx, dist = cast(Vector((y0 + t0 * d0, y1 + t0 * d1, y2 + t0 * d2)), dv, far - t0)
             if loc is None:
                 break
             t = t0 + dist
             # every face through the hit point (coplanar overlapping faces, a face meeting
             # a generator's face along an edge): the cast returns only one of them
             here = {idx}
-            z = np.array(loc[:])
-            for j in self.near(z, 0.5 * tol):
+            z = None
+            for _l, _nn, j, _dd in nearest(loc, 0.5 * tol):
                 # the line meets j's plane within tol of z (not merely passes near it)
-                if j != idx and abs(self.N[j] @ z - self.C[j]) <= tol * abs(self.N[j] @ d):
-                    here.add(j)
+                if j != idx:
+                    if z is None:
+                        z = np.array(loc[:])
+                    if abs(self.N[j] @ z - self.C[j]) <= tol * abs(self.N[j] @ d):
+                        here.add(j)
             stop = False
             for j in sorted(here):
-                if any(j in fs for fs, _te in gen_faces):
+                if j in at_gen:
                     # a face at a generator, grazed there (generator_faces checked it); met
                     # again only when the line nearly lies in its plane: it is not x's face
                     # (a line in a receiver's plane meets the light on its horizon)
@@ -557,19 +592,25 @@ class _Finder:
     def faces_at(self, ok, y, d, T, G, E, Mn):
         """Receiving faces ``{face: t}`` of each line ({} where not valid)."""
         out = []
-        for i in range(len(ok)):
-            if not ok[i]:
+        own_of = self.faces.__dict__.setdefault("_own_of_edge", {})  # edge -> its faces' indices
+        index = self.faces.index
+        for i in np.nonzero(ok)[0].tolist():
+            while len(out) < i:
                 out.append({})
-                continue
             has = E[i] >= 0
             es = E[i][has].tolist()
-            own = [{self.faces.index[o] for o in self.owners[e] if o in self.faces.index} for e in es]
+            own = []
+            for e in es:
+                got = own_of.get(e)
+                if got is None:
+                    got = own_of[e] = {index[o] for o in self.owners[e] if o in index}
+                own.append(got)
             gf = self.faces.generator_faces(G[i][has], Mn[i][has], own, self.tol)
             if gf is None:
                 out.append({})
                 continue
-            h = self.faces.hits(y[i], d[i], T[i][has].tolist(), list(zip(gf, T[i][has].tolist())),
-                                self.tol, self.far)
+            Th = T[i][has].tolist()
+            h = self.faces.hits(y[i], d[i], Th, list(zip(gf, Th)), self.tol, self.far)
             if h:
                 # the contact zone: x within 10 tol of a generator (module docstring)
                 for f, t in list(h.items()):
@@ -581,6 +622,8 @@ class _Finder:
                             del h[f]
                             break
             out.append(h or {})
+        while len(out) < len(ok):
+            out.append({})
         return out
 
 
