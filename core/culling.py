@@ -9,8 +9,10 @@
   shared edges cancel and silhouettes get canonical names.
 * :class:`UniformGrid` buckets part AABBs; :func:`candidate_pairs` finds (point, part)
   pairs for a batch of points by querying the grid with the AABB of each spatial tile of
-  points together with the light, then applies the per-pair conservative tests (which the
-  full scan ``cull=False`` applies too, so both modes give identical results):
+  points together with the light (and tile-level versions of the tests below, which drop
+  only parts that every point of the tile would drop), then applies the per-pair
+  conservative tests (which the full scan ``cull=False`` applies too, so both modes give
+  identical results):
   AABB of the pyramid (x, light) vs the part's AABB; part plane passing within ``tol`` of
   ``x`` (coplanar: never shadows); ``x`` and the whole light strictly on the same side of
   the part's plane (cannot occlude).

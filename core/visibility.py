@@ -11,8 +11,8 @@ with a simple contour integral around the boundary of the visible source")::
 and ``F(x) = (1/pi) ∫_V cos(theta_x) d(omega)`` is Lambert's contour integral over the
 boundary of ``V`` (:mod:`core.lambert`); ``E = pi L F``.
 
-Method (vectorised over points and (point, occluder) pairs; Python only where
-projected occluders overlap):
+Method (vectorised over points, (point, occluder) pairs and the pieces of overlapping
+projections; Python only for the backprojection's loops):
 
 1. Light-plane frame ``(o, u, v, nL)``: ``o`` the light centroid, ``u, v`` orthonormal with
    ``u x v = nL``. The light is a CCW convex polygon in ``(u, v)``. Points with height
@@ -30,7 +30,8 @@ projected occluders overlap):
    on bounding boxes plus the separating-axis test; back faces of one convex closed mesh
    never overlap and are not tested. A ``B`` overlapping nothing earlier costs one
    vectorised Lambert integral; the others are cut into disjoint convex pieces
-   (:func:`core.polygon.subtract`). Internal cut edges cancel in the sum. A single ``B``
+   (:func:`core.polygon.subtract`'s arithmetic, applied to all of them at once by
+   ``Evaluator._subtract_overlaps``). Internal cut edges cancel in the sum. A single ``B``
    equal to ``L'`` gives exactly 0; so does ``F <= 1e-13 F(L')`` (the rounding residue,
    ~1e-16, of a light covered by several ``B``; never a real penumbra value).
 5. Backprojection (on request): the boundary of ``V`` built directly from tagged
