@@ -11,8 +11,8 @@ with a simple contour integral around the boundary of the visible source")::
 and ``F(x) = (1/pi) ∫_V cos(theta_x) d(omega)`` is Lambert's contour integral over the
 boundary of ``V`` (:mod:`core.lambert`); ``E = pi L F``.
 
-Method (vectorised over points and (point, occluder) pairs; Python only where
-projected occluders overlap):
+Method (vectorised over points, (point, occluder) pairs and the pieces of overlapping
+projections; Python only for the backprojection's loops):
 
 1. Light-plane frame ``(o, u, v, nL)``: ``o`` the light centroid, ``u, v`` orthonormal with
    ``u x v = nL``. The light is a CCW convex polygon in ``(u, v)``. Points with height
@@ -30,7 +30,8 @@ projected occluders overlap):
    on bounding boxes plus the separating-axis test; back faces of one convex closed mesh
    never overlap and are not tested. A ``B`` overlapping nothing earlier costs one
    vectorised Lambert integral; the others are cut into disjoint convex pieces
-   (:func:`core.polygon.subtract`). Internal cut edges cancel in the sum. A single ``B``
+   (:func:`core.polygon.subtract`'s arithmetic, applied to all of them at once by
+   ``Evaluator._subtract_overlaps``). Internal cut edges cancel in the sum. A single ``B``
    equal to ``L'`` gives exactly 0; so does ``F <= 1e-13 F(L')`` (the rounding residue,
    ~1e-16, of a light covered by several ``B``; never a real penumbra value).
 5. Backprojection (on request): the boundary of ``V`` built directly from tagged
@@ -87,7 +88,7 @@ from typing import Callable, NamedTuple, Optional
 import numpy as np
 
 from . import polygon as poly2d
-from .culling import UniformGrid, build_parts, candidate_pairs, clip_padded, clip_to_pyramids
+from .culling import UniformGrid, build_parts, candidate_pairs, clip_padded, clip_to_pyramids, compact_rows
 from .lambert import edge_terms
 from .scene import Scene, SceneError
 
@@ -666,16 +667,7 @@ def _next_slot(cnt, W):
 
 def _compact(P, keep):
     """The slots of rows ``P`` (K, S, D) where ``keep`` (K, S), in order, re-padded."""
-    K, S, D = P.shape
-    cnt = keep.sum(axis=1)
-    W = max(int(cnt.max()) if K else 0, 3)
-    ok = np.arange(W)[None, :] < cnt[:, None]
-    out = np.zeros((K, W, D))
-    out[ok] = P[keep]
-    pad = ~ok
-    if np.any(pad):
-        out[pad] = out[np.nonzero(pad)[0], 0]
-    return out, cnt
+    return compact_rows(P, keep)
 
 
 def _cat_padded(parts):
@@ -713,9 +705,11 @@ def _edge_lines_padded(P, C):
     Pn = np.take_along_axis(P, _next_slot(C, W)[..., None], axis=1)
     dx = Pn[..., 0] - P[..., 0]
     dy = Pn[..., 1] - P[..., 1]
-    ln = np.array(list(map(math.hypot, dx.ravel().tolist(), dy.ravel().tolist()))).reshape(K, W)
-    ok = (np.arange(W)[None, :] < C[:, None]) & (ln != 0.0)
-    ln = np.where(ok, ln, 1.0)
+    valid = np.arange(W)[None, :] < C[:, None]
+    ln = np.ones((K, W))
+    ln[valid] = list(map(math.hypot, dx[valid].tolist(), dy[valid].tolist()))
+    ok = valid & (ln != 0.0)
+    ln[~ok] = 1.0
     a = -dy / ln
     b = dx / ln
     return a, b, -(a * P[..., 0] + b * P[..., 1]), ok
