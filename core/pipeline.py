@@ -325,6 +325,7 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     curves.curves = snap_to_contact_vertices(curves.curves, scene, ctol, 4.0 * ctol, moved)
     curves.curves = snap_endpoints(curves.curves, 4.0 * ctol, moved)
     curves.curves = simplify_polylines(curves.curves, DEFAULT_RELATIVE_TOL * scene.scale)
+    unpinned = curves.curves
     if any(c.kind == CurveKind.EEE for c in curves.curves):
         from .surfaces.eee_crossings import pin_crossings
 
@@ -337,11 +338,25 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     receivers = scene.receivers()
     tol = DEFAULT_RELATIVE_TOL * scene.scale
     by_mesh: dict = {}
-    for c in curves.curves:
-        by_mesh.setdefault(c.receiver[0], []).append(c)
+    for i, c in enumerate(curves.curves):
+        by_mesh.setdefault(c.receiver[0], []).append(i)
+    reverted = []
     for k, (mid, mesh) in enumerate(receivers):
-        subs[mid], stats[mid] = split_mesh(mesh, mid, by_mesh.get(mid, []), tol=tol, fallback=True)
+        idx = by_mesh.get(mid, [])
+        subs[mid], stats[mid] = split_mesh(mesh, mid, [curves.curves[i] for i in idx], tol=tol, fallback=True)
+        if stats[mid].faces_failed and any(curves.curves[i] is not unpinned[i] for i in idx):
+            # a face the arrangement could not split with the pinned EEE crossings (knots
+            # making slivers with nearby curves): split this receiver without the pins, and
+            # keep that when it fails on fewer faces (its curves then are the unpinned ones)
+            alt, alt_st = split_mesh(mesh, mid, [unpinned[i] for i in idx], tol=tol, fallback=True)
+            if len(alt_st.faces_failed) < len(stats[mid].faces_failed):
+                subs[mid], stats[mid] = alt, alt_st
+                for i in idx:
+                    curves.curves[i] = unpinned[i]
+                reverted.append(mid)
         report("splitting", k + 1, len(receivers))
+    if reverted:
+        curves.eee_stats["pins_reverted"] = reverted
     seconds = dict(curves.seconds)
     seconds["splitting"] = time.perf_counter() - t0
     result = MeshResult(curves, subs, stats, seconds)

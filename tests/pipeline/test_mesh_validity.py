@@ -50,3 +50,24 @@ def test_peer_scene_output_is_valid(name):
     from peer_scenes import load_obj
 
     _check(load_obj(os.path.join(PEER, name + ".obj"))[0])
+
+
+PEER_ALL = sorted(os.path.basename(p)[:-4] for p in glob.glob(os.path.join(PEER, "*.obj")))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["man", "waffle", "temple", "coplanar", "three-spheres", pytest.param(
+    "well", marks=pytest.mark.xfail(strict=True, reason="open (since before session 4): face 177 of the well is left "
+                                    "unsplit, 'the triangulation changed the face boundary'"))])
+def test_every_receiving_face_is_split(name):
+    """No face left unsplit (``SplitStats.faces_failed``) on the large peer scenes: the
+    arrangement's fallback leaves a face whole, and a whole floor under ``man`` had one
+    cell and values off by 100% (EEE crossing knots making slivers: build_mesh then splits
+    that receiver without them, ``eee_stats['pins_reverted']``)."""
+    from peer_scenes import load_obj
+
+    if name not in PEER_ALL:
+        pytest.skip("peer scenes not available")
+    result = build_mesh(load_obj(os.path.join(PEER, name + ".obj"))[0])
+    failed = {m: st.faces_failed for m, st in result.split_stats.items() if st.faces_failed}
+    assert not failed, (failed, {m: st.notes[:2] for m, st in result.split_stats.items() if st.notes})
