@@ -601,6 +601,13 @@ def compact_rows(P, keep):
     return out, cnt
 
 
+def _pad_width(A, W):
+    """Rows of ``A`` (M, w, ...) widened to ``W`` slots with copies of slot 0."""
+    if A.shape[1] >= W:
+        return A
+    return np.concatenate([A, np.repeat(A[:, :1], W - A.shape[1], axis=1)], axis=1)
+
+
 def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.0):
     """Clip part ``fi[m]`` to the pyramid of point ``pi[m]`` and project it.
 
@@ -638,7 +645,12 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.
     # the horizon snap moves a vertex by at most tol and clipping only makes convex
     # combinations (to rounding), so no vertex ever gets strictly inside that plane
     far = 2.0 * tol + 1e-9 * float(np.abs(Q).max())
-    out = np.any(np.all(np.einsum("mwj,mij->mwi", Q, SN[uinv]) < -far, axis=1), axis=1)
+    fs = np.einsum("mwj,mij->mwi", Q, SN[uinv])  # (M, W, k); padding: copies of vertex 0
+    out = np.any(np.all(fs < -far, axis=1), axis=1)
+    # likewise a part with every vertex more than 2 tol inside every side plane is left
+    # unchanged by the side-plane steps (no vertex ever gets outside): they are skipped
+    inside = np.all(fs > far, axis=(1, 2))
+    del fs
     if np.any(out):
         keep = ~out
         Q, T, cnt, rows, uinv = Q[keep], T[keep], cnt[keep], rows[keep], uinv[keep]
@@ -680,10 +692,25 @@ def clip_to_pyramids(parts, pi, fi, X, Nrm, H, light, frame, horizon_tag, tol=0.
     if len(rows):
         step(Q @ nL + h[rows][:, None], parts.pierce[fi[rows]])
     # side planes through x and light edge i: q . ((a_{i+1} - x) x (a_i - x)) >= 0
+    skip = inside[rows]
+    if np.any(skip):
+        kept = Q[skip], T[skip], cnt[skip], rows[skip]
+        Q, T, cnt, rows, uinv = Q[~skip], T[~skip], cnt[~skip], rows[~skip], uinv[~skip]
     for i in range(k):
         if not len(rows):
             break
         step(np.einsum("mwk,mk->mw", Q, SN[uinv, i]), np.full(len(rows), i))
+    if np.any(skip):  # back together, in pair order
+        Qs, Ts, cs, rs = kept
+        Wn = max(Q.shape[1], Qs.shape[1])
+        Q, T, cnt, rows = (
+            np.concatenate([_pad_width(Q, Wn), _pad_width(Qs, Wn)]),
+            np.concatenate([_pad_width(T, Wn), _pad_width(Ts, Wn)]),
+            np.concatenate([cnt, cs]),
+            np.concatenate([rows, rs]),
+        )
+        o_ = np.argsort(rows, kind="stable")
+        Q, T, cnt, rows = Q[o_], T[o_], cnt[o_], rows[o_]
     if not len(rows):
         return rows, np.zeros((0, 3, 2)), np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
     x, h = x[rows], h[rows]
