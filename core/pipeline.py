@@ -329,8 +329,8 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     if any(c.kind == CurveKind.EEE for c in curves.curves):
         from .surfaces.eee_crossings import pin_crossings
 
-        curves.curves = pin_crossings(curves.curves, scene, coplanarity_tolerance(scene),
-                                      DEFAULT_RELATIVE_TOL * scene.scale, stats=curves.eee_stats)
+        curves.curves = pin_crossings(curves.curves, scene, ctol, DEFAULT_RELATIVE_TOL * scene.scale,
+                                      stats=curves.eee_stats)
     curves.snapped = {m: np.array(v) for m, v in moved.items()}
     report = progress or _noop
     t0 = time.perf_counter()

@@ -512,17 +512,20 @@ def _three_lines_chain(lines, feats):
     return "empty", ()
 
 
+def _towards_b(ctx: _Ctx):
+    """Unit vector in the receiver's plane across the shared edge of ``ctx``, towards cell b."""
+    side = np.cross(ctx.n, ctx.edge_dir)
+    side /= np.linalg.norm(side)
+    return -side if (ctx.xb - ctx.xs) @ side < 0 else side
+
+
 def _beside(ctx: _Ctx):
     """Unit vector across the shared edge of ``ctx`` towards cell b, and the largest probe
     distance for :func:`update_eee` (twice the coplanarity tolerance, the bound on the
     polyline's deviation from the exact conic, and a quarter of the way to either centroid)."""
     from .surfaces.d1 import coplanarity_tolerance
 
-    e = ctx.edge_dir
-    side = np.cross(ctx.n, e)
-    side /= np.linalg.norm(side)
-    if (ctx.xb - ctx.xs) @ side < 0:
-        side = -side
+    side = _towards_b(ctx)
     d = min(2.0 * coplanarity_tolerance(ctx.geo.scene), 0.25 * float(np.linalg.norm(ctx.xa - ctx.xs)),
             0.25 * float(np.linalg.norm(ctx.xb - ctx.xs)))
     return side, d
@@ -739,11 +742,8 @@ def _two_edge_probes(ctx: _Ctx, pts):
     a point just next to x* may still be on the far side of some of them. Only the four
     points' projections are evaluated there (no cell membership), so the probes may lie
     beyond the cells' faces."""
-    side = np.cross(ctx.n, ctx.edge_dir)
-    side /= np.linalg.norm(side)
+    side = _towards_b(ctx)
     xs = ctx.xs
-    if (ctx.xb - xs) @ side < 0:
-        side = -side
     ts = [0.0]
     A, B, C, D = (np.asarray(p, dtype=np.float64) for p in pts)
     for P, Q, R in ((A, C, D), (B, C, D), (C, A, B), (D, A, B)):
@@ -1147,17 +1147,7 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
             for sg in cv.segments()]
     if segs:
         A = np.array([sg[0] for sg in segs])
-        D = np.array([sg[1] for sg in segs]) - A
-        L2 = np.maximum(np.einsum("ij,ij->i", D, D), 1e-300)
-        pos = g.pos
-        step = max(1, 200_000 // len(A))
-        for s0 in range(0, len(pos), step):
-            x = pos[s0:s0 + step]
-            W = x[:, None, :] - A[None, :, :]
-            t = np.clip(np.einsum("vsj,sj->vs", W, D) / L2, 0.0, 1.0)
-            R = W - t[..., None] * D[None, :, :]
-            near = np.min(np.einsum("vsj,vsj->vs", R, R), axis=1) <= g.tol * g.tol
-            d0.update((s0 + np.nonzero(near)[0]).tolist())
+        d0.update(np.flatnonzero(_near_segments(g.pos, A, np.array([sg[1] for sg in segs]) - A, g.tol)).tolist())
     return ReceiverPropagation(mid, cells, normals, st, frozenset(d0), came_from, _eee_vertices(scene, g))
 
 
@@ -1175,17 +1165,27 @@ def _eee_vertices(scene, g: _Graph) -> dict:
             if lines is None:
                 continue
             sg = cv.segments()
-            A, D = sg[:, 0], sg[:, 1] - sg[:, 0]
             lo, hi = cv.points.min(axis=0) - g.tol, cv.points.max(axis=0) + g.tol
             near = np.flatnonzero(np.all((g.pos >= lo) & (g.pos <= hi), axis=1))
             if not len(near):
                 continue
-            W = g.pos[near][:, None, :] - A[None]
-            t = np.clip(np.einsum("vsj,sj->vs", W, D) / np.maximum(np.einsum("sj,sj->s", D, D), 1e-300), 0.0, 1.0)
-            R = W - t[..., None] * D[None]
-            on = np.min(np.einsum("vsj,vsj->vs", R, R), axis=1) <= g.tol * g.tol
+            on = _near_segments(g.pos[near], sg[:, 0], sg[:, 1] - sg[:, 0], g.tol)
             for v in near[on].tolist():
                 out.setdefault(v, []).append(lines)
+    return out
+
+
+def _near_segments(pos, A, D, tol) -> np.ndarray:
+    """(V,) True for the points ``pos`` within ``tol`` of one of the segments ``A + t D``
+    (``t`` in [0, 1]), in blocks of at most ~200 000 point-segment pairs."""
+    L2 = np.maximum(np.einsum("ij,ij->i", D, D), 1e-300)
+    out = np.zeros(len(pos), dtype=bool)
+    step = max(1, 200_000 // max(len(A), 1))
+    for s0 in range(0, len(pos), step):
+        W = pos[s0:s0 + step][:, None, :] - A[None, :, :]
+        t = np.clip(np.einsum("vsj,sj->vs", W, D) / L2, 0.0, 1.0)
+        R = W - t[..., None] * D[None, :, :]
+        out[s0:s0 + step] = np.min(np.einsum("vsj,vsj->vs", R, R), axis=1) <= tol * tol
     return out
 
 

@@ -740,7 +740,7 @@ def _to_contact_vertices(fd, runs, polys):
                 for end in (0, -1):
                     d = float(np.linalg.norm(pts[end] - v))
                     if d <= 12.0 * tol and d > 0.0:
-                        other = pts[1] if end == 0 and len(pts) > 1 else (pts[-2] if len(pts) > 1 else None)
+                        other = (pts[1] if end == 0 else pts[-2]) if len(pts) > 1 else None
                         if other is not None and np.linalg.norm(other - v) < d:
                             continue  # the run passes c towards its other end: not this end
                         pts = np.vstack([v[None], pts]) if end == 0 else np.vstack([pts, v[None]])

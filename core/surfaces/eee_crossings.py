@@ -74,10 +74,7 @@ def eee_condition(lines, x):
     """``f(x)`` of the module docstring for points ``x`` (..., 3)."""
     P, D = lines
     x = np.asarray(x, dtype=np.float64)
-    n1 = np.cross(D[1], P[1] - x)
-    n2 = np.cross(D[2], P[2] - x)
-    t = np.cross(n1, n2)
-    return np.einsum("...j,...j->...", P[0] - x, np.cross(t, D[0]))
+    return condition_rows(np.asarray(P)[None], np.asarray(D)[None], x.reshape(1, -1, 3)).reshape(x.shape[:-1])
 
 
 def condition_rows(P, D, x):
@@ -220,7 +217,7 @@ def pin_crossings(curves: list, scene, tol: float, eps: float, stats: dict | Non
                     # z's parameter on the other polyline's chord
                     qa, qb = SA[k], SB[k]
                     u = qb - qa
-                    inserts[j_owner].append((k - _first_seg(segs, j_owner), float((z - qa) @ u / (u @ u)), z))
+                    inserts[j_owner].append((segs[k][1], float((z - qa) @ u / (u @ u)), z))
                 else:
                     qa, qb = SA[k], SB[k]
                     L = float(np.linalg.norm(qb - qa))
@@ -265,9 +262,3 @@ def pin_crossings(curves: list, scene, tol: float, eps: float, stats: dict | Non
     st["pin_missed"] = st.get("pin_missed", 0) + n_missed
     return out
 
-
-def _first_seg(segs, i):
-    for k, (j, _k) in enumerate(segs):
-        if j == i:
-            return k
-    return 0

@@ -26,7 +26,7 @@ from core.d1_update import UpdateError
 from core.pipeline import build_mesh
 from core.visibility import Evaluator
 
-from tests.propagate.test_updates import _two_boxes
+from tests.propagate.test_updates import _two_boxes, edge_frame
 
 
 def _moved_edge_rows(sc, mr, kinds, shift, probe=1e-7):
@@ -50,11 +50,7 @@ def _moved_edge_rows(sc, mr, kinds, shift, probe=1e-7):
                     continue
                 p, q = g.pos[key[0]], g.pos[key[1]]
                 n = g.fn[int(g.origin[fb])]
-                side = np.cross(n, q - p)
-                side /= np.linalg.norm(side)
-                xs = 0.5 * (p + q)
-                if (g.centroid[fb] - xs) @ side < 0:
-                    side = -side
+                xs, side = edge_frame(g, fb, key)
                 if (g.centroid[fb] - xs) @ side < 10 * abs(shift) * R or (xs - g.centroid[fa]) @ side < 10 * abs(shift) * R:
                     continue
                 xm = xs + shift * R * side

@@ -27,6 +27,16 @@ from core.visibility import Evaluator
 from tests.propagate.test_propagate import _box, _grid
 
 
+def edge_frame(g, fb, key):
+    """Midpoint of the shared edge ``key`` and the unit vector in the face's plane across it,
+    towards face ``fb``'s centroid."""
+    p, q = g.pos[key[0]], g.pos[key[1]]
+    side = np.cross(g.fn[int(g.origin[fb])], q - p)
+    side /= np.linalg.norm(side)
+    xs = 0.5 * (p + q)
+    return xs, (-side if (g.centroid[fb] - xs) @ side < 0 else side)
+
+
 def local_updates(scene, result, kinds, offset, method="symbolic", receivers=None, keep=None, limit=None):
     """``[(curve kinds, before, after, ours | error string)]`` for every shared edge on a
     curve whose kind is in ``kinds``; ``offset`` (relative to the scene size) is the probe
@@ -55,11 +65,7 @@ def local_updates(scene, result, kinds, offset, method="symbolic", receivers=Non
                     # curve at a shallow angle), they could straddle that curve too
                     continue
                 n = g.fn[int(g.origin[fb])]
-                side = np.cross(n, q - p)
-                side /= np.linalg.norm(side)
-                xs = 0.5 * (p + q)
-                if (g.centroid[fb] - xs) @ side < 0:
-                    side = -side
+                xs, side = edge_frame(g, fb, key)
                 if limit is not None and len(jobs) >= limit:
                     continue
                 jobs.append((g, a, b, fa, fb, key, curves))
