@@ -175,7 +175,8 @@ def find_curves(scene: Scene, *, kinds=ALL_KINDS, progress=None) -> CurveResult:
     return res
 
 
-def snap_endpoints(curves: list, tol: float, moved: dict | None = None) -> list:
+def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinned=None,
+                   exact: float = 0.0) -> list:
     """Merge curve endpoints closer than ``tol`` (a few coplanarity tolerances), per receiving
     mesh, onto one representative: a D0 endpoint if the cluster has one, else the first in
     kind order (EEE last: their ends are found numerically).
@@ -188,40 +189,193 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None) -> list:
 
     Casting keeps clear of generators by ``tol`` (a VE curve from a box's vertical edge
     starts ``tol`` from the box's corner on the floor, where the D0 footprint has its
-    corner); without this, the arrangement would keep both points and make slivers."""
+    corner); without this, the arrangement would keep both points and make slivers.
+
+    *Exact ends* (``pinned(curve, point)`` true) are never moved but onto another exact end
+    within ``exact`` (the arrangement's own snap distance: the same point reached by two
+    curves, or one curve's two pieces on the faces of a mesh edge); an inexact end still
+    snaps onto them. Exact are the ends where casting clips a curve to its receiving face's
+    boundary, a wedge's own ends, a generator vertex's projection from the light
+    (:func:`exact_end_test`), and the ends of wedge or D1 curves lying on another such curve
+    (where a wedge is occluded by the edge whose wedge that curve is: a T-junction). Such ends of different curves are distinct events, however
+    close: VE curves of a torus's neighbouring silhouette edges cross a floor tile's edge
+    1e-5 of the scene apart, and a torus vertex's projection lies 1.4e-4 from it; merging
+    them turned curves off their wedge planes, and cells beside them were not one region."""
     from .curves import Curve
 
-    # D0 first; EEE last: their ends are located numerically along a traced conic, while
-    # the other kinds' ends are exact intersections, so an EEE end moves onto them
-    order = sorted(range(len(curves)), key=lambda i: (curves[i].kind == CurveKind.EEE, int(curves[i].kind)))
+    # exact ends first (they are never moved but by ``exact``); then D0 first and EEE
+    # last: their ends are located numerically along a traced conic, while the other kinds'
+    # ends are exact intersections, so an EEE end moves onto them
+    on_other = _ends_on_other_curves(curves, exact) if pinned is not None else set()
+    ends = [(i, k, (i, k) in on_other or (pinned is not None and pinned(c, c.points[k])))
+            for i, c in enumerate(curves) for k in (0, len(c.points) - 1)]
+    ends.sort(key=lambda e: (not e[2], curves[e[0]].kind == CurveKind.EEE, int(curves[e[0]].kind), e[0], e[1]))
     reps: dict = {}
     h = 2.0 * tol
-    out = list(curves)
-    for i in order:
+    pts_of = {}
+    for i, k, on_b in ends:
         c = curves[i]
-        pts = c.points.copy()
+        pts = pts_of.setdefault(i, c.points.copy())
+        p = pts[k]
+        key = tuple(np.floor(p / h).astype(np.int64))
+        best, bestd = None, tol
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                for dz in (-1, 0, 1):
+                    for q, q_b in reps.get((c.receiver[0], key[0] + dx, key[1] + dy, key[2] + dz), ()):
+                        dd = float(np.linalg.norm(q - p))
+                        if on_b and (not q_b or dd > exact):
+                            continue
+                        if dd <= bestd:
+                            best, bestd = q, dd
+        if best is None:
+            reps.setdefault((c.receiver[0], *key), []).append((p.copy(), on_b))
+        elif bestd > 0:
+            pts[k] = best
+            if moved is not None:
+                moved.setdefault(c.receiver[0], []).append(best.copy())
+    exact_ends = {(i, k) for i, k, on_b in ends if on_b}
+    out = []
+    for i, c in enumerate(curves):
+        pts = pts_of[i]
+        # a curve between two exact ends is a real piece however short (a VE curve's piece
+        # across the corner of a floor tile); one shorter than ``tol`` with an inexact end is
+        # what casting left beside a generator it stopped short of
+        keep = exact if (i, 0) in exact_ends and (i, len(pts) - 1) in exact_ends else tol
+        if np.any(pts != c.points) and np.linalg.norm(pts[-1] - pts[0]) > keep:
+            c = Curve(c.kind, pts, c.receiver, c.generators, c.surface)
+        if c.length > keep:
+            out.append(c)
+    return out
+
+
+def _ends_on_other_curves(curves: list, dist: float) -> set:
+    """``(curve index, point index)`` of the ends of non-EEE curves lying within ``dist`` of
+    the segment of another non-EEE curve on the same receiving face, away from that
+    segment's ends (EEE polylines are chords of conics, not exact)."""
+    by_face: dict = {}
+    for i, c in enumerate(curves):
+        if c.kind != CurveKind.EEE:
+            by_face.setdefault(tuple(c.receiver), []).append(i)
+    out = set()
+    for ids in by_face.values():
+        if len(ids) < 2:
+            continue
+        segs = [(i, sg) for i in ids for sg in curves[i].segments()]
+        owner = np.array([i for i, _ in segs])
+        A = np.array([sg[0] for _, sg in segs])
+        D = np.array([sg[1] for _, sg in segs]) - A
+        DD = np.einsum("ij,ij->i", D, D)
+        L = np.sqrt(DD)
+        live = DD > 0
+        for i in ids:
+            pts = curves[i].points
+            for k in (0, len(pts) - 1):
+                p = pts[k]
+                t = np.einsum("ij,ij->i", p - A, D) / np.where(live, DD, 1.0)
+                inner = live & (owner != i) & (t * L > dist) & ((1.0 - t) * L > dist)
+                if inner.any():
+                    X = A[inner] + t[inner, None] * D[inner]
+                    if float(np.min(np.linalg.norm(X - p, axis=1))) <= dist:
+                        out.add((i, k))
+    return out
+
+
+def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
+    """``pinned(curve, point)`` for :func:`snap_endpoints`: is ``point`` within ``dist`` of an
+    edge of the curve's receiving face (casting clips curves there), or of a projection of
+    its EV / VE wedge's occluder vertex from a light vertex of the wedge (the wedge's own
+    ends, where it meets the neighbouring wedges of the same vertex)? Not for a vertex
+    within ``contact`` of the receiving plane: there casting stops short of the generator
+    and the curves of the contact zone are merged by snapping (a box resting a tolerance
+    above the floor)."""
+    faces: dict = {}
+    n = len(scene.light.vertices)
+
+    def natural(c):
+        gens = c.generators
+        lv, ov = [], []
+        for g in gens:
+            if g[0] == "light-vertex":
+                lv.append(int(g[1]))
+            elif g[0] == "light-edge":
+                lv.extend([int(g[1]), (int(g[1]) + 1) % n])
+            elif g[0] == "vertex":
+                ov.append(scene.meshes[int(g[1])].vertices[int(g[2])])
+            elif g[0] == "edge":
+                V = scene.meshes[int(g[1])].vertices
+                ov.extend([V[int(g[2])], V[int(g[3])]])
+        if c.kind not in (CurveKind.EV, CurveKind.VE) or not lv or not ov:
+            return np.zeros((0, 3))
+        nrm, off, _, _ = face(c.receiver)
+        ov = [v for v in ov if abs(float(nrm @ v) - off) > contact]
+        out = []
+        for i in lv:
+            s = scene.light.vertices[i]
+            for v in ov:
+                den = float(nrm @ (v - s))
+                if abs(den) > 1e-300:
+                    out.append(s + (off - float(nrm @ s)) / den * (v - s))
+        return np.array(out).reshape(-1, 3)
+
+    def face(receiver):
+        m, f = int(receiver[0]), int(receiver[1])
+        if (m, f) not in faces:
+            mesh = scene.meshes[m]
+            P = mesh.face_points(f)
+            nrm = mesh.face_normals()[f]
+            D = np.roll(P, -1, axis=0) - P
+            faces[(m, f)] = (nrm, float(nrm @ P.mean(axis=0)), P, D)
+        return faces[(m, f)]
+
+    def on_boundary(c, p) -> bool:
+        _, _, A, D = face(c.receiver)
+        t = np.clip(np.einsum("ij,ij->i", p - A, D) / np.maximum(np.einsum("ij,ij->i", D, D), 1e-300), 0.0, 1.0)
+        return float(np.min(np.linalg.norm(A + t[:, None] * D - p, axis=1))) <= dist
+
+    def pinned(c, p) -> bool:
+        if on_boundary(c, p):
+            return True
+        q = natural(c)
+        return bool(len(q) and float(np.min(np.linalg.norm(q - p, axis=1))) <= dist)
+
+    pinned.on_boundary = on_boundary
+    pinned.natural = natural
+    return pinned
+
+
+def to_natural_ends(curves: list, pinned, radius: float) -> list:
+    """Move EV / VE curve ends lying within ``radius`` of one of their wedge's own ends (a
+    generator vertex's projection from a light vertex of the wedge, ``pinned.natural``)
+    onto it. Casting places such ends up to a fraction of a coplanarity tolerance off the
+    exact point when the light is tilted (2e-5 on ``tetrahedra``); the exact point is where
+    the neighbouring wedges of the vertex meet, and :func:`snap_endpoints` keeps exact ends
+    apart, so the end must be the exact point itself. ``radius`` is one coplanarity
+    tolerance: an end farther off is another event (a torus silhouette edge's visible part
+    starting 3.8 tolerances from its vertex's projection). The curve then passes through the
+    exact point, so corners there need no exact evaluation (not recorded as *moved*)."""
+    from .curves import Curve
+
+    out = list(curves)
+    for i, c in enumerate(curves):
+        if c.kind not in (CurveKind.EV, CurveKind.VE):
+            continue
+        q = pinned.natural(c)
+        if not len(q):
+            continue
+        P = c.points
         changed = False
-        for k in (0, len(pts) - 1):
-            p = pts[k]
-            key = tuple(np.floor(p / h).astype(np.int64))
-            best, bestd = None, tol
-            for dx in (-1, 0, 1):
-                for dy in (-1, 0, 1):
-                    for dz in (-1, 0, 1):
-                        for q in reps.get((c.receiver[0], key[0] + dx, key[1] + dy, key[2] + dz), ()):
-                            dd = float(np.linalg.norm(q - p))
-                            if dd <= bestd:
-                                best, bestd = q, dd
-            if best is None:
-                reps.setdefault((c.receiver[0], *key), []).append(p.copy())
-            elif bestd > 0:
-                pts[k] = best
-                changed = True
-                if moved is not None:
-                    moved.setdefault(c.receiver[0], []).append(best.copy())
-        if changed and np.linalg.norm(pts[-1] - pts[0]) > tol:
-            out[i] = Curve(c.kind, pts, c.receiver, c.generators, c.surface)
-    return [c for c in out if c.length > tol]
+        for k in (0, len(P) - 1):
+            d = np.linalg.norm(q - P[k], axis=1)
+            j = int(np.argmin(d))
+            if 0.0 < d[j] <= radius:
+                if not changed:
+                    P = P.copy()
+                    changed = True
+                P[k] = q[j]  # onto the exact point: not recorded in ``moved``
+        if changed and np.linalg.norm(P[-1] - P[0]) > radius:
+            out[i] = Curve(c.kind, P, c.receiver, c.generators, c.surface)
+    return out
 
 
 def snap_to_contact_vertices(curves: list, scene: Scene, tol: float, radius: float,
@@ -277,6 +431,68 @@ def snap_to_contact_vertices(curves: list, scene: Scene, tol: float, radius: flo
     return out
 
 
+def close_t_junctions(curves: list, dist: float, moved: dict | None = None, *, on_boundary=None) -> list:
+    """Move a curve end lying within ``dist`` of another curve's segment on the same
+    receiving face (but not at that segment's ends) onto the segment: a *T-junction*.
+
+    A curve that stops where it is occluded by a face ends on that face's plane, so on the
+    other curve that plane traces (its D1 curve); with non-planar faces (a torus's quads)
+    and float32 vertices the two computations differ by a few 1e-8 of the scene. The float32
+    CDT keeps an end it does not see on the segment (its snap distance is half the
+    arrangement's tolerance) and the cells on the two sides of the ending curve join through
+    the gap, a sliver 3e-7 wide. ``dist`` is a few arrangement tolerances: the distance the
+    arrangement merges points anyway, far below the endpoint snapping's. Moved ends are
+    recorded in ``moved`` like snapped ones. EEE arcs take no part (their polylines are
+    chords of conics; their crossings are pinned by ``eee_crossings.py``). Ends on the
+    face's boundary (``on_boundary(curve, point)``) stay: a curve crossing another one just beside a tile's
+    edge must still reach that edge. A wedge's own end (a vertex's projection, on a D1
+    curve through that vertex in exact arithmetic) may move: by at most ``dist``."""
+    from .curves import Curve
+
+    by_face: dict = {}
+    for i, c in enumerate(curves):
+        if c.kind != CurveKind.EEE:
+            by_face.setdefault(tuple(c.receiver), []).append(i)
+    out = list(curves)
+    for rec, ids in by_face.items():
+        if len(ids) < 2:
+            continue
+        segs = [(i, sg) for i in ids for sg in curves[i].segments()]
+        owner = np.array([i for i, _ in segs])
+        A = np.array([sg[0] for _, sg in segs])
+        D = np.array([sg[1] for _, sg in segs]) - A
+        DD = np.einsum("ij,ij->i", D, D)
+        live = DD > 0
+        for i in ids:
+            pts = out[i].points
+            changed = False
+            for k in (0, len(pts) - 1):
+                p = pts[k]
+                if on_boundary is not None and on_boundary(out[i], p):
+                    continue
+
+                t = np.einsum("ij,ij->i", p - A, D) / np.where(live, DD, 1.0)
+                L = np.sqrt(DD)
+                inner = live & (owner != i) & (t * L > dist) & ((1.0 - t) * L > dist)
+                if not inner.any():
+                    continue
+                X = A + np.clip(t, 0.0, 1.0)[:, None] * D
+                d = np.linalg.norm(X - p, axis=1)
+                d = np.where(inner, d, np.inf)
+                j = int(np.argmin(d))
+                if 0.0 < d[j] <= dist:
+                    if not changed:
+                        pts = pts.copy()
+                        changed = True
+                    pts[k] = X[j]
+                    if moved is not None:
+                        moved.setdefault(rec[0], []).append(X[j].copy())
+            if changed:
+                c = out[i]
+                out[i] = Curve(c.kind, pts, c.receiver, c.generators, c.surface)
+    return out
+
+
 def _douglas_peucker(p: np.ndarray, eps: float) -> np.ndarray:
     if len(p) <= 2:
         return p
@@ -323,8 +539,12 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     moved: dict = {}
     ctol = coplanarity_tolerance(scene)
     curves.curves = snap_to_contact_vertices(curves.curves, scene, ctol, 4.0 * ctol, moved)
-    curves.curves = snap_endpoints(curves.curves, 4.0 * ctol, moved)
+    fine = DEFAULT_RELATIVE_TOL * scene.scale
+    pinned = exact_end_test(scene, fine, 4.0 * ctol)
+    curves.curves = to_natural_ends(curves.curves, pinned, ctol)
+    curves.curves = snap_endpoints(curves.curves, 4.0 * ctol, moved, pinned=pinned, exact=fine)
     curves.curves = simplify_polylines(curves.curves, DEFAULT_RELATIVE_TOL * scene.scale)
+    curves.curves = close_t_junctions(curves.curves, 8.0 * fine, moved, on_boundary=pinned.on_boundary)
     unpinned = curves.curves
     if any(c.kind == CurveKind.EEE for c in curves.curves):
         from .surfaces.eee_crossings import pin_crossings

@@ -973,7 +973,13 @@ class _Graph:
         p, q = self.pos[key[0]], self.pos[key[1]]
         out = []
         seen = set()
-        tol2 = self.tol * self.tol
+        # a short edge near a crossing has both ends within the snap tolerance of every
+        # curve through the crossing: the ends must lie within a quarter of the edge's
+        # length of a segment too (a curve meeting the edge at an angle is that far off),
+        # but never need to be closer than a fifth of the tolerance (the arrangement's)
+        ell = float(np.linalg.norm(q - p))
+        perp = min(self.tol, max(0.2 * self.tol, 0.25 * ell))
+        tol2 = perp * perp
         for f in {int(self.origin[ff]) for ff in faces}:
             data = self._face_segments(f)
             if data is None:
@@ -1528,6 +1534,37 @@ def _at_points(pos, pts, tol):
     return out
 
 
+def _from_neighbour_cells(F, valid, sub, cell, ucell, objs, X, Ncell, rp, table, scene):
+    """Shade corners whose own cell's cycles do not hold at their shading point from another
+    cell around the same vertex, in place (``F``, ``valid``). The shading point is the
+    float32-rounded vertex (Blender's), up to 6e-8 from the exact one: where the vertex
+    lies on curves, it is just across one of them, in a neighbouring cell, and the cycles
+    check (:func:`core.backprojection3d.grouped_form_factors`) rejects the corner's own
+    cell. The cells of the vertex's other corners (same normal) are tried in turn, and the
+    first whose cycles pass the same check there gives the value; the rest stay invalid
+    (brute force)."""
+    fi = np.asarray(sub.face_indices)
+    bad = np.flatnonzero(~valid)
+    ci = np.searchsorted(ucell, np.asarray(cell, dtype=np.int64))  # corner -> index into objs
+    by_vertex: dict = {}
+    for k in np.flatnonzero(np.isin(fi, fi[bad])).tolist():
+        by_vertex.setdefault(int(fi[k]), set()).add(int(ci[k]))
+    cand = {}
+    for i in bad.tolist():
+        cand[i] = [g for g in sorted(by_vertex.get(int(fi[i]), ())) if g != ci[i] and objs[g] is not None
+                   and float(Ncell[i] @ rp.cell_normal[int(ucell[g])]) >= 1.0 - _NORMAL_CLOSE]
+    r = 0
+    while True:
+        pc = np.array([i for i, gs in cand.items() if not valid[i] and r < len(gs)], dtype=np.int64)
+        if not len(pc):
+            return
+        pg = np.array([cand[i][r] for i in pc.tolist()], dtype=np.int64)
+        Fa, va = grouped_form_factors(objs, pg, X[pc], Ncell[pc], table, check_eps=1e-9 * scene.scale)
+        F[pc[va]] = Fa[va]
+        valid[pc[va]] = True
+        r += 1
+
+
 def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals: dict | None = None,
           points: dict | None = None, curve_ends: dict | None = None) -> dict:
     """Per receiver ``mid -> (C, 3)`` bake values (``L F``) at every output corner, from the
@@ -1569,6 +1606,8 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
             Nshade = Nc
             Ncell = np.where(close[:, None], Nc, Ncell)
         F, valid = grouped_form_factors(objs, inv, X, Ncell, propagation.table, check_eps=1e-9 * scene.scale)
+        if not valid.all():
+            _from_neighbour_cells(F, valid, sub, cell, ucell, objs, X, Ncell, rp, propagation.table, scene)
         # points behind / on the light plane get 0 like the evaluator
         h = (X - propagation.table.o) @ propagation.table.nL
         F[h <= propagation.evaluator.tol] = 0.0

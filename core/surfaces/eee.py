@@ -698,6 +698,7 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
                 for pa, i in P:
                     pa[i] = m
         _to_contact_vertices(fd, runs, polys)
+        _to_generator_ends(fd, runs, polys)
         by_range: dict = {}
         for (r, f, lo, hi, _mid), pts in zip(runs, polys):
             if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
@@ -745,6 +746,60 @@ def _to_contact_vertices(fd, runs, polys):
                             continue  # the run passes c towards its other end: not this end
                         pts = np.vstack([v[None], pts]) if end == 0 else np.vstack([pts, v[None]])
         polys[i] = pts
+
+
+def _to_generator_ends(fd, runs, polys):
+    """End runs exactly where their range ends at a generator's end, in place. The ranges
+    stop ``tol`` (in each segment's parameter) inside the segments' ends (module docstring):
+    there the transversal passes through a generator vertex (or a light vertex), the EEE
+    event becomes EV / VE, and every curve of that vertex meets the conic at one point, the
+    hit of the one transversal through it. On the receiver, ``tol`` of parameter can be
+    several tolerances (a torus edge seen from a floor 4x farther away): the arc stopped
+    2.6e-4 short of the junction of a torus vertex's VE curves, farther than endpoint
+    snapping reaches, and the two sides of the arc joined around its end. A run whose first
+    or last sample is its range's end gets the exact root (``s``, ``u1`` or ``u2`` at 0 or 1,
+    the nearest beyond the end) as its end point, when that point lies within ``12 tol`` and
+    on the run's face."""
+    tol = fd.tol
+    R = fd.R
+    for i, ((r, f, lo, hi, _mid), pts) in enumerate(zip(runs, polys)):
+        if pts is None or len(pts) < 2 or int(R["code"][r]) not in (0, 1):
+            continue
+        s_range = (float(R["s0"][r]), float(R["s1"][r]))
+        A, U = R["A"][r:r + 1], R["U"][r:r + 1]
+        e1, e2 = int(R["e1"][r]), int(R["e2"][r])
+        c1, c2 = _moebius(A, U, fd.P[[e1]], fd.D[[e1]], fd.P[[e2]], fd.D[[e2]])
+        roots = [0.0, 1.0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for al, be, ga, de in (c1, c2):
+                for c in (0.0, 1.0):
+                    roots.append(float(((c * ga - al) / (be - c * de))[0]))
+        roots = [x for x in roots if np.isfinite(x)]
+        for end, s_end, outward in ((0, lo, -1.0), (-1, hi, 1.0)):
+            if s_end != s_range[0 if end == 0 else 1]:
+                continue
+            beyond = [x for x in roots if (x - s_end) * outward > 0.0]
+            if not beyond:
+                continue
+            s_star = min(beyond, key=lambda x: abs(x - s_end))
+            xs = _x_batch(fd, np.array([r]), np.array([f]), np.array([s_star]))[0]
+            if not np.all(np.isfinite(xs)):
+                continue
+            d = float(np.linalg.norm(xs - pts[end]))
+            if not 0.0 < d <= 12.0 * tol or not _in_face(fd, f, xs, 1e-3 * tol):
+                continue
+            pts = np.vstack([xs[None], pts]) if end == 0 else np.vstack([pts, xs[None]])
+        polys[i] = pts
+
+
+def _in_face(fd, f, x, margin):
+    """Is ``x`` (on face ``f``'s plane) inside the face's polygon, or within ``margin`` of it?"""
+    P = fd.faces.points[f]
+    n = fd.faces.N[f]
+    E = np.roll(P, -1, axis=0) - P
+    side = np.einsum("ij,ij->i", np.cross(E, x - P), np.broadcast_to(n, E.shape)) / np.maximum(
+        np.linalg.norm(E, axis=1), 1e-300)
+    return bool(np.all(side >= -margin))
 
 
 def _tag(fd, e):

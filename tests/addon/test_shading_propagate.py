@@ -36,10 +36,7 @@ def _job(shading):
     return job
 
 
-@pytest.mark.parametrize("name", FAST + [pytest.param("disk_torus", marks=[pytest.mark.slow, pytest.mark.xfail(
-    strict=True, reason="open: 48 of 8 593 floor cells fall back (32-gon light; torus: 0 of 416): cells not one "
-                        "region where snap_endpoints moved curve ends off their planes (near-coincident VE curves "
-                        "of torus silhouette edges) and fans at torus vertices; 1.4e-7 at 16 corners")])])
+@pytest.mark.parametrize("name", FAST + [pytest.param("disk_torus", marks=pytest.mark.slow)])
 def test_propagated_shading_equals_the_evaluator(dm, name):
     bpy.ops.wm.open_mainfile(filepath=os.path.join(SAMPLES, name + ".blend"))
     prop = _job("propagate")
