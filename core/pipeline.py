@@ -207,6 +207,9 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     # last: their ends are located numerically along a traced conic, while the other kinds'
     # ends are exact intersections, so an EEE end moves onto them
     on_other = _ends_on_other_curves(curves, exact) if pinned is not None else set()
+    if pinned is not None and hasattr(pinned, "batch"):
+        on_other |= pinned.batch(curves)
+        pinned = None
     ends = [(i, k, (i, k) in on_other or (pinned is not None and pinned(c, c.points[k])))
             for i, c in enumerate(curves) for k in (0, len(c.points) - 1)]
     ends.sort(key=lambda e: (not e[2], curves[e[0]].kind == CurveKind.EEE, int(curves[e[0]].kind), e[0], e[1]))
@@ -249,6 +252,66 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     return out
 
 
+def _ends_near_segments(curves: list, ids: list, dist: float, transversal: float = 0.0):
+    """For the ends of curves ``ids`` (all on one receiving face): the nearest point on a
+    segment of another of these curves, away from that segment's ends by ``dist``, and
+    meeting it at a sine of at least ``transversal``. Returns ``{(i, k): (distance,
+    point)}`` for the ends that have one (all ends x all segments at once, in blocks, in
+    the face's plane)."""
+    segs = [sg for i in ids for sg in curves[i].segments()]
+    if not segs:
+        return {}
+    owner = np.concatenate([np.full(len(curves[i].points) - 1, i) for i in ids])
+    S = np.array(segs)
+    A3, D3 = S[:, 0], S[:, 1] - S[:, 0]
+    # a 2D frame of the face's plane (the curves lie in it)
+    smp = D3[:: max(1, len(D3) // 32)]
+    C = np.cross(smp[:, None, :], smp[None, :, :]).reshape(-1, 3)
+    n = C[int(np.argmax(np.einsum("ij,ij->i", C, C)))]
+    if np.linalg.norm(n) == 0:
+        n = np.cross(D3[0], [1.0, 0.0, 0.0] if abs(D3[0][0]) < 0.9 * np.linalg.norm(D3[0]) else [0.0, 1.0, 0.0])
+    n = n / np.linalg.norm(n)
+    e1 = D3[np.argmax(np.linalg.norm(D3, axis=1))]
+    e1 = e1 - (e1 @ n) * n
+    e1 = e1 / np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    o = A3[0]
+    A = np.stack([(A3 - o) @ e1, (A3 - o) @ e2], axis=1)
+    D = np.stack([D3 @ e1, D3 @ e2], axis=1)
+    DD = np.einsum("ij,ij->i", D, D)
+    live = DD > 0
+    L = np.sqrt(DD)
+    Linv = np.where(live, 1.0 / np.where(live, L, 1.0), 0.0)
+    ends = [(i, k) for i in ids for k in (0, len(curves[i].points) - 1)]
+    P3 = np.array([curves[i].points[k] for i, k in ends])
+    W3 = np.array([(curves[i].points[1] - curves[i].points[0]) if k == 0 else
+                   (curves[i].points[-1] - curves[i].points[-2]) for i, k in ends])
+    P = np.stack([(P3 - o) @ e1, (P3 - o) @ e2], axis=1)
+    W = np.stack([W3 @ e1, W3 @ e2], axis=1)
+    W = W / np.maximum(np.linalg.norm(W, axis=1), 1e-300)[:, None]
+    eo = np.array([i for i, _ in ends])
+    off_plane = np.abs((P3 - o) @ n)
+    out = {}
+    blk = max(1, 400000 // max(len(A), 1))
+    for s0 in range(0, len(P), blk):
+        p, w, oi = P[s0:s0 + blk], W[s0:s0 + blk], eo[s0:s0 + blk]
+        rx = p[:, None, 0] - A[None, :, 0]
+        ry = p[:, None, 1] - A[None, :, 1]
+        along = (rx * D[None, :, 0] + ry * D[None, :, 1]) * Linv[None]
+        perp = np.abs(rx * D[None, :, 1] - ry * D[None, :, 0]) * Linv[None]
+        ok = live[None] & (owner[None] != oi[:, None]) & (along > dist) & (L[None] - along > dist) & (perp <= 4 * dist)
+        if transversal > 0.0:
+            ok &= np.abs(w[:, None, 0] * D[None, :, 1] - w[:, None, 1] * D[None, :, 0]) * Linv[None] >= transversal
+        d = np.where(ok, perp, np.inf)
+        j = np.argmin(d, axis=1)
+        dj = d[np.arange(len(p)), j]
+        for r in np.flatnonzero(np.isfinite(dj)).tolist():
+            jj = int(j[r])
+            x = A3[jj] + (along[r, jj] * Linv[jj]) * D3[jj]
+            out[ends[s0 + r]] = (float(np.hypot(dj[r], off_plane[s0 + r] - abs((A3[jj] - o) @ n))), x)
+    return out
+
+
 def _ends_on_other_curves(curves: list, dist: float) -> set:
     """``(curve index, point index)`` of the ends of non-EEE curves lying within ``dist`` of
     the segment of another non-EEE curve on the same receiving face, away from that
@@ -261,23 +324,9 @@ def _ends_on_other_curves(curves: list, dist: float) -> set:
     for ids in by_face.values():
         if len(ids) < 2:
             continue
-        segs = [(i, sg) for i in ids for sg in curves[i].segments()]
-        owner = np.array([i for i, _ in segs])
-        A = np.array([sg[0] for _, sg in segs])
-        D = np.array([sg[1] for _, sg in segs]) - A
-        DD = np.einsum("ij,ij->i", D, D)
-        L = np.sqrt(DD)
-        live = DD > 0
-        for i in ids:
-            pts = curves[i].points
-            for k in (0, len(pts) - 1):
-                p = pts[k]
-                t = np.einsum("ij,ij->i", p - A, D) / np.where(live, DD, 1.0)
-                inner = live & (owner != i) & (t * L > dist) & ((1.0 - t) * L > dist)
-                if inner.any():
-                    X = A[inner] + t[inner, None] * D[inner]
-                    if float(np.min(np.linalg.norm(X - p, axis=1))) <= dist:
-                        out.add((i, k))
+        for key, (d, _x) in _ends_near_segments(curves, ids, dist).items():
+            if d <= dist:
+                out.add(key)
     return out
 
 
@@ -292,7 +341,15 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
     faces: dict = {}
     n = len(scene.light.vertices)
 
+    nat_cache: dict = {}
+
     def natural(c):
+        key = (c.kind, c.generators, c.receiver)
+        if key not in nat_cache:
+            nat_cache[key] = _natural(c)
+        return nat_cache[key]
+
+    def _natural(c):
         gens = c.generators
         lv, ov = [], []
         for g in gens:
@@ -339,8 +396,32 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
         q = natural(c)
         return bool(len(q) and float(np.min(np.linalg.norm(q - p, axis=1))) <= dist)
 
+    def batch(curves) -> set:
+        """``(i, k)`` of every pinned end of ``curves`` (per face, vectorised)."""
+        by_face: dict = {}
+        for i, c in enumerate(curves):
+            by_face.setdefault(tuple(c.receiver), []).append(i)
+        out = set()
+        for rec, ids in by_face.items():
+            _, _, A, D = face(rec)
+            ends = [(i, k) for i in ids for k in (0, len(curves[i].points) - 1)]
+            P = np.array([curves[i].points[k] for i, k in ends])
+            DD = np.maximum(np.einsum("ij,ij->i", D, D), 1e-300)
+            t = np.clip(np.einsum("ekj,kj->ek", P[:, None, :] - A[None], D) / DD[None], 0.0, 1.0)
+            X = A[None] + t[:, :, None] * D[None]
+            bd = np.min(np.linalg.norm(X - P[:, None, :], axis=2), axis=1)
+            for r, (i, k) in enumerate(ends):
+                if bd[r] <= dist:
+                    out.add((i, k))
+                    continue
+                q = natural(curves[i])
+                if len(q) and float(np.min(np.linalg.norm(q - P[r], axis=1))) <= dist:
+                    out.add((i, k))
+        return out
+
     pinned.on_boundary = on_boundary
     pinned.natural = natural
+    pinned.batch = batch
     return pinned
 
 
@@ -457,36 +538,22 @@ def close_t_junctions(curves: list, dist: float, moved: dict | None = None, *, o
     for rec, ids in by_face.items():
         if len(ids) < 2:
             continue
-        segs = [(i, sg) for i in ids for sg in curves[i].segments()]
-        owner = np.array([i for i, _ in segs])
-        A = np.array([sg[0] for _, sg in segs])
-        D = np.array([sg[1] for _, sg in segs]) - A
-        DD = np.einsum("ij,ij->i", D, D)
-        live = DD > 0
+        near = _ends_near_segments(curves, ids, dist)
         for i in ids:
-            pts = out[i].points
+            pts = curves[i].points
             changed = False
             for k in (0, len(pts) - 1):
-                p = pts[k]
-                if on_boundary is not None and on_boundary(out[i], p):
+                hit = near.get((i, k))
+                if hit is None or not 0.0 < hit[0] <= dist:
                     continue
-
-                t = np.einsum("ij,ij->i", p - A, D) / np.where(live, DD, 1.0)
-                L = np.sqrt(DD)
-                inner = live & (owner != i) & (t * L > dist) & ((1.0 - t) * L > dist)
-                if not inner.any():
+                if on_boundary is not None and on_boundary(curves[i], pts[k]):
                     continue
-                X = A + np.clip(t, 0.0, 1.0)[:, None] * D
-                d = np.linalg.norm(X - p, axis=1)
-                d = np.where(inner, d, np.inf)
-                j = int(np.argmin(d))
-                if 0.0 < d[j] <= dist:
-                    if not changed:
-                        pts = pts.copy()
-                        changed = True
-                    pts[k] = X[j]
-                    if moved is not None:
-                        moved.setdefault(rec[0], []).append(X[j].copy())
+                if not changed:
+                    pts = pts.copy()
+                    changed = True
+                pts[k] = hit[1]
+                if moved is not None:
+                    moved.setdefault(rec[0], []).append(hit[1].copy())
             if changed:
                 c = out[i]
                 out[i] = Curve(c.kind, pts, c.receiver, c.generators, c.surface)

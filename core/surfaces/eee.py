@@ -762,34 +762,39 @@ def _to_generator_ends(fd, runs, polys):
     on the run's face."""
     tol = fd.tol
     R = fd.R
-    for i, ((r, f, lo, hi, _mid), pts) in enumerate(zip(runs, polys)):
-        if pts is None or len(pts) < 2 or int(R["code"][r]) not in (0, 1):
+    todo = [i for i, ((r, f, lo, hi, _m), pts) in enumerate(zip(runs, polys))
+            if pts is not None and len(pts) >= 2 and int(R["code"][r]) in (0, 1)
+            and (lo == float(R["s0"][r]) or hi == float(R["s1"][r]))]
+    if not todo:
+        return
+    rr = np.array([runs[i][0] for i in todo])
+    c1, c2 = _moebius(R["A"][rr], R["U"][rr], fd.P[R["e1"][rr]], fd.D[R["e1"][rr]], fd.P[R["e2"][rr]],
+                      fd.D[R["e2"][rr]])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roots = np.stack([np.zeros(len(rr)), np.ones(len(rr))]
+                         + [(c * ga - al) / (be - c * de) for al, be, ga, de in (c1, c2) for c in (0.0, 1.0)], axis=1)
+    cand = []  # (run index, which end, s*)
+    for n, i in enumerate(todo):
+        r, f, lo, hi, _m = runs[i]
+        ok = np.isfinite(roots[n])
+        for end, s_end, outward, s_r in ((0, lo, -1.0, float(R["s0"][r])), (-1, hi, 1.0, float(R["s1"][r]))):
+            if s_end != s_r:
+                continue
+            beyond = roots[n][ok & ((roots[n] - s_end) * outward > 0.0)]
+            if len(beyond):
+                cand.append((i, end, float(beyond[np.argmin(np.abs(beyond - s_end))])))
+    if not cand:
+        return
+    XS = _x_batch(fd, np.array([runs[i][0] for i, _e, _s in cand]), np.array([runs[i][1] for i, _e, _s in cand]),
+                  np.array([x for _i, _e, x in cand]))
+    for (i, end, _s), xs in zip(cand, XS):
+        pts = polys[i]
+        if not np.all(np.isfinite(xs)):
             continue
-        s_range = (float(R["s0"][r]), float(R["s1"][r]))
-        A, U = R["A"][r:r + 1], R["U"][r:r + 1]
-        e1, e2 = int(R["e1"][r]), int(R["e2"][r])
-        c1, c2 = _moebius(A, U, fd.P[[e1]], fd.D[[e1]], fd.P[[e2]], fd.D[[e2]])
-        roots = [0.0, 1.0]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for al, be, ga, de in (c1, c2):
-                for c in (0.0, 1.0):
-                    roots.append(float(((c * ga - al) / (be - c * de))[0]))
-        roots = [x for x in roots if np.isfinite(x)]
-        for end, s_end, outward in ((0, lo, -1.0), (-1, hi, 1.0)):
-            if s_end != s_range[0 if end == 0 else 1]:
-                continue
-            beyond = [x for x in roots if (x - s_end) * outward > 0.0]
-            if not beyond:
-                continue
-            s_star = min(beyond, key=lambda x: abs(x - s_end))
-            xs = _x_batch(fd, np.array([r]), np.array([f]), np.array([s_star]))[0]
-            if not np.all(np.isfinite(xs)):
-                continue
-            d = float(np.linalg.norm(xs - pts[end]))
-            if not 0.0 < d <= 12.0 * tol or not _in_face(fd, f, xs, 1e-3 * tol):
-                continue
-            pts = np.vstack([xs[None], pts]) if end == 0 else np.vstack([pts, xs[None]])
-        polys[i] = pts
+        d = float(np.linalg.norm(xs - pts[end]))
+        if not 0.0 < d <= 12.0 * tol or not _in_face(fd, runs[i][1], xs, 1e-3 * tol):
+            continue
+        polys[i] = np.vstack([xs[None], pts]) if end == 0 else np.vstack([pts, xs[None]])
 
 
 def _in_face(fd, f, x, margin):
