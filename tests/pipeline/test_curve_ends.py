@@ -201,3 +201,58 @@ def test_disk_torus_eee_arcs_end_at_exact_junctions(dm):
                     on = np.linalg.norm(A + t[:, None] * D - end, axis=1).min() if len(S) else np.inf
                     assert on <= 1e-7 * scene.scale, (c.generators, lv, d / tol, on)
     assert exact >= 10 and exact >= 0.8 * checked, (exact, checked)
+
+
+def test_ends_near_segments_equals_brute_force():
+    """The vectorised search (all ends x all segments, in the face's plane) against a plain
+    loop over every end and segment, on random curves of a tilted plane, near-misses
+    included."""
+    from core.pipeline import _ends_near_segments
+
+    rng = np.random.default_rng(5)
+    n = np.array([0.3, -0.5, 0.8])
+    n /= np.linalg.norm(n)
+    e1 = np.cross(n, [1.0, 0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(n, e1)
+    o = np.array([1.0, 2.0, -0.5])
+    found = 0
+    for trial in range(20):
+        curves = []
+        for _ in range(int(rng.integers(2, 25))):
+            m = int(rng.integers(2, 5))
+            uv = rng.uniform(-1, 1, (m, 2))
+            curves.append(Curve(CurveKind.VE, o + uv[:, :1] * e1 + uv[:, 1:] * e2, (0, 0), ()))
+        # ends placed just beside other curves' segments (T-junctions and near misses)
+        for j in range(0, len(curves) - 1, 2):
+            a, b = curves[j + 1].points[:2]
+            x = a + 0.4 * (b - a) + 10.0 ** rng.uniform(-9, -5) * np.cross(n, b - a) / np.linalg.norm(b - a)
+            P = curves[j].points.copy()
+            P[-1] = x
+            curves[j] = Curve(CurveKind.VE, P, (0, 0), ())
+        dist = 1e-6
+        ids = list(range(len(curves)))
+        got = _ends_near_segments(curves, ids, dist)
+        found += sum(1 for d, _x in got.values() if d <= dist)
+        for i in ids:
+            for k in (0, len(curves[i].points) - 1):
+                p = curves[i].points[k]
+                best = (np.inf, None)
+                for q in ids:
+                    if q == i:
+                        continue
+                    for a, b in curves[q].segments():
+                        u = b - a
+                        L = float(np.linalg.norm(u))
+                        t = float((p - a) @ u) / (L * L)
+                        if t * L > dist and (1 - t) * L > dist:
+                            x = a + t * u
+                            d = float(np.linalg.norm(x - p))
+                            if d <= 4 * dist and d < best[0]:
+                                best = (d, x)
+                if best[1] is None:
+                    assert (i, k) not in got
+                else:
+                    assert (i, k) in got, (trial, i, k, best[0])
+                    assert abs(got[(i, k)][0] - best[0]) <= 1e-12 and np.allclose(got[(i, k)][1], best[1], atol=1e-12)
+    assert found >= 20, found  # the planted T-junctions are found
