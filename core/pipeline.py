@@ -56,6 +56,7 @@ class CurveResult:
     faces_tested: int = 0
     snapped: dict = field(default_factory=dict)  # mesh id -> (k, 3) points endpoints were snapped onto
     eee_stats: dict = field(default_factory=dict)  # surfaces/eee.py counters
+    endpoint_snapping: dict = field(default_factory=dict)  # mesh id -> "exact" or "merging" (build_mesh)
 
     def for_mesh(self, mesh_id: int) -> list:
         return [c for c in self.curves if c.receiver[0] == mesh_id]
@@ -603,45 +604,76 @@ def build_mesh(scene: Scene, *, kinds=ALL_KINDS, progress=None, refine: float | 
     curves = find_curves(scene, kinds=kinds, progress=progress)
     # Casting stays ``tol`` clear of generators along two directions at once, so an endpoint
     # can sit up to ~1.5 tol from the point it stands for: merge within 4 tol.
-    moved: dict = {}
+    base_moved: dict = {}
     ctol = coplanarity_tolerance(scene)
-    curves.curves = snap_to_contact_vertices(curves.curves, scene, ctol, 4.0 * ctol, moved)
+    base = snap_to_contact_vertices(curves.curves, scene, ctol, 4.0 * ctol, base_moved)
     fine = DEFAULT_RELATIVE_TOL * scene.scale
-    pinned = exact_end_test(scene, fine, 4.0 * ctol)
-    curves.curves = to_natural_ends(curves.curves, pinned, ctol)
-    curves.curves = snap_endpoints(curves.curves, 4.0 * ctol, moved, pinned=pinned, exact=fine)
-    curves.curves = simplify_polylines(curves.curves, DEFAULT_RELATIVE_TOL * scene.scale)
-    curves.curves = close_t_junctions(curves.curves, 8.0 * fine, moved, on_boundary=pinned.on_boundary)
-    unpinned = curves.curves
-    if any(c.kind == CurveKind.EEE for c in curves.curves):
-        from .surfaces.eee_crossings import pin_crossings
+    has_eee = any(c.kind == CurveKind.EEE for c in base)
+    variants: dict = {}
 
-        curves.curves = pin_crossings(curves.curves, scene, ctol, DEFAULT_RELATIVE_TOL * scene.scale,
-                                      stats=curves.eee_stats)
-    curves.snapped = {m: np.array(v) for m, v in moved.items()}
+    def variant(mode):
+        """(curves with pinned EEE crossings, without, moved) for a snapping mode: 'exact'
+        (exact ends kept apart, T-junctions closed) or 'merging' (every end within the
+        snapping distance merged: the rule before exact ends, kept for receivers whose
+        arrangement fails with the exact ends)."""
+        if mode not in variants:
+            moved = {m: list(v) for m, v in base_moved.items()}
+            if mode == "exact":
+                pinned = exact_end_test(scene, fine, 4.0 * ctol)
+                cs = to_natural_ends(base, pinned, ctol)
+                cs = snap_endpoints(cs, 4.0 * ctol, moved, pinned=pinned, exact=fine)
+                cs = simplify_polylines(cs, fine)
+                cs = close_t_junctions(cs, 8.0 * fine, moved, on_boundary=pinned.on_boundary)
+            else:
+                cs = snap_endpoints(base, 4.0 * ctol, moved)
+                cs = simplify_polylines(cs, fine)
+            pinned_cs = cs
+            if has_eee:
+                from .surfaces.eee_crossings import pin_crossings
+
+                pinned_cs = pin_crossings(cs, scene, ctol, fine, stats=curves.eee_stats)
+            by_mesh: dict = {}
+            for c, u in zip(pinned_cs, cs):
+                by_mesh.setdefault(c.receiver[0], []).append((c, u))
+            variants[mode] = (by_mesh, moved)
+        return variants[mode]
+
     report = progress or _noop
     t0 = time.perf_counter()
     subs, stats = {}, {}
     receivers = scene.receivers()
     tol = DEFAULT_RELATIVE_TOL * scene.scale
-    by_mesh: dict = {}
-    for i, c in enumerate(curves.curves):
-        by_mesh.setdefault(c.receiver[0], []).append(i)
     reverted = []
+    final: list = []
+    snapped: dict = {}
     for k, (mid, mesh) in enumerate(receivers):
-        idx = by_mesh.get(mid, [])
-        subs[mid], stats[mid] = split_mesh(mesh, mid, [curves.curves[i] for i in idx], tol=tol, fallback=True)
-        if stats[mid].faces_failed and any(curves.curves[i] is not unpinned[i] for i in idx):
-            # a face the arrangement could not split with the pinned EEE crossings (knots
-            # making slivers with nearby curves): split this receiver without the pins, and
-            # keep that when it fails on fewer faces (its curves then are the unpinned ones)
-            alt, alt_st = split_mesh(mesh, mid, [unpinned[i] for i in idx], tol=tol, fallback=True)
-            if len(alt_st.faces_failed) < len(stats[mid].faces_failed):
-                subs[mid], stats[mid] = alt, alt_st
-                for i in idx:
-                    curves.curves[i] = unpinned[i]
-                reverted.append(mid)
+        best = None
+        # exact ends first; a receiver whose arrangement fails on some face (slivers the float32
+        # CDT cannot triangulate) is split again without the pinned EEE crossings, then with
+        # the merging snapping; the first without failures, else the fewest, is kept
+        for mode in ("exact", "merging"):
+            by_mesh, moved = variant(mode)
+            pairs = by_mesh.get(mid, [])
+            for use_pins in ((True, False) if any(c is not u for c, u in pairs) else (True,)):
+                cs = [c if use_pins else u for c, u in pairs]
+                sub, st = split_mesh(mesh, mid, cs, tol=tol, fallback=True)
+                if best is None or len(st.faces_failed) < len(best[1].faces_failed):
+                    best = (sub, st, cs, mode, use_pins, moved)
+                if not st.faces_failed:
+                    break
+            if not best[1].faces_failed:
+                break
+        sub, st, cs, mode, use_pins, moved = best
+        subs[mid], stats[mid] = sub, st
+        final.extend(cs)
+        if mid in moved:
+            snapped[mid] = moved[mid]
+        curves.endpoint_snapping[mid] = mode
+        if not use_pins:
+            reverted.append(mid)
         report("splitting", k + 1, len(receivers))
+    curves.curves = final
+    curves.snapped = {m: np.array(v) for m, v in snapped.items()}
     if reverted:
         curves.eee_stats["pins_reverted"] = reverted
     seconds = dict(curves.seconds)
