@@ -1540,9 +1540,9 @@ def _from_neighbour_cells(F, valid, sub, cell, ucell, objs, X, Ncell, rp, table,
     float32-rounded vertex (Blender's), up to 6e-8 from the exact one: where the vertex
     lies on curves, it is just across one of them, in a neighbouring cell, and the cycles
     check (:func:`core.backprojection3d.grouped_form_factors`) rejects the corner's own
-    cell. The cells of the vertex's other corners (same normal) are tried in turn, and the
-    first whose cycles pass the same check there gives the value; the rest stay invalid
-    (brute force)."""
+    cell. The cells of the vertex's other corners (same normal; not fallback or suspect
+    cells, which may not be one region) are tried in turn, and the first whose cycles pass
+    the same check there gives the value; the rest stay invalid (brute force)."""
     fi = np.asarray(sub.face_indices)
     bad = np.flatnonzero(~valid)
     ci = np.searchsorted(ucell, np.asarray(cell, dtype=np.int64))  # corner -> index into objs
@@ -1552,6 +1552,7 @@ def _from_neighbour_cells(F, valid, sub, cell, ucell, objs, X, Ncell, rp, table,
     cand = {}
     for i in bad.tolist():
         cand[i] = [g for g in sorted(by_vertex.get(int(fi[i]), ())) if g != ci[i] and objs[g] is not None
+                   and objs[g].source not in ("fallback", "suspect")
                    and float(Ncell[i] @ rp.cell_normal[int(ucell[g])]) >= 1.0 - _NORMAL_CLOSE]
     r = 0
     while True:
