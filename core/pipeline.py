@@ -31,6 +31,7 @@ from .cast import cast_d1_surfaces
 from .cast_wedge import cast_wedges
 from .curves import CurveKind
 from .scene import Scene
+from .shading import _dist_to_segments
 from .slicing import FaceGrid, slice_scene
 from .surfaces.contact import find_contact_curves
 from .surfaces.d1 import coplanarity_tolerance, find_d1_surfaces
@@ -192,13 +193,14 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     starts ``tol`` from the box's corner on the floor, where the D0 footprint has its
     corner); without this, the arrangement would keep both points and make slivers.
 
-    *Exact ends* (``pinned(curve, point)`` true) are never moved but onto another exact end
-    within ``exact`` (the arrangement's own snap distance: the same point reached by two
-    curves, or one curve's two pieces on the faces of a mesh edge); an inexact end still
-    snaps onto them. Exact are the ends where casting clips a curve to its receiving face's
+    *Exact ends* (``pinned``: the test of :func:`exact_end_test`) are never moved but onto
+    another exact end within ``exact`` (the arrangement's own snap distance: the same point
+    reached by two curves, or one curve's two pieces on the faces of a mesh edge); an
+    inexact end still snaps onto them. Exact are the ends where casting clips a curve to its receiving face's
     boundary, a wedge's own ends, a generator vertex's projection from the light
-    (:func:`exact_end_test`), and the ends of wedge or D1 curves lying on another such curve
-    (where a wedge is occluded by the edge whose wedge that curve is: a T-junction). Such ends of different curves are distinct events, however
+    (:func:`exact_end_test`; ``pinned.batch`` finds them all), and the ends of non-EEE curves
+    lying on another such curve (where a wedge is occluded by the edge whose wedge that
+    curve is: a T-junction). Such ends of different curves are distinct events, however
     close: VE curves of a torus's neighbouring silhouette edges cross a floor tile's edge
     1e-5 of the scene apart, and a torus vertex's projection lies 1.4e-4 from it; merging
     them turned curves off their wedge planes, and cells beside them were not one region."""
@@ -207,17 +209,13 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     # exact ends first (they are never moved but by ``exact``); then D0 first and EEE
     # last: their ends are located numerically along a traced conic, while the other kinds'
     # ends are exact intersections, so an EEE end moves onto them
-    on_other = _ends_on_other_curves(curves, exact) if pinned is not None else set()
-    if pinned is not None and hasattr(pinned, "batch"):
-        on_other |= pinned.batch(curves)
-        pinned = None
-    ends = [(i, k, (i, k) in on_other or (pinned is not None and pinned(c, c.points[k])))
-            for i, c in enumerate(curves) for k in (0, len(c.points) - 1)]
+    fixed = _ends_on_other_curves(curves, exact) | pinned.batch(curves) if pinned is not None else set()
+    ends = [(i, k, (i, k) in fixed) for i, c in enumerate(curves) for k in (0, len(c.points) - 1)]
     ends.sort(key=lambda e: (not e[2], curves[e[0]].kind == CurveKind.EEE, int(curves[e[0]].kind), e[0], e[1]))
     reps: dict = {}
     h = 2.0 * tol
     pts_of = {}
-    for i, k, on_b in ends:
+    for i, k, is_fixed in ends:
         c = curves[i]
         pts = pts_of.setdefault(i, c.points.copy())
         p = pts[k]
@@ -226,26 +224,25 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
         for dx in (-1, 0, 1):
             for dy in (-1, 0, 1):
                 for dz in (-1, 0, 1):
-                    for q, q_b in reps.get((c.receiver[0], key[0] + dx, key[1] + dy, key[2] + dz), ()):
+                    for q, q_fixed in reps.get((c.receiver[0], key[0] + dx, key[1] + dy, key[2] + dz), ()):
                         dd = float(np.linalg.norm(q - p))
-                        if on_b and (not q_b or dd > exact):
+                        if is_fixed and (not q_fixed or dd > exact):
                             continue
                         if dd <= bestd:
                             best, bestd = q, dd
         if best is None:
-            reps.setdefault((c.receiver[0], *key), []).append((p.copy(), on_b))
+            reps.setdefault((c.receiver[0], *key), []).append((p.copy(), is_fixed))
         elif bestd > 0:
             pts[k] = best
             if moved is not None:
                 moved.setdefault(c.receiver[0], []).append(best.copy())
-    exact_ends = {(i, k) for i, k, on_b in ends if on_b}
     out = []
     for i, c in enumerate(curves):
         pts = pts_of[i]
         # a curve between two exact ends is a real piece however short (a VE curve's piece
         # across the corner of a floor tile); one shorter than ``tol`` with an inexact end is
         # what casting left beside a generator it stopped short of
-        keep = exact if (i, 0) in exact_ends and (i, len(pts) - 1) in exact_ends else tol
+        keep = exact if (i, 0) in fixed and (i, len(pts) - 1) in fixed else tol
         if np.any(pts != c.points) and np.linalg.norm(pts[-1] - pts[0]) > keep:
             c = Curve(c.kind, pts, c.receiver, c.generators, c.surface)
         if c.length > keep:
@@ -253,12 +250,11 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     return out
 
 
-def _ends_near_segments(curves: list, ids: list, dist: float, transversal: float = 0.0):
+def _ends_near_segments(curves: list, ids: list, dist: float):
     """For the ends of curves ``ids`` (all on one receiving face): the nearest point on a
-    segment of another of these curves, away from that segment's ends by ``dist``, and
-    meeting it at a sine of at least ``transversal``. Returns ``{(i, k): (distance,
-    point)}`` for the ends that have one (all ends x all segments at once, in blocks, in
-    the face's plane)."""
+    segment of another of these curves within ``4 dist``, away from that segment's ends by
+    ``dist``. Returns ``{(i, k): (distance, point)}`` for the ends that have one (all ends x
+    all segments at once, in blocks, in the face's plane)."""
     segs = [sg for i in ids for sg in curves[i].segments()]
     if not segs:
         return {}
@@ -285,24 +281,18 @@ def _ends_near_segments(curves: list, ids: list, dist: float, transversal: float
     Linv = np.where(live, 1.0 / np.where(live, L, 1.0), 0.0)
     ends = [(i, k) for i in ids for k in (0, len(curves[i].points) - 1)]
     P3 = np.array([curves[i].points[k] for i, k in ends])
-    W3 = np.array([(curves[i].points[1] - curves[i].points[0]) if k == 0 else
-                   (curves[i].points[-1] - curves[i].points[-2]) for i, k in ends])
     P = np.stack([(P3 - o) @ e1, (P3 - o) @ e2], axis=1)
-    W = np.stack([W3 @ e1, W3 @ e2], axis=1)
-    W = W / np.maximum(np.linalg.norm(W, axis=1), 1e-300)[:, None]
     eo = np.array([i for i, _ in ends])
     off_plane = np.abs((P3 - o) @ n)
     out = {}
     blk = max(1, 400000 // max(len(A), 1))
     for s0 in range(0, len(P), blk):
-        p, w, oi = P[s0:s0 + blk], W[s0:s0 + blk], eo[s0:s0 + blk]
+        p, oi = P[s0:s0 + blk], eo[s0:s0 + blk]
         rx = p[:, None, 0] - A[None, :, 0]
         ry = p[:, None, 1] - A[None, :, 1]
         along = (rx * D[None, :, 0] + ry * D[None, :, 1]) * Linv[None]
         perp = np.abs(rx * D[None, :, 1] - ry * D[None, :, 0]) * Linv[None]
         ok = live[None] & (owner[None] != oi[:, None]) & (along > dist) & (L[None] - along > dist) & (perp <= 4 * dist)
-        if transversal > 0.0:
-            ok &= np.abs(w[:, None, 0] * D[None, :, 1] - w[:, None, 1] * D[None, :, 0]) * Linv[None] >= transversal
         d = np.where(ok, perp, np.inf)
         j = np.argmin(d, axis=1)
         dj = d[np.arange(len(p)), j]
@@ -340,6 +330,7 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
     and the curves of the contact zone are merged by snapping (a box resting a tolerance
     above the floor)."""
     faces: dict = {}
+    normals: dict = {}
     n = len(scene.light.vertices)
 
     nat_cache: dict = {}
@@ -380,16 +371,16 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
         m, f = int(receiver[0]), int(receiver[1])
         if (m, f) not in faces:
             mesh = scene.meshes[m]
+            if m not in normals:
+                normals[m] = mesh.face_normals()
             P = mesh.face_points(f)
-            nrm = mesh.face_normals()[f]
-            D = np.roll(P, -1, axis=0) - P
-            faces[(m, f)] = (nrm, float(nrm @ P.mean(axis=0)), P, D)
+            nrm = normals[m][f]
+            faces[(m, f)] = (nrm, float(nrm @ P.mean(axis=0)), P, np.roll(P, -1, axis=0))
         return faces[(m, f)]
 
     def on_boundary(c, p) -> bool:
-        _, _, A, D = face(c.receiver)
-        t = np.clip(np.einsum("ij,ij->i", p - A, D) / np.maximum(np.einsum("ij,ij->i", D, D), 1e-300), 0.0, 1.0)
-        return float(np.min(np.linalg.norm(A + t[:, None] * D - p, axis=1))) <= dist
+        _, _, A, B = face(c.receiver)
+        return bool(_dist_to_segments(np.asarray(p)[None], A, B)[0] <= dist)
 
     def pinned(c, p) -> bool:
         if on_boundary(c, p):
@@ -404,13 +395,10 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
             by_face.setdefault(tuple(c.receiver), []).append(i)
         out = set()
         for rec, ids in by_face.items():
-            _, _, A, D = face(rec)
+            _, _, A, B = face(rec)
             ends = [(i, k) for i in ids for k in (0, len(curves[i].points) - 1)]
             P = np.array([curves[i].points[k] for i, k in ends])
-            DD = np.maximum(np.einsum("ij,ij->i", D, D), 1e-300)
-            t = np.clip(np.einsum("ekj,kj->ek", P[:, None, :] - A[None], D) / DD[None], 0.0, 1.0)
-            X = A[None] + t[:, :, None] * D[None]
-            bd = np.min(np.linalg.norm(X - P[:, None, :], axis=2), axis=1)
+            bd = _dist_to_segments(P, A, B)
             for r, (i, k) in enumerate(ends):
                 if bd[r] <= dist:
                     out.add((i, k))
@@ -526,8 +514,8 @@ def close_t_junctions(curves: list, dist: float, moved: dict | None = None, *, o
     arrangement merges points anyway, far below the endpoint snapping's. Moved ends are
     recorded in ``moved`` like snapped ones. EEE arcs take no part (their polylines are
     chords of conics; their crossings are pinned by ``eee_crossings.py``). Ends on the
-    face's boundary (``on_boundary(curve, point)``) stay: a curve crossing another one just beside a tile's
-    edge must still reach that edge. A wedge's own end (a vertex's projection, on a D1
+    face's boundary (``on_boundary(curve, point)``) stay: a curve crossing another one just
+    beside a tile's edge must still reach that edge. A wedge's own end (a vertex's projection, on a D1
     curve through that vertex in exact arithmetic) may move: by at most ``dist``."""
     from .curves import Curve
 

@@ -798,7 +798,9 @@ def _to_generator_ends(fd, runs, polys):
 
 
 def _in_face(fd, f, x, margin):
-    """Is ``x`` (on face ``f``'s plane) inside the face's polygon, or within ``margin`` of it?"""
+    """Is ``x`` (on face ``f``'s plane) on the inner side of every edge of the face, or within
+    ``margin`` of it? Exact for convex faces; a non-convex face may reject a point inside it
+    (:func:`_to_generator_ends` then leaves the run's end where it was)."""
     P = fd.faces.points[f]
     n = fd.faces.N[f]
     E = np.roll(P, -1, axis=0) - P
