@@ -72,6 +72,8 @@ positions instead.
 
 from __future__ import annotations
 
+import heapq
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -676,55 +678,259 @@ def _heights(tri, xy):
     return area2 / np.maximum(le[np.arange(len(tri)), m], 1e-300), m
 
 
-def _repair_slivers(f, tri, xy, cons_key, nO, hmin):
-    """Remove triangles whose height is below ``hmin`` (float32 rounding inside the CDT
-    can make nearly collinear points into a sliver, or flip one) by flipping their
-    longest side: for a sliver (p, q, r) with r almost on pq and neighbour (q, p, x),
-    the pair becomes (p, r, x) and (r, q, x). If pq was a curve edge, pr and rq are. A
-    sliver without a neighbour across pq is a fold over the boundary and is dropped.
-    Raises ArrangementError when a sliver cannot be removed."""
-    tri = tri.copy()
-    alive = np.ones(len(tri), dtype=bool)
-    h, m = _heights(tri, xy)
-    for _ in range(4 * len(tri) + 8):
-        bad = int(np.argmin(h)) if len(h) else -1
-        if bad < 0 or h[bad] > hmin:
-            return tri[alive]
-        j = int(m[bad])
-        p, q, r = tri[bad, j], tri[bad, (j + 1) % 3], tri[bad, (j + 2) % 3]
-        # neighbour across pq (it runs q -> p)
-        nb = np.nonzero(
-            ((tri[:, 0] == q) & (tri[:, 1] == p)) | ((tri[:, 1] == q) & (tri[:, 2] == p)) | ((tri[:, 2] == q) & (tri[:, 0] == p))
-        )[0]
-        nb = [int(x) for x in nb if x != bad and alive[x]]
+_PLAIN_FLIPS = 16  # steps on the plain scan before building the edge map and heap
+
+
+def _tri_height(P0, P1, P2):
+    """:func:`_heights` of one triangle from its corners' (x, y) tuples, in plain floats
+    with numpy's operation order (bitwise the same values)."""
+    le = []
+    for (ax, ay), (bx, by) in ((P0, P1), (P1, P2), (P2, P0)):
+        ex, ey = bx - ax, by - ay
+        le.append(math.sqrt(ex * ex + ey * ey))
+    m = 0 if le[0] >= le[1] and le[0] >= le[2] else (1 if le[1] >= le[2] else 2)
+    area2 = (P1[0] - P0[0]) * (P2[1] - P0[1]) - (P1[1] - P0[1]) * (P2[0] - P0[0])
+    return area2 / max(le[m], 1e-300), m
+
+
+class _PlainTris:
+    """Triangles for :func:`_repair_steps`: the lowest by a full argmin over the heights,
+    neighbours by a scan of all triangles (O(T) each; the tests' oracle)."""
+
+    def __init__(self, tri, xy):
+        self.tri, self.xy = tri, xy
+        self.alive = np.ones(len(tri), dtype=bool)
+        self.h, self.m = _heights(tri, xy)
+
+    def lowest(self):
+        return int(np.argmin(self.h)) if len(self.h) else -1
+
+    def height(self, i):
+        return float(self.h[i])
+
+    def row(self, i):
+        return [int(v) for v in self.tri[i]]
+
+    def side(self, i):
+        return int(self.m[i])
+
+    def across(self, i, q, p):
+        t = self.tri
+        nb = np.nonzero(((t[:, 0] == q) & (t[:, 1] == p)) | ((t[:, 1] == q) & (t[:, 2] == p))
+                        | ((t[:, 2] == q) & (t[:, 0] == p)))[0]
+        return [int(x) for x in nb if x != i and self.alive[x]]
+
+    def drop(self, i):
+        self.alive[i] = False
+        self.h[i] = np.inf
+
+    def replace(self, i, k, ti, tk):
+        self.tri[i], self.tri[k] = ti, tk
+        hh, mm = _heights(self.tri[[i, k]], self.xy)
+        self.h[[i, k]] = hh
+        self.m[[i, k]] = mm
+
+    def with_vertex(self, v):
+        return np.flatnonzero(self.alive & np.any(self.tri == v, axis=1)).tolist()
+
+    def relabel(self, i, b, a):
+        self.tri[i][self.tri[i] == b] = a
+        hh, mm = _heights(self.tri[[i]], self.xy)
+        self.h[i], self.m[i] = hh[0], mm[0]
+
+
+class _HeapTris:
+    """Triangles for :func:`_repair_steps`: the lowest sliver from a heap of heights (lazy
+    deletion: an entry is stale once its triangle changed), neighbours from a map of
+    directed edges; O(log T) per step. Only slivers (height <= ``hmin``) are in the heap,
+    which is all :func:`_repair_steps` asks of :meth:`lowest`."""
+
+    def __init__(self, plain: _PlainTris, hmin):
+        self.tri = plain.tri
+        self.pts = [tuple(r) for r in np.asarray(plain.xy, dtype=np.float64).tolist()]
+        self.rows = plain.tri.tolist()
+        self.alive = plain.alive
+        self.hl, self.ml = plain.h.tolist(), plain.m.tolist()
+        self.hmin = hmin
+        self.ver = [0] * len(self.rows)
+        self.heap = [(self.hl[i], i, 0) for i in range(len(self.rows)) if self.hl[i] <= hmin]
+        heapq.heapify(self.heap)
+        self.owner: dict = {}  # directed edge (a, b) -> alive triangles having it
+        for i in np.flatnonzero(self.alive).tolist():
+            self._add(i)
+
+    def _edges(self, i):
+        a, b, c = self.rows[i]
+        return (a, b), (b, c), (c, a)
+
+    def _add(self, i):
+        for e in self._edges(i):
+            self.owner.setdefault(e, []).append(i)
+
+    def _remove(self, i):
+        for e in self._edges(i):
+            self.owner[e].remove(i)
+
+    def lowest(self):
+        heap, ver = self.heap, self.ver
+        while heap and heap[0][2] != ver[heap[0][1]]:
+            heapq.heappop(heap)
+        return heap[0][1] if heap else -1
+
+    def height(self, i):
+        return self.hl[i]
+
+    def row(self, i):
+        return list(self.rows[i])
+
+    def side(self, i):
+        return self.ml[i]
+
+    def across(self, i, q, p):
+        return [x for x in self.owner.get((q, p), ()) if x != i]
+
+    def drop(self, i):
+        self.alive[i] = False
+        self.ver[i] += 1
+        self.hl[i] = math.inf
+        self._remove(i)
+
+    def replace(self, i, k, ti, tk):
+        self._remove(i)
+        self._remove(k)
+        self.rows[i], self.rows[k] = list(ti), list(tk)
+        self.tri[i], self.tri[k] = ti, tk
+        for t in (i, k):
+            self._add(t)
+            self._update(t)
+
+    def _update(self, t):
+        a, b, c = self.rows[t]
+        self.hl[t], self.ml[t] = _tri_height(self.pts[a], self.pts[b], self.pts[c])
+        self.ver[t] += 1
+        if self.hl[t] <= self.hmin:
+            heapq.heappush(self.heap, (self.hl[t], t, self.ver[t]))
+
+    def with_vertex(self, v):
+        return [i for i, r in enumerate(self.rows) if self.alive[i] and v in r]
+
+    def relabel(self, i, b, a):
+        self._remove(i)
+        self.rows[i] = [a if v == b else v for v in self.rows[i]]
+        self.tri[i] = self.rows[i]
+        self._add(i)
+        self._update(i)
+
+
+def _collapse(T, bad, xy, cons_key, nO, merge, rank):
+    """Merge the two ends of ``bad``'s shortest side when it is at most ``merge`` long
+    (two vertices within the CDT's own merging distance that its float32 arithmetic kept
+    apart, or that the float64 re-intersection of crossings put together: flips cannot
+    separate them, and a pair of slivers on them would swap back and forth). The lower ``rank`` goes (0 a crossing
+    the CDT made, 1 an input point, 2 a boundary point, never moved); of equal ranks, the
+    higher index. The triangles on that side go; the others take the kept vertex. Returns
+    False (nothing done) when the side is longer or both ends are boundary points."""
+    row = T.row(bad)
+    d = [float(np.hypot(*(xy[row[(j + 1) % 3]] - xy[row[j]]))) for j in range(3)]
+    j = int(np.argmin(d))
+    if d[j] > merge:
+        return False
+    u, v = row[j], row[(j + 1) % 3]
+    if rank[u] == rank[v] == 2:
+        return False
+    a, b = (u, v) if (rank[u], -u) > (rank[v], -v) else (v, u)  # keep a, remove b
+    for i in T.with_vertex(b):
+        if a in T.row(i):
+            T.drop(i)
+        else:
+            T.relabel(i, b, a)
+    for key in [kk for kk in cons_key if kk // nO == b or kk % nO == b]:
+        cons_key.discard(key)
+        e0, e1 = (a if w == b else w for w in (key // nO, key % nO))
+        if e0 != e1:
+            cons_key.add(min(e0, e1) * nO + max(e0, e1))
+    return True
+
+
+def _repair_steps(f, T, xy, cons_key, nO, hmin, steps, rank=None, merge=0.0):
+    """Up to ``steps`` steps of :func:`_repair_slivers` on triangles ``T`` (in place).
+    Returns ``(done, steps used)``.
+
+    With ``rank`` (per vertex, :func:`_collapse`), a sliver whose shortest side is at most
+    ``merge`` long has its two ends merged first.
+
+    A step takes the lowest sliver and walks from it across its longest side while the
+    triangle there is a sliver too whose own longest side is another (a run of nearly
+    collinear points: flipping the first sliver against the second only makes two
+    slivers again, and the pair would swap back and forth), then flips the last sliver of
+    the walk, whose longest side faces a proper triangle (or a sliver sharing that side,
+    or nothing: a fold over the boundary, dropped)."""
+    for k in range(steps):
+        bad = T.lowest()
+        if bad < 0 or T.height(bad) > hmin:
+            return True, k
+        if rank is not None and _collapse(T, bad, xy, cons_key, nO, merge, rank):
+            continue
+        seen = {bad}
+        while True:
+            row, j = T.row(bad), T.side(bad)
+            p, q, r = row[j], row[(j + 1) % 3], row[(j + 2) % 3]
+            nb = T.across(bad, q, p)  # the neighbour across pq runs q -> p
+            if len(nb) != 1 or nb[0] in seen or T.height(nb[0]) > hmin:
+                break
+            rn, jn = T.row(nb[0]), T.side(nb[0])
+            if (rn[jn], rn[(jn + 1) % 3]) == (q, p):
+                break
+            bad = nb[0]
+            seen.add(bad)
         if not nb:
             # a zero-area fold lying on the boundary (p, r, q consecutive boundary points
             # that the float32 CDT saw as not collinear): drop it; the boundary check
             # afterwards proves the rest is still a triangulation of the face
-            alive[bad] = False
-            h[bad] = np.inf
+            T.drop(bad)
             continue
         if len(nb) != 1:
             raise ArrangementError(f"face {f}: non-manifold edge at a degenerate triangle")
-        t2 = tri[nb[0]]
-        x = int([v for v in t2 if v != p and v != q][0])
+        x = [v for v in T.row(nb[0]) if v != p and v != q][0]
         new = []
         for a, b, c in ((p, r, x), (r, q, x)):
-            ar = _cross2(xy[b] - xy[a], xy[c] - xy[a])
-            if ar < 0:
+            if _cross2(xy[b] - xy[a], xy[c] - xy[a]) < 0:
                 b, c = c, b
             new.append((a, b, c))
-        tri[bad] = new[0]
-        tri[nb[0]] = new[1]
+        T.replace(bad, nb[0], *new)
         kpq = min(p, q) * nO + max(p, q)
         if kpq in cons_key:
             cons_key.discard(kpq)
             cons_key.add(min(p, r) * nO + max(p, r))
             cons_key.add(min(r, q) * nO + max(r, q))
-        hh, mm = _heights(tri[[bad, nb[0]]], xy)
-        h[[bad, nb[0]]] = hh
-        m[[bad, nb[0]]] = mm
-    raise ArrangementError(f"face {f}: could not remove degenerate triangles")
+    return False, steps
+
+
+def _repair_slivers(f, tri, xy, cons_key, nO, hmin, *, plain_only=False, rank=None, merge=0.0):
+    """Remove triangles whose height is below ``hmin`` (float32 rounding inside the CDT
+    can make nearly collinear points into a sliver, or flip one) by flipping their
+    longest side: for a sliver (p, q, r) with r almost on pq and neighbour (q, p, x),
+    the pair becomes (p, r, x) and (r, q, x). If pq was a curve edge, pr and rq are. A
+    sliver without a neighbour across pq is a fold over the boundary and is dropped.
+    Order and walk: :func:`_repair_steps`. Raises ArrangementError when a sliver cannot
+    be removed (after 4 T + 8 steps).
+
+    The first ``_PLAIN_FLIPS`` steps scan all triangles (:class:`_PlainTris`); a face
+    with more (flips cascade along runs of nearly collinear points) goes on with a heap
+    and an edge map (:class:`_HeapTris`): the same steps in the same order. ``plain_only``:
+    every step on the scan (the tests' oracle). ``rank``: per vertex, for merging the
+    ends of a sliver's side at most ``merge`` long (:func:`_collapse`); ``None``: no
+    merging."""
+    tri = tri.copy()
+    budget = 4 * len(tri) + 8
+    T = _PlainTris(tri, xy)
+    first = budget if plain_only or np.isnan(T.h).any() else min(budget, _PLAIN_FLIPS)
+    done, used = _repair_steps(f, T, xy, cons_key, nO, hmin, first, rank, merge)
+    if not done:
+        done, _ = _repair_steps(f, _HeapTris(T, hmin), xy, cons_key, nO, hmin, budget - used, rank, merge)
+    if not done:
+        raise ArrangementError(f"face {f}: could not remove degenerate triangles")
+    return tri[T.alive]
 
 
 def _cluster_points(X: np.ndarray, eps: float) -> np.ndarray:
@@ -896,7 +1102,9 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, new
             cons_key.add(min(e0, e1) * nO + max(e0, e1))
     # triangles, oriented, non-degenerate in float64: repair the CDT's float32 slivers
     tri = np.array(out_faces, dtype=np.int64).reshape(-1, 3)
-    tri = _repair_slivers(f, tri, xy, cons_key, nO, 0.05 * eps)
+    rank = np.where(kind == 0, 2, 1)
+    rank[unrefined] = 0
+    tri = _repair_slivers(f, tri, xy, cons_key, nO, 0.05 * eps, rank=rank, merge=0.5 * eps)
     # boundary check: the triangulation's boundary edges must be exactly the loop's
     te = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
     key = np.minimum(te[:, 0], te[:, 1]) * nO + np.maximum(te[:, 0], te[:, 1])
@@ -911,7 +1119,9 @@ def _triangulate_face(f, fr, eps, pieces, loop_vid, loop_w, loop_t, bp_vids, new
     if not np.all(okb) or len(bkey) != L:
         raise ArrangementError(f"face {f}: the triangulation changed the face boundary")
     # positions and weights (dense over the face's k corners)
-    inter = np.nonzero(kind == 1)[0]
+    used = np.zeros(nO, dtype=bool)
+    used[tri.reshape(-1)] = True
+    inter = np.nonzero((kind == 1) & used)[0]  # (a vertex merged away by the repair is unused)
     W = np.zeros((nO, k))
     bo = np.nonzero(kind == 0)[0]
     W[bo] = loop_W[loop_of[bo]]

@@ -24,6 +24,12 @@ Which features count (silhouette conditions)
   which is case (b); they are never used as edge generators.
 * A plane must meet the light in a chord of positive length: it cuts the light's interior or
   contains a light edge. A plane through the light's vertex only is not a D1 surface.
+* An occluder edge at most ``2 tol`` long pairs with no light edge (nor, as in the parallel
+  search, at most ``tol`` long with another occluder edge): both its ends lie within ``tol``
+  of the plane through any light edge and its midpoint, so "coplanar" says nothing. Its
+  ends' EV wedges stand (two events, as far apart as the edge is long); as D1 surfaces
+  they absorbed those wedges, and casting such a plane yields no curve (the well's rim has
+  a 1.1e-4 edge against ``tol`` = 1.4e-4: its EV curves were missing).
 
 Tolerance policy
 ----------------
@@ -315,7 +321,8 @@ def find_d1_surfaces(scene: Scene, *, tol: float | None = None, stats: dict | No
         if not table.count:
             continue
         front = occ.front(table.p) | occ.front(table.q)
-        cand = np.flatnonzero(front & ~occ.flat(table))
+        long_enough = np.linalg.norm(table.q - table.p, axis=1) > 2.0 * tol  # module docstring
+        cand = np.flatnonzero(front & ~occ.flat(table) & long_enough)
         if not len(cand):
             continue
         p, q = table.p[cand], table.q[cand]

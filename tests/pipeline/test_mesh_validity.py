@@ -56,9 +56,7 @@ PEER_ALL = sorted(os.path.basename(p)[:-4] for p in glob.glob(os.path.join(PEER,
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["man", "waffle", "temple", "coplanar", "three-spheres", pytest.param(
-    "well", marks=pytest.mark.xfail(strict=True, reason="open (since before session 4): face 177 of the well is left "
-                                    "unsplit, 'the triangulation changed the face boundary'"))])
+@pytest.mark.parametrize("name", ["man", "waffle", "temple", "coplanar", "three-spheres", "well"])
 def test_every_receiving_face_is_split(name):
     """No face left unsplit (``SplitStats.faces_failed``) on the large peer scenes: the
     arrangement's fallback leaves a face whole, and a whole floor under ``man`` had one
