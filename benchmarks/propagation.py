@@ -104,7 +104,7 @@ def classify(scene, mr, prf, ev, method):
 
 def run_one(scene, method):
     from core.pipeline import build_mesh
-    from core.propagate import _positions, propagate, shade
+    from core.propagate import _distinct_rows, _positions, propagate, shade
     from core.visibility import Evaluator
 
     t0 = time.perf_counter()
@@ -130,7 +130,8 @@ def run_one(scene, method):
         uc, inv = np.unique(cell, return_inverse=True)
         objs = [rp.cells.get(int(c)) for c in uc]
         Nc = np.array([rp.cell_normal[int(c)] for c in uc]).reshape(-1, 3)[inv]
-        grouped_form_factors(objs, inv, X, Nc, pr.table, check_eps=1e-9 * scene.scale)
+        _grp, rep = _distinct_rows(X, Nc)  # once per distinct (point, normal), as shade and evaluate do
+        grouped_form_factors(objs, inv[rep], X[rep], Nc[rep], pr.table, check_eps=1e-9 * scene.scale)
         t_cyc += time.perf_counter() - t0
     prf = propagate(scene, mr, method=method, evaluator=ev, verify="full")
     valsf = shade(scene, prf, mr.subdivisions)
@@ -170,9 +171,10 @@ def main(argv=None):
              "event). Re-seeds are brute-force "
              "seeds by design (contact curves, folds of the receiver, D1 planes with several generators). "
              "Corner diff: max |ours - evaluator| / max value over the receiver's corners. Speed: per-corner "
-             "brute force (`Evaluator.evaluate` at every output corner) over shading alone (`shade`) and over "
-             "propagation (verify='check') + shading; 'ratio cycles' = over shading every corner from the cycles "
-             "alone (Lambert's integral over the implied polygons, no brute-force corner); corner fb = corners "
+             "brute force (`Evaluator.evaluate` at every output corner: one evaluation per distinct point and normal, "
+             "i.e. per vertex and face, since session 6) over shading alone (`shade`, the same merging) and over "
+             "propagation (verify='check') + shading; 'ratio cycles' = over shading every distinct corner point from "
+             "the cycles alone (Lambert's integral over the implied polygons, no brute-force corner); corner fb = corners "
              "`shade` evaluates by brute force (on contact / face-plane D1 curves, where the evaluator's own-face "
              "rule differs from the cell's limit, and on every D1 curve; in fallback or suspect cells; where the "
              "cycles fail the per-corner check, incl. an edge running past its segment's end).", "",

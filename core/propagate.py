@@ -1566,6 +1566,14 @@ def _from_neighbour_cells(F, valid, sub, cell, ucell, objs, X, Ncell, rp, table,
         r += 1
 
 
+def _distinct_rows(X, N):
+    """``(group of each row, first row of each group)`` for the distinct rows of
+    ``[X | N]``."""
+    key = np.ascontiguousarray(np.hstack([X, N]))
+    _, first, grp = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return np.reshape(grp, -1), first
+
+
 def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals: dict | None = None,
           points: dict | None = None, curve_ends: dict | None = None) -> dict:
     """Per receiver ``mid -> (C, 3)`` bake values (``L F``) at every output corner, from the
@@ -1606,28 +1614,44 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
             diff = ~close
             Nshade = Nc
             Ncell = np.where(close[:, None], Nc, Ncell)
-        F, valid = grouped_form_factors(objs, inv, X, Ncell, propagation.table, check_eps=1e-9 * scene.scale)
-        if not valid.all():
-            _from_neighbour_cells(F, valid, sub, cell, ucell, objs, X, Ncell, rp, propagation.table, scene)
+        # corners whose value is the evaluator's, known before any integral:
+        # - on contact curves (irradiance jumps) and on face-plane D1 traces: the value at
+        #   the point itself follows the evaluator's convention (faces through x never
+        #   shadow it), which is not the cell's limit there;
+        # - in cells that fell back to brute force (the propagated backprojection was
+        #   rejected there: the cell may not be one region, e.g. an EEE event the mesh lacks);
+        # - with a normal too far from the cell's; at snapped curve ends; across EEE conics
+        fbc = np.array([rp.cells[int(c)].source in ("fallback", "suspect") if int(c) in rp.cells else True
+                        for c in ucell])
+        static = fbc[inv] | diff
+        if rp.d0_vertices:
+            static |= np.isin(np.asarray(sub.face_indices), np.fromiter(rp.d0_vertices, dtype=np.int64))
+        if curve_ends is not None and mid in curve_ends:
+            static |= _at_points(pos, curve_ends[mid], 1e-9 * scene.scale)[np.asarray(sub.face_indices)]
+        if rp.eee_vertices:
+            static |= _across_eee(rp.eee_vertices, sub, pos, X)
+        # the others: one Lambert integral per distinct (shading point, normal), since the
+        # corners around a vertex share both; the first such corner's cell gives the value,
+        # or when its cycles fail the check there another cell around the vertex
+        # (_from_neighbour_cells); where none passes, brute force
+        F = np.zeros(len(X))
+        valid = np.zeros(len(X), dtype=bool)
+        todo = np.flatnonzero(~static)
+        if len(todo):
+            grp, first = _distinct_rows(X[todo], Nshade[todo])
+            rep = todo[first]
+            Fw = np.zeros(len(X))
+            vw = np.ones(len(X), dtype=bool)
+            Fw[rep], vw[rep] = grouped_form_factors(objs, inv[rep], X[rep], Ncell[rep], propagation.table,
+                                                    check_eps=1e-9 * scene.scale)
+            if not vw.all():
+                _from_neighbour_cells(Fw, vw, sub, cell, ucell, objs, X, Ncell, rp, propagation.table, scene)
+            F[todo], valid[todo] = Fw[rep][grp], vw[rep][grp]
         # points behind / on the light plane get 0 like the evaluator
         h = (X - propagation.table.o) @ propagation.table.nL
         F[h <= propagation.evaluator.tol] = 0.0
         nfb = 0
-        # corners on contact curves (irradiance jumps) and on face-plane D1 traces: the value
-        # at the point itself follows the evaluator's convention (faces through x never
-        # shadow it), which is not the cell's limit there
-        # corners of cells that fell back to brute force (the propagated backprojection was
-        # rejected there: the cell may not be one region, e.g. an EEE event the mesh lacks)
-        fbc = np.array([rp.cells[int(c)].source in ("fallback", "suspect") if int(c) in rp.cells else True
-                        for c in ucell])
-        on_fb = fbc[inv] | ~valid
-        if rp.d0_vertices:
-            on_fb |= np.isin(np.asarray(sub.face_indices), np.fromiter(rp.d0_vertices, dtype=np.int64))
-        if curve_ends is not None and mid in curve_ends:
-            on_fb |= _at_points(pos, curve_ends[mid], 1e-9 * scene.scale)[np.asarray(sub.face_indices)]
-        if rp.eee_vertices:
-            on_fb |= _across_eee(rp.eee_vertices, sub, pos, X)
-        on = np.nonzero(on_fb | diff)[0]
+        on = np.flatnonzero(static | ~valid)
         if len(on):
             F[on] = propagation.evaluator.evaluate(X[on], Nshade[on]).form_factor
             nfb += len(on)

@@ -208,6 +208,10 @@ def light_frame(light):
     return (o, u, v, nL), L2
 
 
+_DEDUP_MIN = 64  # evaluate() merges repeated (point, normal) rows from this many rows on
+_DEDUP_SHARE = 0.9  # ... when at most this share of them is distinct
+
+
 class Evaluator:
     """Exact direct irradiance for one scene; builds the culling structure once."""
 
@@ -311,17 +315,32 @@ class Evaluator:
             raise SceneError("normals must be non-zero")
         Nrm = Nrm / ln[:, None]
         N = len(X)
-        o, u, v, nL = self.frame
-        k = self.k
-        F = np.zeros(N)
+        if not backprojection and N >= _DEDUP_MIN:
+            # One evaluation per distinct (point, normal): the output corners around a
+            # vertex inside a face share both (typically 3 to 6 corners per vertex), and
+            # every row is computed on its own, so the copies are the same values bitwise
+            key = np.ascontiguousarray(np.hstack([X, Nrm]))
+            _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+            if len(first) <= _DEDUP_SHARE * N:
+                F = self._form_factors(X[first], Nrm[first], None)[np.reshape(inv, -1)]
+                E = np.pi * F[:, None] * self.scene.light.radiance[None, :]
+                return Evaluation(form_factor=F, irradiance=E, backprojections=None)
         bps = [Backprojection([]) for _ in range(N)] if backprojection else None
+        F = self._form_factors(X, Nrm, bps)
+        E = np.pi * F[:, None] * self.scene.light.radiance[None, :]
+        return Evaluation(form_factor=F, irradiance=E, backprojections=bps)
+
+    def _form_factors(self, X, Nrm, bps):
+        """F at points ``X`` with unit normals ``Nrm`` (filling ``bps`` when given)."""
+        N = len(X)
+        o, u, v, nL = self.frame
+        F = np.zeros(N)
         H = (X - o) @ nL
         act_all = np.nonzero(H > self.tol)[0]
         for s in range(0, len(act_all), self._CHUNK):  # bounded memory and key range
             act = act_all[s : s + self._CHUNK]
             self._evaluate_active(act, X, Nrm, H, F, bps)
-        E = np.pi * F[:, None] * self.scene.light.radiance[None, :]
-        return Evaluation(form_factor=F, irradiance=E, backprojections=bps)
+        return F
 
     def _evaluate_active(self, act, Xall, Nall, Hall, Fout, bps):
         o, u, v, nL = self.frame

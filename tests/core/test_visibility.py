@@ -256,6 +256,35 @@ def test_box_partial_shadow_and_boundary_agrees_with_pieces():
     assert partial > 10
 
 
+def test_repeated_points_are_evaluated_once_with_the_same_values():
+    """evaluate() merges repeated (point, normal) rows (the corners around one output
+    vertex): the values equal a row-by-row evaluation bitwise, the merge is taken, and
+    rows differing only in the normal are kept apart."""
+    import core.visibility as vis
+
+    box = Mesh.from_faces(
+        "box",
+        np.array([[x, y, z] for z in (0.5, 1.1) for y in (-0.3, 0.3) for x in (0.0, 0.6)]),
+        [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]],
+    )
+    sc = Scene(light(), [FLOOR, box])
+    E = Evaluator(sc)
+    rng = np.random.default_rng(11)
+    base = np.c_[rng.uniform(-1.5, 1.5, (60, 2)), np.zeros(60)]
+    tilt = UP + np.array([0.2, 0.0, 0.0])
+    pts = np.concatenate([base, base[rng.integers(0, 60, 240)], base[:20]])
+    nrm = np.concatenate([np.tile(UP, (300, 1)), np.tile(tilt, (20, 1))])
+    seen = []
+    orig = E._form_factors
+    E._form_factors = lambda X, N, bps: seen.append(len(X)) or orig(X, N, bps)
+    F = E.evaluate(pts, nrm).form_factor
+    assert seen == [80]  # 60 points with the up normal, 20 with the tilted one
+    one = np.array([orig(pts[i:i + 1], nrm[i:i + 1] / np.linalg.norm(nrm[i]), None)[0] for i in range(len(pts))])
+    assert np.array_equal(F, one)
+    assert np.any(F[300:] != F[:20])  # the tilted normal gives other values
+    assert vis._DEDUP_MIN <= len(pts)
+
+
 def test_shared_edges_cancel_and_silhouette_has_canonical_name():
     # Two coplanar quads sharing an edge act as one rectangle [-0.1,0.3] x [-0.1,0.2];
     # the shared edge (vertex pair 1-4) never shows in the backprojection.

@@ -222,3 +222,25 @@ def test_tolerance_policy_scales_with_coordinates():
                 [box("b", [999.5, 999.5, 1000], [1000.5, 1000.5, 1001])])
     assert coplanarity_tolerance(near) == pytest.approx(COPLANAR_REL * near.scale)
     assert coplanarity_tolerance(far) == pytest.approx(COPLANAR_REL * np.max(np.abs(far.light.vertices)))
+
+
+def test_an_edge_shorter_than_twice_the_tolerance_pairs_with_no_light_edge():
+    """Both ends of an edge at most 2 tol long lie within tol of the plane through any
+    light edge and its midpoint: such a "D1 plane" means nothing, and it used to absorb the
+    EV wedges at the edge's ends while casting nothing (the peer model ``well``'s rim). The
+    EV wedges stay; a long edge in the same position still pairs with a parallel light edge."""
+    from core.surfaces.wedges import find_wedges
+
+    base = floor()
+    sc0 = Scene(light_above(), [base])
+    tol = coplanarity_tolerance(sc0)
+    for length, pairs in ((1.5 * tol, False), (0.4, True)):
+        # a thin triangle whose one edge (0 -> 1) runs parallel to the light's edges
+        tri = Mesh.from_faces("tri", [[0.2, 0.3, 1.5], [0.2 + length, 0.3, 1.5], [0.25, 0.9, 1.2]], [[0, 1, 2]])
+        sc = Scene(light_above(), [base, tri])
+        d1 = find_d1_surfaces(sc, tol=tol)
+        with_light = [s for s in d1 if s.light_edges and any(e[0] == 1 and e[1:] in ((0, 1), (1, 0)) for e in s.edges)]
+        assert bool(with_light) == pairs, (length, with_light)
+        if not pairs:
+            ev = [w for w in find_wedges(sc, d1_surfaces=d1, tol=tol, kinds=("EV",)) if w.mesh == 1]
+            assert {w.feature[0] for w in ev} >= {0, 1}  # both ends keep their EV wedges
