@@ -70,18 +70,23 @@ class BakeJob:
             points = corner_sample_points(output_world_positions(r.snapshot, sub), sub, np.array(d0).reshape(-1, 2, 3),
                                           radius=radius, snap=split.tol if split is not None else 1e-7 * scene.scale)
             normals = r.snapshot.world_normals(output_corner_normals(r.snapshot, sub))
+            # one evaluation per distinct (point, normal): the corners around a vertex share both
+            group, first = visibility.distinct_rows(points, normals)
             self.items.append(
                 {
                     "input": r,
                     "sub": sub,
                     "points": points,
                     "normals": normals,
+                    "group": group,
+                    "first": first,
+                    "distinct_values": np.zeros((len(first), 3)),
                     "values": np.zeros((len(corners), 3)),
                     "evaluate": 0.0,
                     "propagation": None,
                 }
             )
-        self.total = sum(len(it["points"]) for it in self.items)
+        self.total = sum(len(it["first"]) for it in self.items)  # distinct shading points
         self.done = 0
         self._item = 0
         self._pos = 0
@@ -94,7 +99,10 @@ class BakeJob:
         return self._item >= len(self.items)
 
     def _skip_done_items(self) -> None:
-        while not self.finished and self._pos >= len(self.items[self._item]["points"]):
+        while not self.finished and self._pos >= len(self.items[self._item]["first"]):
+            it = self.items[self._item]
+            if it["propagation"] is None and len(it["first"]):
+                it["values"][:] = it["distinct_values"][it["group"]]
             self._item += 1
             self._pos = 0
 
@@ -106,10 +114,11 @@ class BakeJob:
         it = self.items[self._item]
         if self.shading == "propagate" and it["input"].mesh_id in self.mesh.subdivisions:
             return self._step_propagate(it)
-        a, b = self._pos, min(self._pos + self.chunk_size, len(it["points"]))
+        a, b = self._pos, min(self._pos + self.chunk_size, len(it["first"]))
+        rows = it["first"][a:b]
         t0 = time.perf_counter()
-        ev = self.evaluator.evaluate(it["points"][a:b], it["normals"][a:b])
-        it["values"][a:b] = ev.bake_value
+        ev = self.evaluator.evaluate(it["points"][rows], it["normals"][rows])
+        it["distinct_values"][a:b] = ev.bake_value
         it["evaluate"] += time.perf_counter() - t0
         self._pos = b
         self.done += b - a
@@ -141,8 +150,8 @@ class BakeJob:
             "corners_evaluated": int(st.get("corner_fallbacks", 0)),
         }
         it["evaluate"] += time.perf_counter() - t0
-        n = len(it["points"]) - self._pos
-        self._pos = len(it["points"])
+        n = len(it["first"]) - self._pos
+        self._pos = len(it["first"])
         self.done += n
         self._skip_done_items()
         return self.finished

@@ -117,7 +117,7 @@ class OBJECT_OT_discontinuity_mesh(bpy.types.Operator):
         pct = 100.0 * job.done / max(job.total, 1)
         if context.workspace is not None:
             context.workspace.status_text_set(
-                f"Discontinuity Mesh: {pct:.0f}% ({job.done}/{job.total} corners)  \N{EM DASH}  Esc to cancel"
+                f"Discontinuity Mesh: {pct:.0f}% ({job.done}/{job.total} points)  \N{EM DASH}  Esc to cancel"
             )
 
     def _end(self, context):

@@ -104,7 +104,8 @@ def classify(scene, mr, prf, ev, method):
 
 def run_one(scene, method):
     from core.pipeline import build_mesh
-    from core.propagate import _distinct_rows, _positions, propagate, shade
+    from core.propagate import _positions, propagate, shade
+    from core.visibility import distinct_rows
     from core.visibility import Evaluator
 
     t0 = time.perf_counter()
@@ -130,7 +131,7 @@ def run_one(scene, method):
         uc, inv = np.unique(cell, return_inverse=True)
         objs = [rp.cells.get(int(c)) for c in uc]
         Nc = np.array([rp.cell_normal[int(c)] for c in uc]).reshape(-1, 3)[inv]
-        _grp, rep = _distinct_rows(X, Nc)  # once per distinct (point, normal), as shade and evaluate do
+        _grp, rep = distinct_rows(X, Nc)  # once per distinct (point, normal), as shade and evaluate do
         grouped_form_factors(objs, inv[rep], X[rep], Nc[rep], pr.table, check_eps=1e-9 * scene.scale)
         t_cyc += time.perf_counter() - t0
     prf = propagate(scene, mr, method=method, evaluator=ev, verify="full")

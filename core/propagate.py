@@ -79,7 +79,7 @@ from .backprojection3d import polygon_points
 from .curves import Curve, CurveKind
 from .d1_update import UpdateError
 from .scene import Scene, SceneError
-from .visibility import HORIZON, Evaluator, Feature
+from .visibility import HORIZON, Evaluator, Feature, distinct_rows
 
 __all__ = ["Propagation", "ReceiverPropagation", "propagate", "shade", "METHODS"]
 
@@ -1566,14 +1566,6 @@ def _from_neighbour_cells(F, valid, sub, cell, ucell, objs, X, Ncell, rp, table,
         r += 1
 
 
-def _distinct_rows(X, N):
-    """``(group of each row, first row of each group)`` for the distinct rows of
-    ``[X | N]``."""
-    key = np.ascontiguousarray(np.hstack([X, N]))
-    _, first, grp = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return np.reshape(grp, -1), first
-
-
 def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals: dict | None = None,
           points: dict | None = None, curve_ends: dict | None = None) -> dict:
     """Per receiver ``mid -> (C, 3)`` bake values (``L F``) at every output corner, from the
@@ -1638,7 +1630,7 @@ def shade(scene: Scene, propagation: Propagation, subdivisions: dict, *, normals
         valid = np.zeros(len(X), dtype=bool)
         todo = np.flatnonzero(~static)
         if len(todo):
-            grp, first = _distinct_rows(X[todo], Nshade[todo])
+            grp, first = distinct_rows(X[todo], Nshade[todo])
             rep = todo[first]
             Fw = np.zeros(len(X))
             vw = np.ones(len(X), dtype=bool)

@@ -208,6 +208,18 @@ def light_frame(light):
     return (o, u, v, nL), L2
 
 
+def distinct_rows(points, normals):
+    """``(group of each row, first row of each group)`` for the distinct rows of
+    ``[points | normals]`` ((N, 3) each): the output corners around one vertex of a face
+    share both, so one evaluation serves them all (``values[first][group]``)."""
+    key = np.ascontiguousarray(np.hstack([np.asarray(points, dtype=np.float64),
+                                          np.asarray(normals, dtype=np.float64)]))
+    if not len(key):
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    _, first, grp = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return np.reshape(grp, -1), first
+
+
 _DEDUP_MIN = 64  # evaluate() merges repeated (point, normal) rows from this many rows on
 _DEDUP_SHARE = 0.9  # ... when at most this share of them is distinct
 
@@ -319,10 +331,9 @@ class Evaluator:
             # One evaluation per distinct (point, normal): the output corners around a
             # vertex inside a face share both (typically 3 to 6 corners per vertex), and
             # every row is computed on its own, so the copies are the same values bitwise
-            key = np.ascontiguousarray(np.hstack([X, Nrm]))
-            _, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+            inv, first = distinct_rows(X, Nrm)
             if len(first) <= _DEDUP_SHARE * N:
-                F = self._form_factors(X[first], Nrm[first], None)[np.reshape(inv, -1)]
+                F = self._form_factors(X[first], Nrm[first], None)[inv]
                 E = np.pi * F[:, None] * self.scene.light.radiance[None, :]
                 return Evaluation(form_factor=F, irradiance=E, backprojections=None)
         bps = [Backprojection([]) for _ in range(N)] if backprojection else None
@@ -1033,6 +1044,11 @@ def evaluate(
     Nn = np.asarray(normals, dtype=np.float64)
     if X.ndim != 2 or X.shape[1] != 3 or Nn.shape != X.shape:
         raise SceneError(f"points and normals must both be (N, 3) arrays; got {X.shape} and {Nn.shape}")
+    grp = None
+    if not backprojection and len(X):
+        # one evaluation per distinct (point, normal) row over all chunks (progress counts them)
+        grp, first = distinct_rows(X, Nn)
+        X, Nn = X[first], Nn[first]
     total = len(X)
     chunk_size = max(1, int(chunk_size))
     Fs, Es, Bs = [], [], [] if backprojection else None
@@ -1048,4 +1064,6 @@ def evaluate(
             raise Cancelled(f"cancelled after {done} of {total} points")
     if not Fs:
         return Evaluation(np.zeros(0), np.zeros((0, 3)), [] if backprojection else None)
+    if grp is not None:
+        return Evaluation(np.concatenate(Fs)[grp], np.concatenate(Es)[grp], Bs)
     return Evaluation(np.concatenate(Fs), np.concatenate(Es), Bs)

@@ -146,19 +146,26 @@ class _Faces:
         self.C = np.array(C)
 
     def near(self, g, r):
-        """Faces within ``r`` of point ``g``."""
-        return {j for _l, _n, j, _d in self.tree.find_nearest_range(Vector(g.tolist()), r)}
+        """Faces within ``r`` of point ``g`` (an array or a list of 3 floats)."""
+        return {j for _l, _n, j, _d in self.tree.find_nearest_range(Vector(g if isinstance(g, list) else g.tolist()), r)}
 
-    def generator_faces(self, G, M, own, tol):
+    def faces_near(self, G, own, tol):
+        """Per generator point ``G[i]``: its own faces ``own[i]`` and every face within
+        ``tol / 2`` of it (what :meth:`generator_faces` returns when the line is valid)."""
+        return [self.near(g, 0.5 * tol) | o for g, o in zip(G, own)]
+
+    def generator_faces(self, G, M, own, tol, here=None):
         """The faces at each generator point ``G[i]`` (``M[i]``: unit normal of the plane
         through the line and the edge; own faces ``own[i]``), or ``None`` when one of them is not a silhouette along ``d``: every face
         touching the point (its own faces, and any coincident face: an unwelded seam) must lie
         on one side of the plane through the line and the edge; a face with points on both
         sides (one the line enters at the point) blocks it. Faces of other generators
-        through the same point (crossing edges) are exempt."""
+        through the same point (crossing edges) are exempt. ``here``: :meth:`faces_near`,
+        when already known."""
         # plain floats decide what they can; numpy (the reference arithmetic) decides the
         # values within a rounding guard band of a threshold, so the outcome is the same
         n = len(G)
+        near_sets = here
         Gl = G.tolist()
         close = {}
         for i in range(n):
@@ -183,7 +190,7 @@ class _Faces:
             for k in range(n):
                 if k != i and close[min(i, k), max(i, k)]:
                     exempt |= own[k]
-            here = self.near(G[i], 0.5 * tol) | own[i]
+            here = self.near(G[i], 0.5 * tol) | own[i] if near_sets is None else near_sets[i]
             g0, g1, g2 = Gl[i]
             m0, m1, m2 = M[i].tolist()
             pos = neg = False
@@ -597,23 +604,27 @@ class _Finder:
         out = []
         own_of = self.faces.__dict__.setdefault("_own_of_edge", {})  # edge -> its faces' indices
         index = self.faces.index
-        for i in np.nonzero(ok)[0].tolist():
+        rows = np.nonzero(ok)[0]
+        El, Tl, Gl = E[rows].tolist(), T[rows].tolist(), G[rows].tolist()
+        for r, i in enumerate(rows.tolist()):
             while len(out) < i:
                 out.append({})
-            has = E[i] >= 0
-            es = E[i][has].tolist()
+            cols = [k for k, e in enumerate(El[r]) if e >= 0]
+            es = [El[r][k] for k in cols]
             own = []
             for e in es:
                 got = own_of.get(e)
                 if got is None:
                     got = own_of[e] = {index[o] for o in self.owners[e] if o in index}
                 own.append(got)
-            gf = self.faces.generator_faces(G[i][has], Mn[i][has], own, self.tol)
-            if gf is None:
-                out.append({})
-                continue
-            Th = T[i][has].tolist()
+            # the receivers first, with the faces at the generators as a valid line has
+            # them; the silhouette test (the costly part) only for a line that hits one:
+            # an invalid line gives {} either way
+            gf = self.faces.faces_near([Gl[r][k] for k in cols], own, self.tol)
+            Th = [Tl[r][k] for k in cols]
             h = self.faces.hits(y[i], d[i], Th, list(zip(gf, Th)), self.tol, self.far)
+            if h and self.faces.generator_faces(G[i][cols], Mn[i][cols], own, self.tol, here=gf) is None:
+                h = None
             if h:
                 # the contact zone: x within 10 tol of a generator (module docstring)
                 for f, t in list(h.items()):

@@ -98,6 +98,27 @@ def test_chunks_and_progress(empty_scene, dm):
         np.testing.assert_array_equal(x["values"], y["values"])
 
 
+def test_one_evaluation_per_distinct_point_and_the_same_value_at_every_corner(empty_scene, dm):
+    """The job evaluates each distinct (shading point, normal) once (the corners around a
+    vertex share both) and gives every corner the value the evaluator gives that corner
+    alone."""
+    from conftest import add_box
+
+    light = add_area_light(location=(0, 0, 2), energy=100)
+    floor = add_plane("Floor", 2.0)
+    box = add_box("Box", lo=(-0.3, -0.3, 0.4), hi=(0.3, 0.3, 0.8))
+    select([floor, box, light], active=light)
+    job = _start(light, [floor, box], chunk_size=64)
+    job.run()
+    corners = sum(len(it["points"]) for it in job.items)
+    assert job.total == sum(len(np.unique(np.hstack([it["points"], it["normals"]]), axis=0)) for it in job.items)
+    assert job.total < 0.6 * corners
+    for it in job.items:
+        one = np.array([job.evaluator.evaluate(p[None], n[None]).bake_value[0]
+                        for p, n in zip(it["points"], it["normals"])])
+        np.testing.assert_array_equal(it["values"], one)
+
+
 def test_cancel_leaves_scene_unchanged(empty_scene, dm):
     """A cancelled run (the modal operator's Esc drops the job) changes nothing."""
     light, a, b = _scene_two_floors()
