@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .predicates import orient2d
 
 __all__ = ["node_segments"]
@@ -106,6 +108,58 @@ def _split_points(a, b, c, d, eps):
     return out
 
 
+def _pair_splits(geo, pairs, eps):
+    """``{segment: [split points]}`` of :func:`_split_points` over candidate ``pairs`` (both
+    ways), the tests of all pairs at once in numpy (the same operations in the same order,
+    ``np.hypot`` for ``math.hypot``), points appended in the plain loop's order: per pair
+    in order, those on the first segment (its ``c``, ``d``, crossing), then on the second."""
+    splits: dict = {}
+    if not pairs:
+        return splits
+    G = np.array(geo, dtype=np.float64).reshape(-1, 4)
+    P = np.array(pairs, dtype=np.int64)
+    S1, S2 = G[P[:, 0]], G[P[:, 1]]
+
+    def touch(a0, a1, b0, b1, p0, p1):
+        dx, dy = b0 - a0, b1 - a1
+        ll = dx * dx + dy * dy
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(ll > 0, ((p0 - a0) * dx + (p1 - a1) * dy) / np.where(ll > 0, ll, 1.0), 0.0)
+        t = np.minimum(1.0, np.maximum(0.0, t))
+        x, y = a0 + t * (b0 - a0), a1 + t * (b1 - a1)
+        return (np.hypot(p0 - x, p1 - y) <= eps) & (0.0 < t) & (t < 1.0)
+
+    def crossing(a0, a1, b0, b1, c0, c1, d0, d1):
+        r0, r1, s0, s1 = b0 - a0, b1 - a1, d0 - c0, d1 - c1
+        den = r0 * s1 - r1 * s0
+        ok = den != 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dd = np.where(ok, den, 1.0)
+            t = ((c0 - a0) * s1 - (c1 - a1) * s0) / dd
+            u = ((c0 - a0) * r1 - (c1 - a1) * r0) / dd
+        hit = ok & (0.0 < t) & (t < 1.0) & (0.0 <= u) & (u <= 1.0)
+        return hit, a0 + t * r0, a1 + t * r1
+
+    a0, a1, b0, b1 = S1.T
+    c0, c1, d0, d1 = S2.T
+    on1 = [touch(a0, a1, b0, b1, c0, c1), touch(a0, a1, b0, b1, d0, d1)]
+    x1 = crossing(a0, a1, b0, b1, c0, c1, d0, d1)
+    on2 = [touch(c0, c1, d0, d1, a0, a1), touch(c0, c1, d0, d1, b0, b1)]
+    x2 = crossing(c0, c1, d0, d1, a0, a1, b0, b1)
+    any_hit = on1[0] | on1[1] | x1[0] | on2[0] | on2[1] | x2[0]
+    for k in np.flatnonzero(any_hit).tolist():
+        x, y = pairs[k]
+        (a, b), (c, d) = geo[x], geo[y]
+        for first, (h1, h2, (hx, px, py)), (p, q) in ((x, (on1[0], on1[1], x1), (c, d)),
+                                                       (y, (on2[0], on2[1], x2), (a, b))):
+            got = [pt for pt, h in ((p, h1[k]), (q, h2[k])) if h]
+            if hx[k]:
+                got.append((float(px[k]), float(py[k])))
+            if got:
+                splits.setdefault(first, []).extend(got)
+    return splits
+
+
 def node_segments(segments, labels, eps: float, max_passes: int = 4):
     """Node 2D segments (see the module docstring).
 
@@ -124,13 +178,7 @@ def node_segments(segments, labels, eps: float, max_passes: int = 4):
         work = _merge(work)
         pts = snap.points
         geo = [(pts[i], pts[j]) for i, j, _ in work]
-        splits: dict = {}
-        for x, y in _candidates(geo):
-            (a, b), (c, d) = geo[x], geo[y]
-            for p in _split_points(a, b, c, d, eps):
-                splits.setdefault(x, []).append(p)
-            for p in _split_points(c, d, a, b, eps):
-                splits.setdefault(y, []).append(p)
+        splits = _pair_splits(geo, _candidates(geo), eps)
         if not splits:
             bad = _exact_violations(work, pts)
             if not bad:

@@ -62,3 +62,44 @@ def test_random_segments_are_noded_exactly_and_lengths_kept():
         for (a, b), lab in zip(segs, labels):
             want = ((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2) ** 0.5
             assert abs(_length(pts, pieces, lab) - want) < 1e-7
+
+
+def test_batched_split_tests_equal_the_plain_loop():
+    """segments2d._pair_splits (all candidate pairs at once in numpy) gives the plain
+    loop's split points, in its order, on random segments with planted T-junctions,
+    shared endpoints, collinear overlaps, zero-length and near-miss (within eps) cases."""
+    from core.segments2d import _candidates, _pair_splits, _split_points
+
+    rng = random.Random(7)
+    eps = 1e-9
+    for trial in range(60):
+        segs = []
+        for _ in range(rng.randint(2, 40)):
+            a = (rng.uniform(0, 1), rng.uniform(0, 1))
+            b = (rng.uniform(0, 1), rng.uniform(0, 1))
+            segs.append((a, b))
+        for _ in range(10):
+            (a, b) = rng.choice(segs)
+            t = rng.random()
+            p = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
+            kind = rng.randrange(5)
+            if kind == 0:  # T-junction (up to rounding)
+                segs.append((p, (rng.uniform(0, 1), rng.uniform(0, 1))))
+            elif kind == 1:  # shared endpoint
+                segs.append((a, (rng.uniform(0, 1), rng.uniform(0, 1))))
+            elif kind == 2:  # collinear overlap
+                u = min(1.0, t + 0.3)
+                segs.append((p, (a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]))))
+            elif kind == 3:  # zero length
+                segs.append((p, p))
+            else:  # an end within eps of the segment
+                segs.append(((p[0] + 0.5 * eps, p[1]), (rng.uniform(0, 1), rng.uniform(0, 1))))
+        pairs = _candidates(segs)
+        ref: dict = {}
+        for x, y in pairs:
+            (a, b), (c, d) = segs[x], segs[y]
+            for p in _split_points(a, b, c, d, eps):
+                ref.setdefault(x, []).append(p)
+            for p in _split_points(c, d, a, b, eps):
+                ref.setdefault(y, []).append(p)
+        assert _pair_splits(segs, pairs, eps) == ref, trial
