@@ -413,7 +413,7 @@ def _clip_face(ctx, m, f, vids, pts, names):
                 out.append((-1, q, na if not ina else cut_name))
         V = out
     if len(V) < 3:
-        raise UpdateError("face does not occlude x*")
+        return None  # no part of the face is between x* and the light
     return [v[0] for v in V], np.array([v[1] for v in V]), [v[2] for v in V]
 
 
@@ -497,7 +497,15 @@ def _shared_vertex(ctx, feat, m, vids):
 def _update_face(cycles, ctx, m, f, method, gen_feats):
     vids, pts, names, convex = _face_data(ctx, m, f)
     if convex:
-        vids, pts, names = _clip_face(ctx, m, f, vids, pts, names)
+        clipped = _clip_face(ctx, m, f, vids, pts, names)
+        if clipped is None:
+            # the face lies wholly beyond x* (or behind the light plane): seen edge-on from
+            # x* it hides nothing on either side, so with no other generator in the plane
+            # the backprojection does not change
+            if gen_feats:
+                raise UpdateError("face does not occlude x*, other generators in its plane")
+            return cycles
+        vids, pts, names = clipped
     n = len(vids)
     if not convex:
         method = "chains"  # §4.1 for non-convex faces (chains computed per run below)

@@ -176,3 +176,39 @@ def test_bad_arguments():
         propagate(sc, mr, method="nope")
     with pytest.raises(ValueError):
         propagate(sc, mr, verify="sometimes")
+
+
+def test_face_wholly_beyond_the_point_changes_nothing():
+    """A face-plane D1 update where the face has no part between x* and the light (the
+    peer model ``temple``: five updates across coplanar faces of its roof): the face,
+    seen edge-on from x*, hides nothing on either side, so the cycles stay as they are
+    (core.d1_update._update_face); they used to raise and fall back. Every cell of temple
+    then equals the evaluator's brute force (verify='full': zero fallbacks)."""
+    import os
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    peer = os.path.join(root, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh", "temple.obj")
+    if not os.path.exists(peer):
+        pytest.skip("peer scenes not available")
+    sys.path.insert(0, os.path.join(root, "tools"))
+    from peer_scenes import load_obj
+
+    import core.d1_update as D
+
+    beyond = []
+    clip = D._clip_face
+
+    def spy(*a):
+        r = clip(*a)
+        beyond.append(r is None)
+        return r
+
+    D._clip_face = spy
+    try:
+        sc = load_obj(peer)[0]
+        pr = propagate(sc, build_mesh(sc), evaluator=Evaluator(sc), verify="full")
+    finally:
+        D._clip_face = clip
+    assert sum(beyond) >= 5  # the case occurs
+    assert {m: rp.stats["fallbacks"] for m, rp in pr.receivers.items()} == {m: 0 for m in pr.receivers}
