@@ -214,6 +214,27 @@ def implied_vertices(table: FeatureTable, fid, nxt):
     return kind, pt
 
 
+def _set_implied(table: FeatureTable, V, vk, vp, X):
+    """Put the vertices known symbolically (:func:`implied_vertices` ``kind``/``point``
+    ``vk``, ``vp``) into ``V`` (S, 2), in place: the projection from ``X`` (S, 3) of a
+    shared occluder vertex, a light vertex's coordinates. Where consecutive occluder edges
+    are collinear (two faces' edges along one line) their lines' crossing is undefined,
+    and this is the only vertex there is."""
+    occ = np.nonzero(vk == 1)[0]
+    if len(occ):
+        P3 = vp[occ]
+        x = X[occ]
+        hx = (x - table.o) @ table.nL
+        hp = (P3 - table.o) @ table.nL
+        with np.errstate(divide="ignore", invalid="ignore"):
+            y = x + (P3 - x) * (hx / (hx - hp))[:, None] - table.o
+        V[occ, 0] = y @ table.u
+        V[occ, 1] = y @ table.v
+    lv = np.nonzero(vk == 2)[0]
+    if len(lv):
+        V[lv] = vp[lv, :2]
+
+
 def polygon_points(table: FeatureTable, fid, nxt, X, Nrm):
     """Vertices (S, 2) of every slot: slot j's vertex ends its edge (line j x line j+1)."""
     Ls = table.lines(fid, X, Nrm)
@@ -715,21 +736,8 @@ def _grouped_form_factors_reference(objs, group, X, Nrm, table: FeatureTable, ch
     prv = pbase[own] + cprv[gidx]
     Xs, Ns = X[own], Nrm[own]
     V, Ls = polygon_points(table, fid, nxt, Xs, Ns)
-    # vertices known symbolically: projections of shared occluder vertices, light vertices
     vk = cvk[gidx]
-    occ = np.nonzero(vk == 1)[0]
-    if len(occ):
-        P3 = cvp[gidx[occ]]
-        x = Xs[occ]
-        hx = (x - table.o) @ table.nL
-        hp = (P3 - table.o) @ table.nL
-        with np.errstate(divide="ignore", invalid="ignore"):
-            y = x + (P3 - x) * (hx / (hx - hp))[:, None] - table.o
-        V[occ, 0] = y @ table.u
-        V[occ, 1] = y @ table.v
-    lv = np.nonzero(vk == 2)[0]
-    if len(lv):
-        V[lv] = cvp[gidx[lv], :2]
+    _set_implied(table, V, vk, cvp[gidx], Xs)
     # Every vertex of a visible polygon lies in the light: one far outside (or undefined)
     # is an intersection of (nearly) coincident consecutive lines (x on or next to a D1
     # plane); both edges lie on (almost) one line, so the next vertex replaces it.
@@ -818,6 +826,8 @@ def consistent(cycles, table: FeatureTable, x, n, eps: float) -> bool:
     X = np.broadcast_to(np.asarray(x, dtype=np.float64), (S, 3))
     Nn = np.broadcast_to(np.asarray(n, dtype=np.float64), (S, 3))
     V, Ls = polygon_points(table, fid, nxt, X, Nn)
+    vk, vp = implied_vertices(table, fid, nxt)
+    _set_implied(table, V, vk, vp, np.ascontiguousarray(X))
     if not np.all(np.isfinite(V)):
         return False
     side = table.visible_sides(fid, X, Nn, Ls)

@@ -212,3 +212,44 @@ def test_face_wholly_beyond_the_point_changes_nothing():
         D._clip_face = clip
     assert sum(beyond) >= 5  # the case occurs
     assert {m: rp.stats["fallbacks"] for m, rp in pr.receivers.items()} == {m: 0 for m in pr.receivers}
+
+
+def _wall_scene():
+    """A floor under a wall of two stacked quads in the plane x = 0.1, which cuts the light:
+    the wall's vertical edges are each two collinear edges (one per quad), consecutive in
+    the floor's backprojections, and its faces' planes are D1 planes."""
+    light = Light(np.array([[-0.4, -0.4, 3.0], [-0.4, 0.4, 3.0], [0.4, 0.4, 3.0], [0.4, -0.4, 3.0]]))
+    Vf, Ff = _grid(4, 2.0)
+    V = np.array([[0.1, -0.5, 0.0], [0.1, 0.5, 0.0], [0.1, 0.5, 0.6], [0.1, -0.5, 0.6], [0.1, 0.5, 1.2],
+                  [0.1, -0.5, 1.2]])
+    return Scene(light, [Mesh.from_faces("Floor", Vf, Ff, occluder=False),
+                         Mesh.from_faces("Wall", V, [[0, 1, 2, 3], [3, 2, 4, 5]])])
+
+
+def test_collinear_edges_of_two_faces_are_consistent():
+    """core.backprojection3d.consistent takes the vertex between consecutive collinear
+    occluder edges (two faces' edges on one line, whose lines' crossing is undefined) from
+    the shared vertex, as the shading does: the evaluator's own backprojection at every
+    cell's centroid is consistent there (it was rejected, and 16 correct EV updates with
+    it), and propagation has no fallback against the evaluator (verify='full')."""
+    from core.backprojection3d import consistent
+
+    sc = _wall_scene()
+    result = build_mesh(sc)
+    ev = Evaluator(sc)
+    table = FeatureTable(sc, ev.tol)
+    sub = result.subdivisions[0]
+    g = _Graph(sc, 0, sub, result.curves.for_mesh(0), 1e-6 * sc.scale)
+    pts = np.array([g.centroid[fs[0]] for fs in g.cells.values()])
+    nrm = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
+    bps = ev.evaluate(pts, nrm, backprojection=True).backprojections
+    collinear = 0
+    for x, bp in zip(pts, bps):
+        cycles = bp.topology()
+        for cyc in cycles:
+            for f0, f1 in zip(cyc, cyc[1:] + cyc[:1]):
+                collinear += f0.kind == f1.kind == "occluder" and f0.mesh == f1.mesh == 1 and f0.face != f1.face
+        assert consistent(cycles, table, x, np.array([0.0, 0.0, 1.0]), 1e-9 * sc.scale), cycles
+    assert collinear > 0  # the case occurs
+    pr = propagate(sc, result, evaluator=ev, verify="full")
+    assert {m: rp.stats["fallbacks"] for m, rp in pr.receivers.items()} == {m: 0 for m in pr.receivers}
