@@ -373,8 +373,16 @@ def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int, meets=None):
     a, b = geo.L2[i], geo.L2[(i + 1) % geo.k]
     t = b - a
     th = math.atan2(t[1], t[0])
-    arcs = _cone_at_vertex(geo, m, v, ctx.xs, th, ctx.tol)
     V = geo.scene.meshes[m].vertices[v]
+    try:
+        arcs = _cone_at_vertex(geo, m, v, ctx.xs, th, ctx.tol)
+    except UpdateError as e:
+        # seen from x* the vertex's faces cover the whole circle around its projection:
+        # an event there, where the light is hidden anyway (the umbra: empty cycles on
+        # both sides), changes nothing
+        if "silhouette" in str(e) and _hidden(cycles, ctx, geo.proj(ctx.xs, V)):
+            return [tuple(c) for c in cycles]
+        raise
     PB = geo.proj(ctx.xb, V)
     sB = 1.0 if (t[0] * (PB[1] - a[1]) - t[1] * (PB[0] - a[0])) > 0 else -1.0
     ell = Feature("light", -1, -1, i)

@@ -253,3 +253,29 @@ def test_collinear_edges_of_two_faces_are_consistent():
     assert collinear > 0  # the case occurs
     pr = propagate(sc, result, evaluator=ev, verify="full")
     assert {m: rp.stats["fallbacks"] for m, rp in pr.receivers.items()} == {m: 0 for m in pr.receivers}
+
+
+def test_ev_event_of_a_vertex_inside_the_occluders_projection_changes_nothing():
+    """An EV update whose vertex is not on the silhouette seen from x* (its faces' projections
+    cover the whole circle around it: an interior vertex of a sheet that hides the whole
+    light) leaves the cycles as they are: the event lies where the light is hidden anyway
+    (man's floor: 29 such updates raised and fell back)."""
+    from core import propagate as P
+
+    light = Light(np.array([[-0.4, -0.4, 3.0], [-0.4, 0.4, 3.0], [0.4, 0.4, 3.0], [0.4, -0.4, 3.0]]))
+    Vf, Ff = _grid(2, 2.0)
+    Vs, Fs = _grid(2, 1.5, z=1.0)  # a 2 x 2 sheet hiding the light from below its centre
+    sc = Scene(light, [Mesh.from_faces("Floor", Vf, Ff, occluder=False),
+                       Mesh.from_faces("Sheet", Vs, Fs, receiver=False)])
+    centre = int(np.argmin(np.linalg.norm(Vs - [0.0, 0.0, 1.0], axis=1)))
+    ev = Evaluator(sc)
+    table = FeatureTable(sc, ev.tol)
+    geo = P._Geo(sc, table)
+    xs, xb, n = np.array([0.0, 0.0, 0.0]), np.array([0.01, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    before = ev.evaluate(xs[None], n[None], backprojection=True).backprojections[0].topology()
+    after = ev.evaluate(xb[None], n[None], backprojection=True).backprojections[0].topology()
+    assert before == after == ()  # the umbra
+    ctx = P._Ctx(geo, table, xs, xb, n, 1e-9 * sc.scale, 1e-9 * sc.scale)
+    with pytest.raises(UpdateError, match="silhouette"):
+        P._cone_at_vertex(geo, 1, centre, xs, 0.0, ctx.tol)
+    assert P.update_ev([], ctx, 0, 1, centre) == []
