@@ -38,6 +38,21 @@ def _dist_to_segments(X, A, B, chunk=2048):
     return out
 
 
+def _near_segments_mask(X, A, B, r):
+    """(len(X),) ``_dist_to_segments(X, A, B) <= r``, computed only for the points inside
+    the segments' bounding box grown by ``r`` (the others are farther than ``r`` from every
+    segment): contact curves cover a small part of a large receiver."""
+    out = np.zeros(len(X), dtype=bool)
+    if not len(A) or not len(X):
+        return out
+    lo = np.minimum(A.min(axis=0), B.min(axis=0)) - r
+    hi = np.maximum(A.max(axis=0), B.max(axis=0)) + r
+    cand = np.flatnonzero(np.all((X >= lo) & (X <= hi), axis=1))
+    if len(cand):
+        out[cand] = _dist_to_segments(X[cand], A, B) <= r
+    return out
+
+
 def corner_sample_points(positions, sub, d0_segments, *, radius: float, snap: float):
     """(C, 3) shading points of the output corners of ``sub`` (a core Subdivision).
 
@@ -51,7 +66,7 @@ def corner_sample_points(positions, sub, d0_segments, *, radius: float, snap: fl
     segs = np.asarray(d0_segments, dtype=np.float64).reshape(-1, 2, 3)
     if not len(segs):
         return pts
-    on = _dist_to_segments(P, segs[:, 0], segs[:, 1]) <= 4.0 * snap
+    on = _near_segments_mask(P, segs[:, 0], segs[:, 1], 4.0 * snap)
     hit = np.flatnonzero(on[corners])
     if not len(hit):
         return pts
@@ -67,12 +82,15 @@ def corner_sample_points(positions, sub, d0_segments, *, radius: float, snap: fl
     # Walk towards the centroid until the point is ``nudge`` away from every D0 curve (a
     # corner of a long thin triangle along the curve needs more than ``nudge`` of walk),
     # never beyond half the way to the centroid.
+    # (a point far enough, or half-way, stays so: only the others are measured again)
     step = np.minimum(nudge, 0.5 * dist)
+    active = np.arange(len(hit))
     for _ in range(20):
-        cand = pts[hit] + u * step[:, None]
-        short = (_dist_to_segments(cand, segs[:, 0], segs[:, 1]) < 0.99 * nudge) & (step < 0.5 * dist)
+        cand = pts[hit[active]] + u[active] * step[active, None]
+        short = (_dist_to_segments(cand, segs[:, 0], segs[:, 1]) < 0.99 * nudge) & (step[active] < 0.5 * dist[active])
         if not np.any(short):
             break
-        step[short] = np.minimum(2.0 * step[short], 0.5 * dist[short])
+        active = active[short]
+        step[active] = np.minimum(2.0 * step[active], 0.5 * dist[active])
     pts[hit] += u * step[:, None]
     return pts
