@@ -214,28 +214,31 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     ends.sort(key=lambda e: (not e[2], curves[e[0]].kind == CurveKind.EEE, int(curves[e[0]].kind), e[0], e[1]))
     reps: dict = {}
     h = 2.0 * tol
-    pts_of = {}
-    for i, k, is_fixed in ends:
+    pts_of = {i: c.points.copy() for i, c in enumerate(curves)}
+    # every end's grid cell at once (an end only moves onto a representative, which is
+    # never looked up by its own cell again)
+    P_end = np.array([curves[i].points[k] for i, k, _ in ends]).reshape(-1, 3)
+    keys = np.floor(P_end / h).astype(np.int64).tolist()
+    offsets = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
+    for (i, k, is_fixed), key in zip(ends, keys):
         c = curves[i]
-        pts = pts_of.setdefault(i, c.points.copy())
+        pts = pts_of[i]
         p = pts[k]
-        key = tuple(np.floor(p / h).astype(np.int64))
+        rec = c.receiver[0]
         best, bestd = None, tol
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                for dz in (-1, 0, 1):
-                    for q, q_fixed in reps.get((c.receiver[0], key[0] + dx, key[1] + dy, key[2] + dz), ()):
-                        dd = float(np.linalg.norm(q - p))
-                        if is_fixed and (not q_fixed or dd > exact):
-                            continue
-                        if dd <= bestd:
-                            best, bestd = q, dd
+        for dx, dy, dz in offsets:
+            for q, q_fixed in reps.get((rec, key[0] + dx, key[1] + dy, key[2] + dz), ()):
+                dd = float(np.linalg.norm(q - p))
+                if is_fixed and (not q_fixed or dd > exact):
+                    continue
+                if dd <= bestd:
+                    best, bestd = q, dd
         if best is None:
-            reps.setdefault((c.receiver[0], *key), []).append((p.copy(), is_fixed))
+            reps.setdefault((rec, *key), []).append((p.copy(), is_fixed))
         elif bestd > 0:
             pts[k] = best
             if moved is not None:
-                moved.setdefault(c.receiver[0], []).append(best.copy())
+                moved.setdefault(rec, []).append(best.copy())
     out = []
     for i, c in enumerate(curves):
         pts = pts_of[i]
