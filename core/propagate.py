@@ -1215,6 +1215,20 @@ def _coplanar(g: _Graph, fa: int, fb: int, tol: float) -> bool:
     return bool(np.max(np.abs((pb - pa[0]) @ na)) <= tol)
 
 
+def _side_probe(xs, xb, tol):
+    """A second place for an update to take cell b's side of its events when the centroid
+    ``xb`` of face ``fb`` fails: a point of the face a short way across the shared edge
+    from its midpoint ``xs`` (at most a quarter of the way to the centroid). A large face
+    reaching round the end of the curve can put its centroid where the event's generators
+    are seen otherwise (contact-shadow: beside a cube's vertical edge standing on the
+    floor); near the edge, a curve moved off its plane by endpoint snapping can leave the
+    point on the wrong side (so the centroid comes first)."""
+    d = float(np.linalg.norm(xb - xs))
+    if d == 0.0:
+        return xb
+    return xs + (xb - xs) * (min(0.25 * d, max(64.0 * tol, 1e-3 * d)) / d)
+
+
 def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps):
     """The backprojection of cell b from cell a's across the edge ``key``; returns
     ``(cycles | 'reseed' | None, kind)``."""
@@ -1255,23 +1269,27 @@ def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps
     curves = _without_degenerate_eee(scene, geo, curves, tol)
     if not curves:
         return res, "+".join(kinds) or "mesh-edge"
-    ctx = _Ctx(geo, table, xs, xb, n, tol, eps)
-    ctx.xa = g.centroid[fa]
-    ctx.edge_dir = g.pos[key[1]] - g.pos[key[0]]
-    # several curves on one edge: try the orders until one is consistent
+    # several curves on one edge: try the orders until one is consistent; cell b's side of
+    # the events is taken at fb's centroid, and where that fails just across the edge
     import itertools
 
     last_err = None
     perms = list(itertools.permutations(curves)) if len(curves) <= 3 else [tuple(curves)]
-    for perm in perms:
-        try:
-            cur = res
-            for c in perm:
-                cur = _apply_curve(cur, c, ctx, method)
-            if len(perms) == 1 or consistent(cur, table, xb, n, eps):
-                return cur, "+".join(kinds + [_kind_name(c, method) for c in perm])
-        except UpdateError as e:
-            last_err = e
+    for probe in (xb, _side_probe(xs, xb, tol)):
+        ctx = _Ctx(geo, table, xs, probe, n, tol, eps)
+        ctx.xa = g.centroid[fa]
+        ctx.edge_dir = g.pos[key[1]] - g.pos[key[0]]
+        for perm in perms:
+            try:
+                cur = res
+                for c in perm:
+                    cur = _apply_curve(cur, c, ctx, method)
+                if len(perms) == 1 or consistent(cur, table, xb, n, eps):
+                    return cur, "+".join(kinds + [_kind_name(c, method) for c in perm])
+            except UpdateError as e:
+                last_err = e
+        if last_err is None:
+            break
     if last_err is not None:
         raise last_err
     return cur, "+".join(kinds + [_kind_name(c, method) for c in perms[-1]])

@@ -279,3 +279,26 @@ def test_ev_event_of_a_vertex_inside_the_occluders_projection_changes_nothing():
     with pytest.raises(UpdateError, match="silhouette"):
         P._cone_at_vertex(geo, 1, centre, xs, 0.0, ctx.tol)
     assert P.update_ev([], ctx, 0, 1, centre) == []
+
+
+@pytest.mark.parametrize("name", ["contact-shadow", "penetrating-cube"])
+def test_side_of_an_event_beside_a_cube_standing_on_the_floor(name):
+    """A VE curve from a cube's vertical edge standing on the floor ends at the cube's
+    corner; the floor face on its far side reaches round that end, and at the face's
+    centroid the edge is seen otherwise than just across the curve: the update took the
+    wrong side and raised. It now retries with cell b's side taken just across the shared
+    edge (core.propagate._side_probe): every cell of these peer models equals the
+    evaluator's brute force (verify='full')."""
+    import os
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    peer = os.path.join(root, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh", name + ".obj")
+    if not os.path.exists(peer):
+        pytest.skip("peer scenes not available")
+    sys.path.insert(0, os.path.join(root, "tools"))
+    from peer_scenes import load_obj
+
+    sc = load_obj(peer)[0]
+    pr = propagate(sc, build_mesh(sc), evaluator=Evaluator(sc), verify="full")
+    assert {m: rp.stats["fallbacks"] for m, rp in pr.receivers.items()} == {m: 0 for m in pr.receivers}
