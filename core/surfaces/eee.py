@@ -93,6 +93,7 @@ sampled), ``lines_with_receiver`` (sampled lines that are events on some face),
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -225,6 +226,11 @@ class _Faces:
         dv = Vector((d0, d1, d2))
         at_gen = set().union(*(fs for fs, _te in gen_faces))
         cast, nearest = self.tree.ray_cast, self.tree.find_nearest_range
+        Nl = self.__dict__.get("_N_list")
+        if Nl is None:
+            Nl = self._N_list = [tuple(r) for r in self.N.tolist()]
+            self._C_list = self.C.tolist()
+        Cl = self._C_list
         for _ in range(_MAX_HITS):
             # the origin y + t0 d, as numpy would compute it (elementwise)
             loc, _n, idx, dist = cast(Vector((y0 + t0 * d0, y1 + t0 * d1, y2 + t0 * d2)), dv, far - t0)
@@ -239,8 +245,9 @@ class _Faces:
                 # the line meets j's plane within tol of z (not merely passes near it)
                 if j != idx:
                     if z is None:
-                        z = np.array(loc[:])
-                    if abs(self.N[j] @ z - self.C[j]) <= tol * abs(self.N[j] @ d):
+                        z0, z1, z2 = loc[:]
+                    n0, n1, n2 = Nl[j]
+                    if abs(n0 * z0 + n1 * z1 + n2 * z2 - Cl[j]) <= tol * abs(n0 * d0 + n1 * d1 + n2 * d2):
                         here.add(j)
             stop = False
             for j in sorted(here):
@@ -255,7 +262,8 @@ class _Faces:
                 else:
                     # x a tolerance zone clear of the last generator (the contact zone: a
                     # generator on the receiver; casting keeps clear of generators by ``tol``)
-                    if self.rec[j] and t > t_last + 10.0 * tol and -(self.N[j] @ d) * t > tol and j not in out:
+                    if (self.rec[j] and t > t_last + 10.0 * tol and j not in out
+                            and -(Nl[j][0] * d0 + Nl[j][1] * d1 + Nl[j][2] * d2) * t > tol):
                         out[j] = t
                     stop |= bool(self.occ[j])  # an occluding receiver hides what lies beyond
             if stop:
@@ -601,6 +609,8 @@ class _Finder:
 
     def faces_at(self, ok, y, d, T, G, E, Mn):
         """Receiving faces ``{face: t}`` of each line ({} where not valid)."""
+        if "_PD" not in self.__dict__:
+            self._PD = list(zip(map(tuple, self.P.tolist()), map(tuple, self.D.tolist())))
         out = []
         own_of = self.faces.__dict__.setdefault("_own_of_edge", {})  # edge -> its faces' indices
         index = self.faces.index
@@ -626,13 +636,20 @@ class _Finder:
             if h and self.faces.generator_faces(G[i][cols], Mn[i][cols], own, self.tol, here=gf) is None:
                 h = None
             if h:
-                # the contact zone: x within 10 tol of a generator (module docstring)
+                # the contact zone: x within 10 tol of a generator (module docstring), in
+                # plain floats
+                y0, y1, y2 = y[i].tolist()
+                d0, d1, d2 = d[i].tolist()
+                lim = 10.0 * self.tol
                 for f, t in list(h.items()):
-                    z = y[i] + t * d[i]
+                    z0, z1, z2 = y0 + t * d0, y1 + t * d1, y2 + t * d2
                     for e in es:
-                        u = self.D[e]
-                        w = np.clip((z - self.P[e]) @ u / (u @ u), 0.0, 1.0)
-                        if np.linalg.norm(self.P[e] + w * u - z) <= 10.0 * self.tol:
+                        (p0, p1, p2), (u0, u1, u2) = self._PD[e]
+                        uu = u0 * u0 + u1 * u1 + u2 * u2
+                        w = ((z0 - p0) * u0 + (z1 - p1) * u1 + (z2 - p2) * u2) / uu
+                        w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)
+                        q0, q1, q2 = p0 + w * u0 - z0, p1 + w * u1 - z1, p2 + w * u2 - z2
+                        if math.sqrt(q0 * q0 + q1 * q1 + q2 * q2) <= lim:
                             del h[f]
                             break
             out.append(h or {})
