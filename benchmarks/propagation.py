@@ -102,6 +102,20 @@ def classify(scene, mr, prf, ev, method):
     return out
 
 
+def _best_of(fn, short=1.0, reps=3):
+    """``(seconds, result)`` of ``fn()``: the best of ``reps`` runs when one takes less than
+    ``short`` seconds (times of a few milliseconds are mostly noise), else of one."""
+    t0 = time.perf_counter()
+    out = fn()
+    best = time.perf_counter() - t0
+    if best < short:
+        for _ in range(reps - 1):
+            t0 = time.perf_counter()
+            fn()
+            best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
 def run_one(scene, method):
     from core.pipeline import build_mesh
     from core.propagate import _positions, propagate, shade
@@ -115,36 +129,33 @@ def run_one(scene, method):
     t0 = time.perf_counter()
     pr = propagate(scene, mr, method=method, evaluator=ev, verify="check")
     t_prop = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    vals = shade(scene, pr, mr.subdivisions)
-    t_shade = time.perf_counter() - t0
+    t_shade, vals = _best_of(lambda: shade(scene, pr, mr.subdivisions))
     # shading from the cycles alone (every corner, no brute-force corners): the speed of
     # Lambert's integral over the polygons implied by the propagated backprojections
     from core.backprojection3d import grouped_form_factors
 
-    t_cyc = 0.0
-    for mid, sub in mr.subdivisions.items():
-        rp = pr.receivers[mid]
-        X = _positions(scene.meshes[mid], sub)[sub.face_indices]
-        cell = np.asarray(sub.face_cell)[sub.corner_face()]
-        t0 = time.perf_counter()
-        uc, inv = np.unique(cell, return_inverse=True)
-        objs = [rp.cells.get(int(c)) for c in uc]
-        Nc = np.array([rp.cell_normal[int(c)] for c in uc]).reshape(-1, 3)[inv]
-        _grp, rep = distinct_rows(X, Nc)  # once per distinct (point, normal), as shade and evaluate do
-        grouped_form_factors(objs, inv[rep], X[rep], Nc[rep], pr.table, check_eps=1e-9 * scene.scale)
-        t_cyc += time.perf_counter() - t0
+    def cycles_only():
+        for mid, sub in mr.subdivisions.items():
+            rp = pr.receivers[mid]
+            X = _positions(scene.meshes[mid], sub)[sub.face_indices]
+            cell = np.asarray(sub.face_cell)[sub.corner_face()]
+            uc, inv = np.unique(cell, return_inverse=True)
+            objs = [rp.cells.get(int(c)) for c in uc]
+            Nc = np.array([rp.cell_normal[int(c)] for c in uc]).reshape(-1, 3)[inv]
+            _grp, rep = distinct_rows(X, Nc)  # once per distinct (point, normal), as shade and evaluate do
+            grouped_form_factors(objs, inv[rep], X[rep], Nc[rep], pr.table, check_eps=1e-9 * scene.scale)
+
+    inputs = {mid: (_positions(scene.meshes[mid], sub)[sub.face_indices],
+                    scene.meshes[mid].face_normals()[sub.face_origin[sub.corner_face()]])
+              for mid, sub in mr.subdivisions.items()}
+    t_cyc, _ = _best_of(cycles_only)
     prf = propagate(scene, mr, method=method, evaluator=ev, verify="full")
     valsf = shade(scene, prf, mr.subdivisions)
     causes = classify(scene, mr, prf, ev, method)
-    t_brute = 0.0
+    t_brute, brute = _best_of(lambda: {mid: ev.evaluate(*inputs[mid]).bake_value for mid in mr.subdivisions})
     rows = []
     for mid, sub in mr.subdivisions.items():
-        X = _positions(scene.meshes[mid], sub)[sub.face_indices]
-        N = scene.meshes[mid].face_normals()[sub.face_origin[sub.corner_face()]]
-        t0 = time.perf_counter()
-        E = ev.evaluate(X, N).bake_value
-        t_brute += time.perf_counter() - t0
+        E = brute[mid]
         scale = max(float(E.max()), 1e-300) if len(E) else 1.0
         d = float(np.max(np.abs(E - valsf[mid]))) / scale if len(E) else 0.0
         d0 = float(np.max(np.abs(E - vals[mid]))) / scale if len(E) else 0.0
@@ -173,6 +184,7 @@ def main(argv=None):
              "seeds by design (contact curves, folds of the receiver, D1 planes with several generators). "
              "Corner diff: max |ours - evaluator| / max value over the receiver's corners. Speed: per-corner "
              "brute force (`Evaluator.evaluate` at every output corner: one evaluation per distinct point and normal, "
+             "best of 3 runs when one takes under a second, like shade and the cycles; "
              "i.e. per vertex and face, since session 6) over shading alone (`shade`, the same merging) and over "
              "propagation (verify='check') + shading; 'ratio cycles' = over shading every distinct corner point from "
              "the cycles alone (Lambert's integral over the implied polygons, no brute-force corner); corner fb = corners "
