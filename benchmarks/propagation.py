@@ -119,8 +119,7 @@ def _best_of(fn, short=1.0, reps=3):
 def run_one(scene, method):
     from core.pipeline import build_mesh
     from core.propagate import _positions, propagate, shade
-    from core.visibility import distinct_rows
-    from core.visibility import Evaluator
+    from core.visibility import Evaluator, distinct_rows
 
     t0 = time.perf_counter()
     mr = build_mesh(scene)
@@ -134,10 +133,14 @@ def run_one(scene, method):
     # Lambert's integral over the polygons implied by the propagated backprojections
     from core.backprojection3d import grouped_form_factors
 
+    inputs = {mid: (_positions(scene.meshes[mid], sub)[sub.face_indices],
+                    scene.meshes[mid].face_normals()[sub.face_origin[sub.corner_face()]])
+              for mid, sub in mr.subdivisions.items()}
+
     def cycles_only():
         for mid, sub in mr.subdivisions.items():
             rp = pr.receivers[mid]
-            X = _positions(scene.meshes[mid], sub)[sub.face_indices]
+            X = inputs[mid][0]
             cell = np.asarray(sub.face_cell)[sub.corner_face()]
             uc, inv = np.unique(cell, return_inverse=True)
             objs = [rp.cells.get(int(c)) for c in uc]
@@ -145,9 +148,6 @@ def run_one(scene, method):
             _grp, rep = distinct_rows(X, Nc)  # once per distinct (point, normal), as shade and evaluate do
             grouped_form_factors(objs, inv[rep], X[rep], Nc[rep], pr.table, check_eps=1e-9 * scene.scale)
 
-    inputs = {mid: (_positions(scene.meshes[mid], sub)[sub.face_indices],
-                    scene.meshes[mid].face_normals()[sub.face_origin[sub.corner_face()]])
-              for mid, sub in mr.subdivisions.items()}
     t_cyc, _ = _best_of(cycles_only)
     prf = propagate(scene, mr, method=method, evaluator=ev, verify="full")
     valsf = shade(scene, prf, mr.subdivisions)

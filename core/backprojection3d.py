@@ -827,7 +827,7 @@ def consistent(cycles, table: FeatureTable, x, n, eps: float) -> bool:
     Nn = np.broadcast_to(np.asarray(n, dtype=np.float64), (S, 3))
     V, Ls = polygon_points(table, fid, nxt, X, Nn)
     vk, vp = implied_vertices(table, fid, nxt)
-    _set_implied(table, V, vk, vp, np.ascontiguousarray(X))
+    _set_implied(table, V, vk, vp, X)
     if not np.all(np.isfinite(V)):
         return False
     side = table.visible_sides(fid, X, Nn, Ls)

@@ -215,8 +215,7 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     reps: dict = {}
     h = 2.0 * tol
     pts_of = {i: c.points.copy() for i, c in enumerate(curves)}
-    # every end's grid cell at once (an end only moves onto a representative, which is
-    # never looked up by its own cell again)
+    # every end's grid cell at once: each end is looked up once, before it can move
     P_end = np.array([curves[i].points[k] for i, k, _ in ends]).reshape(-1, 3)
     keys = np.floor(P_end / h).astype(np.int64).tolist()
     offsets = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]

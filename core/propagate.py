@@ -242,6 +242,10 @@ def _cone_at_vertex(geo: _Geo, m: int, v: int, x, theta0: float, tol: float):
     return _union_arcs(arcs)
 
 
+class _NotOnSilhouette(UpdateError):
+    """The faces at a vertex project all round it from x*: it is not on the silhouette."""
+
+
 def _union_arcs(arcs):
     """Union of CCW arcs on the circle; raises if it is the whole circle."""
     tw = 2.0 * math.pi
@@ -262,7 +266,7 @@ def _union_arcs(arcs):
             merged.append([s, e, f0, f1])
     # keep one period: arcs starting in [start, start + 2pi) of the first gap
     if any(e - s >= tw - 1e-12 for s, e, _, _ in merged):
-        raise UpdateError("vertex is not on the silhouette")
+        raise _NotOnSilhouette("vertex is not on the silhouette")
     base = merged[0][0]
     out = []
     for s, e, f0, f1 in merged:
@@ -275,7 +279,7 @@ def _union_arcs(arcs):
         out[0] = (s, max(e, out[0][1] + tw), f0, out[0][3] if out[0][1] + tw >= e else out[-1][3])
         out.pop()
         if out[0][1] - out[0][0] >= tw - 1e-12:
-            raise UpdateError("vertex is not on the silhouette")
+            raise _NotOnSilhouette("vertex is not on the silhouette")
     return out
 
 
@@ -376,11 +380,11 @@ def update_ev(cycles, ctx: _Ctx, i: int, m: int, v: int, meets=None):
     V = geo.scene.meshes[m].vertices[v]
     try:
         arcs = _cone_at_vertex(geo, m, v, ctx.xs, th, ctx.tol)
-    except UpdateError as e:
+    except _NotOnSilhouette:
         # seen from x* the vertex's faces cover the whole circle around its projection:
         # an event there, where the light is hidden anyway (the umbra: empty cycles on
         # both sides), changes nothing
-        if "silhouette" in str(e) and _hidden(cycles, ctx, geo.proj(ctx.xs, V)):
+        if _hidden(cycles, ctx, geo.proj(ctx.xs, V)):
             return [tuple(c) for c in cycles]
         raise
     PB = geo.proj(ctx.xb, V)

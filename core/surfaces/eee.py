@@ -145,28 +145,30 @@ class _Faces:
         self.rec = np.array(rec, dtype=bool)
         self.N = np.array(N).reshape(-1, 3)
         self.C = np.array(C)
+        # the same in plain floats, for the per-line tests of :meth:`hits`
+        self.N_list = [tuple(r) for r in self.N.tolist()]
+        self.C_list = self.C.tolist()
 
     def near(self, g, r):
-        """Faces within ``r`` of point ``g`` (an array or a list of 3 floats)."""
-        return {j for _l, _n, j, _d in self.tree.find_nearest_range(Vector(g if isinstance(g, list) else g.tolist()), r)}
+        """Faces within ``r`` of point ``g`` (a list of 3 floats)."""
+        return {j for _l, _n, j, _d in self.tree.find_nearest_range(Vector(g), r)}
 
     def faces_near(self, G, own, tol):
         """Per generator point ``G[i]``: its own faces ``own[i]`` and every face within
         ``tol / 2`` of it (what :meth:`generator_faces` returns when the line is valid)."""
         return [self.near(g, 0.5 * tol) | o for g, o in zip(G, own)]
 
-    def generator_faces(self, G, M, own, tol, here=None):
+    def generator_faces(self, G, M, own, tol, near_sets):
         """The faces at each generator point ``G[i]`` (``M[i]``: unit normal of the plane
         through the line and the edge; own faces ``own[i]``), or ``None`` when one of them is not a silhouette along ``d``: every face
         touching the point (its own faces, and any coincident face: an unwelded seam) must lie
         on one side of the plane through the line and the edge; a face with points on both
         sides (one the line enters at the point) blocks it. Faces of other generators
-        through the same point (crossing edges) are exempt. ``here``: :meth:`faces_near`,
-        when already known."""
+        through the same point (crossing edges) are exempt. ``near_sets``: the faces at each
+        point, :meth:`faces_near`."""
         # plain floats decide what they can; numpy (the reference arithmetic) decides the
         # values within a rounding guard band of a threshold, so the outcome is the same
         n = len(G)
-        near_sets = here
         Gl = G.tolist()
         close = {}
         for i in range(n):
@@ -191,7 +193,7 @@ class _Faces:
             for k in range(n):
                 if k != i and close[min(i, k), max(i, k)]:
                     exempt |= own[k]
-            here = self.near(G[i], 0.5 * tol) | own[i] if near_sets is None else near_sets[i]
+            here = near_sets[i]
             g0, g1, g2 = Gl[i]
             m0, m1, m2 = M[i].tolist()
             pos = neg = False
@@ -226,11 +228,7 @@ class _Faces:
         dv = Vector((d0, d1, d2))
         at_gen = set().union(*(fs for fs, _te in gen_faces))
         cast, nearest = self.tree.ray_cast, self.tree.find_nearest_range
-        Nl = self.__dict__.get("_N_list")
-        if Nl is None:
-            Nl = self._N_list = [tuple(r) for r in self.N.tolist()]
-            self._C_list = self.C.tolist()
-        Cl = self._C_list
+        Nl, Cl = self.N_list, self.C_list
         for _ in range(_MAX_HITS):
             # the origin y + t0 d, as numpy would compute it (elementwise)
             loc, _n, idx, dist = cast(Vector((y0 + t0 * d0, y1 + t0 * d1, y2 + t0 * d2)), dv, far - t0)
@@ -240,12 +238,10 @@ class _Faces:
             # every face through the hit point (coplanar overlapping faces, a face meeting
             # a generator's face along an edge): the cast returns only one of them
             here = {idx}
-            z = None
+            z0, z1, z2 = loc[:]
             for _l, _nn, j, _dd in nearest(loc, 0.5 * tol):
                 # the line meets j's plane within tol of z (not merely passes near it)
                 if j != idx:
-                    if z is None:
-                        z0, z1, z2 = loc[:]
                     n0, n1, n2 = Nl[j]
                     if abs(n0 * z0 + n1 * z1 + n2 * z2 - Cl[j]) <= tol * abs(n0 * d0 + n1 * d1 + n2 * d2):
                         here.add(j)
@@ -415,6 +411,7 @@ class _Finder:
         sel = np.flatnonzero(keep)
         self.P, self.Q = ed.P[sel], ed.Q[sel]
         self.D = self.Q - self.P
+        self.PD = list(zip(map(tuple, self.P.tolist()), map(tuple, self.D.tolist())))  # plain floats
         self.W = ed.W[sel]
         self.mesh = ed.mesh[sel]
         self.verts = ed.verts[sel]
@@ -609,8 +606,6 @@ class _Finder:
 
     def faces_at(self, ok, y, d, T, G, E, Mn):
         """Receiving faces ``{face: t}`` of each line ({} where not valid)."""
-        if "_PD" not in self.__dict__:
-            self._PD = list(zip(map(tuple, self.P.tolist()), map(tuple, self.D.tolist())))
         out = []
         own_of = self.faces.__dict__.setdefault("_own_of_edge", {})  # edge -> its faces' indices
         index = self.faces.index
@@ -633,7 +628,7 @@ class _Finder:
             gf = self.faces.faces_near([Gl[r][k] for k in cols], own, self.tol)
             Th = [Tl[r][k] for k in cols]
             h = self.faces.hits(y[i], d[i], Th, list(zip(gf, Th)), self.tol, self.far)
-            if h and self.faces.generator_faces(G[i][cols], Mn[i][cols], own, self.tol, here=gf) is None:
+            if h and self.faces.generator_faces(G[i][cols], Mn[i][cols], own, self.tol, gf) is None:
                 h = None
             if h:
                 # the contact zone: x within 10 tol of a generator (module docstring), in
@@ -644,7 +639,7 @@ class _Finder:
                 for f, t in list(h.items()):
                     z0, z1, z2 = y0 + t * d0, y1 + t * d1, y2 + t * d2
                     for e in es:
-                        (p0, p1, p2), (u0, u1, u2) = self._PD[e]
+                        (p0, p1, p2), (u0, u1, u2) = self.PD[e]
                         uu = u0 * u0 + u1 * u1 + u2 * u2
                         w = ((z0 - p0) * u0 + (z1 - p1) * u1 + (z2 - p2) * u2) / uu
                         w = 0.0 if w < 0.0 else (1.0 if w > 1.0 else w)

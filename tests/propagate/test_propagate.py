@@ -178,22 +178,28 @@ def test_bad_arguments():
         propagate(sc, mr, verify="sometimes")
 
 
+def _peer_scene(name):
+    """The peer model ``name`` (tools/peer_scenes.load_obj), or skip when the shared peer
+    scenes are not beside the checkout."""
+    import os
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.path.join(root, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh", name + ".obj")
+    if not os.path.exists(path):
+        pytest.skip("peer scenes not available")
+    sys.path.insert(0, os.path.join(root, "tools"))
+    from peer_scenes import load_obj
+
+    return load_obj(path)[0]
+
+
 def test_face_wholly_beyond_the_point_changes_nothing():
     """A face-plane D1 update where the face has no part between x* and the light (the
     peer model ``temple``: five updates across coplanar faces of its roof): the face,
     seen edge-on from x*, hides nothing on either side, so the cycles stay as they are
     (core.d1_update._update_face); they used to raise and fall back. Every cell of temple
     then equals the evaluator's brute force (verify='full': zero fallbacks)."""
-    import os
-    import sys
-
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    peer = os.path.join(root, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh", "temple.obj")
-    if not os.path.exists(peer):
-        pytest.skip("peer scenes not available")
-    sys.path.insert(0, os.path.join(root, "tools"))
-    from peer_scenes import load_obj
-
     import core.d1_update as D
 
     beyond = []
@@ -204,9 +210,9 @@ def test_face_wholly_beyond_the_point_changes_nothing():
         beyond.append(r is None)
         return r
 
+    sc = _peer_scene("temple")
     D._clip_face = spy
     try:
-        sc = load_obj(peer)[0]
         pr = propagate(sc, build_mesh(sc), evaluator=Evaluator(sc), verify="full")
     finally:
         D._clip_face = clip
@@ -289,16 +295,6 @@ def test_side_of_an_event_beside_a_cube_standing_on_the_floor(name):
     wrong side and raised. It now retries with cell b's side taken just across the shared
     edge (core.propagate._side_probe): every cell of these peer models equals the
     evaluator's brute force (verify='full')."""
-    import os
-    import sys
-
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    peer = os.path.join(root, "..", "shared", "peer-scenes", "olbrich-discontinuitymesh", name + ".obj")
-    if not os.path.exists(peer):
-        pytest.skip("peer scenes not available")
-    sys.path.insert(0, os.path.join(root, "tools"))
-    from peer_scenes import load_obj
-
-    sc = load_obj(peer)[0]
+    sc = _peer_scene(name)
     pr = propagate(sc, build_mesh(sc), evaluator=Evaluator(sc), verify="full")
     assert {m: rp.stats["fallbacks"] for m, rp in pr.receivers.items()} == {m: 0 for m in pr.receivers}
