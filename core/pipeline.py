@@ -331,9 +331,13 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
     within ``contact`` of the receiving plane: there casting stops short of the generator
     and the curves of the contact zone are merged by snapping (a box resting a tolerance
     above the floor)."""
+    from .surfaces.d1 import coplanarity_tolerance
+
     faces: dict = {}
     normals: dict = {}
-    n = len(scene.light.vertices)
+    light = scene.light
+    n = len(light.vertices)
+    ctol = coplanarity_tolerance(scene)  # the wedge finder's clipping distance
 
     nat_cache: dict = {}
 
@@ -360,14 +364,52 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
             return np.zeros((0, 3))
         nrm, off, _, _ = face(c.receiver)
         ov = [v for v in ov if abs(float(nrm @ v) - off) > contact]
-        out = []
-        for i in lv:
-            s = scene.light.vertices[i]
-            for v in ov:
-                den = float(nrm @ (v - s))
-                if abs(den) > 1e-300:
-                    out.append(s + (off - float(nrm @ s)) / den * (v - s))
-        return np.array(out).reshape(-1, 3)
+        out = [project(s, v, nrm, off) for s in scene.light.vertices[lv] for v in ov]
+        out.extend(x for _xc, x in light_plane(c))
+        return np.array([x for x in out if x is not None]).reshape(-1, 3)
+
+    def project(s, v, nrm, off):
+        """The point where the ray from ``s`` through ``v`` meets the receiving plane."""
+        den = float(nrm @ (v - s))
+        return s + (off - float(nrm @ s)) / den * (v - s) if abs(den) > 1e-300 else None
+
+    lp_cache: dict = {}
+    heights: dict = {}  # mesh -> heights of its vertices in front of the light plane
+
+    def light_plane(c):
+        """``[(x_clip, x)]`` for a VE curve whose edge crosses the light plane: the wedge
+        finder clips the edge where it is one tolerance in front of the plane
+        (``surfaces/wedges.py``), so casting ends the curve at ``x_clip``, the receiver
+        point seen from the light vertex through that clipped end; the exact end ``x`` is
+        seen through the edge's crossing with the plane. Both rays lie in the plane, so
+        ``x`` is on the light-plane curve (:func:`light_plane_curves`) and that is where
+        the curve must end (a grazing edge puts ``x_clip`` several tolerances off it,
+        4.3 on ``cube-light``, and the cells on both sides of the curve would join
+        around the gap)."""
+        if c.kind != CurveKind.VE or len(c.generators) != 2 or c.generators[0][0] != "light-vertex":
+            return ()
+        (_, i), (_, m, a, b) = c.generators
+        m, a, b = int(m), int(a), int(b)
+        h = heights.get(m)
+        if h is None:
+            h = heights[m] = (scene.meshes[m].vertices @ light.normal - light.offset).tolist()
+        hA, hB = h[a], h[b]
+        if not ((hA < ctol) != (hB < ctol) and hA * hB < 0.0):
+            return ()
+        key = (c.generators, c.receiver)
+        if key in lp_cache:
+            return lp_cache[key]
+        V = scene.meshes[m].vertices
+        A, B = V[a], V[b]
+        if hA > hB:
+            A, B, hA, hB = B, A, hB, hA  # A behind, B in front
+        s = light.vertices[int(i)]
+        nrm, off, _, _ = face(c.receiver)
+        xc = project(s, A + (ctol - hA) / (hB - hA) * (B - A), nrm, off)
+        x = project(s, A + (0.0 - hA) / (hB - hA) * (B - A), nrm, off)
+        out = [(xc, x)] if xc is not None and x is not None else []
+        lp_cache[key] = out
+        return out
 
     def face(receiver):
         m, f = int(receiver[0]), int(receiver[1])
@@ -412,6 +454,7 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
 
     pinned.on_boundary = on_boundary
     pinned.natural = natural
+    pinned.light_plane = light_plane
     pinned.batch = batch
     return pinned
 
@@ -424,8 +467,10 @@ def to_natural_ends(curves: list, pinned, radius: float) -> list:
     the neighbouring wedges of the vertex meet, and :func:`snap_endpoints` keeps exact ends
     apart, so the end must be the exact point itself. ``radius`` is one coplanarity
     tolerance: an end farther off is another event (a torus silhouette edge's visible part
-    starting 3.8 tolerances from its vertex's projection). The curve then passes through the
-    exact point, so corners there need no exact evaluation (not recorded as *moved*)."""
+    starting 3.8 tolerances from its vertex's projection). A VE end where casting stopped at
+    the wedge finder's clip of an edge crossing the light plane moves onto the light-plane
+    curve (``pinned.light_plane``). The curve then passes through the exact point, so
+    corners there need no exact evaluation (not recorded as *moved*)."""
     from .curves import Curve
 
     out = list(curves)
@@ -435,16 +480,21 @@ def to_natural_ends(curves: list, pinned, radius: float) -> list:
         q = pinned.natural(c)
         if not len(q):
             continue
+        lp = pinned.light_plane(c)
         P = c.points
         changed = False
         for k in (0, len(P) - 1):
             d = np.linalg.norm(q - P[k], axis=1)
             j = int(np.argmin(d))
-            if 0.0 < d[j] <= radius:
+            to = q[j] if 0.0 < d[j] <= radius else None
+            for xc, x in lp:  # clipped at the light plane: onto the curve there
+                if 0.0 < np.linalg.norm(x - P[k]) and np.linalg.norm(xc - P[k]) <= radius:
+                    to = x
+            if to is not None:
                 if not changed:
                     P = P.copy()
                     changed = True
-                P[k] = q[j]  # onto the exact point: not recorded in ``moved``
+                P[k] = to  # onto the exact point: not recorded in ``moved``
         if changed and np.linalg.norm(P[-1] - P[0]) > radius:
             out[i] = Curve(c.kind, P, c.receiver, c.generators, c.surface)
     return out

@@ -1166,7 +1166,70 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
     if segs:
         A = np.array([sg[0] for sg in segs])
         d0.update(np.flatnonzero(_near_segments(g.pos, A, np.array([sg[1] for sg in segs]) - A, g.tol)).tolist())
+    # and vertices touched by another face (a point contact, an inner corner of the mesh):
+    # the evaluator ignores a face whose plane passes within its tolerance of x, while
+    # the cells around x are shadowed by it
+    d0.update(_touched_vertices(scene, mid, g, ev.tol, geo))
     return ReceiverPropagation(mid, cells, normals, st, frozenset(d0), came_from, _eee_vertices(scene, g))
+
+
+def _occluder_tree(scene, geo):
+    """A BVH of every occluder face with its ``(mesh, face)`` per polygon (once per scene)."""
+    got = geo.__dict__.get("_occluder_tree")
+    if got is None:
+        from ._mathutils import bvhtree
+
+        verts, polys, owner = [], [], []
+        for m, mesh in scene.occluders():
+            base = len(verts)
+            verts.extend(mesh.vertices.tolist())
+            for f in range(mesh.face_count):
+                polys.append([base + int(i) for i in mesh.face(f)])
+                owner.append((m, f))
+        got = (bvhtree.BVHTree.FromPolygons(verts, polys) if polys else None, owner)
+        geo._occluder_tree = got
+    return got
+
+
+def _touched_vertices(scene, mid, g, tol, geo) -> list:
+    """Output vertices where the evaluator's value is not the limit of the cells around
+    them: an occluder face reaches the vertex, its plane passes within ``tol`` of it (so
+    the evaluator ignores it: "a face through x never shadows x"), and for one of the
+    vertex's receiving faces it is neither that face, nor coplanar with it, nor wholly
+    behind its plane (where it could not shadow that face's cells either). Examples: a box
+    corner resting on another box's face, the lifted corner of a box whose inverted bottom
+    face sees the light through the side faces at that corner, an inner corner of the
+    mesh itself. A point, so no D0 curve marks it."""
+    tree, owner = _occluder_tree(scene, geo)
+    if tree is None:
+        return []
+    from ._mathutils import Vector
+
+    cf = np.repeat(np.arange(len(g.off) - 1), np.diff(g.off))
+    own: dict = {}
+    for v, f in zip(g.idx.tolist(), g.origin[cf].tolist()):
+        own.setdefault(v, set()).add(f)
+    out = []
+    planes: dict = {}
+    for v, fs in own.items():
+        x = g.pos[v]
+        hits = tree.find_nearest_range(Vector(x), 2.0 * tol)
+        for _loc, _n, j, _d in hits:
+            m2, f2 = owner[j]
+            if m2 == mid and fs == {f2}:
+                continue
+            key = (m2, f2)
+            if key not in planes:
+                P = scene.meshes[m2].face_points(f2)
+                planes[key] = (P, scene.meshes[m2].face_normals()[f2])
+            P, n2 = planes[key]
+            if abs(float((x - P.mean(axis=0)) @ n2)) > tol:
+                continue  # its plane misses x: the evaluator sees it as the cells do
+            if any(not (m2 == mid and f2 == f) and abs(float(g.fn[f] @ n2)) < 1.0 - 1e-9
+                   and float(np.max((P - x) @ g.fn[f])) > tol for f in fs):
+                out.append(v)
+                break
+    return out
 
 
 def _eee_vertices(scene, g: _Graph) -> dict:

@@ -298,3 +298,96 @@ def test_side_of_an_event_beside_a_cube_standing_on_the_floor(name):
     sc = _peer_scene(name)
     pr = propagate(sc, build_mesh(sc), evaluator=Evaluator(sc), verify="full")
     assert {m: rp.stats["fallbacks"] for m, rp in pr.receivers.items()} == {m: 0 for m in pr.receivers}
+
+
+def _corner_values(sc, mr, pr, ev):
+    """(ours, brute force) bake values at every output corner of every receiver."""
+    vals = shade(sc, pr, mr.subdivisions)
+    out = {}
+    for mid, sub in mr.subdivisions.items():
+        mesh = sc.meshes[mid]
+        X = _positions(mesh, sub)[sub.face_indices]
+        N = mesh.face_normals()[sub.face_origin[sub.corner_face()]]
+        out[mid] = (vals[mid][:, 0], ev.evaluate(X, N).bake_value[:, 0])
+    return out
+
+
+def test_ve_curve_clipped_at_the_light_plane_ends_on_the_light_plane_curve():
+    """A tilted light whose plane cuts an occluder: the wedge finder clips the occluder's
+    edges one tolerance in front of the plane, and a grazing edge put the VE curves' ends
+    up to 4 tolerances short of the light-plane curve on the floor ('cube-light'). The
+    umbra and the lit region then joined round the gaps into one cell, and shading from
+    it was off by half the brightest value. Now the ends lie on the light-plane curve,
+    every cell equals the evaluator's brute force, and so does every corner's value."""
+    from core.curves import CurveKind
+    from core.shading import _dist_to_segments
+
+    light = Light(np.array([[-0.10182, 3.536693, -0.047727], [-0.087552, 3.990167, -0.221905],
+                            [0.107956, 3.70984, -0.257738]]))
+    floor = Mesh.from_faces("Floor", np.array([[-4.521314, 0.0, 1.889633], [3.932982, 0.0, 3.510615],
+                                               [1.109646, 0.0, -4.62151]]), [[1, 2, 0]], occluder=False)
+    tri = Mesh.from_faces("Tri", np.array([[0.929093, 1.0, -0.318328], [-0.796666, 1.0, -0.465822],
+                                           [-0.06152, 1.0, 1.102477]]), [[1, 2, 0]], receiver=False)
+    sc = Scene(light, [floor, tri])
+    h = tri.vertices @ light.normal - light.offset
+    assert h.min() < 0 < h.max()  # the light's plane cuts the occluder
+    mr = build_mesh(sc)
+    cs = mr.curves.for_mesh(0)
+    lp = [c for c in cs if c.kind == CurveKind.D1 and c.generators == (("light-plane",),)]
+    assert len(lp) == 1
+    A, B = lp[0].points[:-1], lp[0].points[1:]
+    crossing = 0
+    for c in cs:
+        if c.kind != CurveKind.VE:
+            continue
+        _, m, a, b = c.generators[1]
+        ha, hb = (float(sc.meshes[m].vertices[i] @ light.normal - light.offset) for i in (a, b))
+        if ha * hb < 0:
+            crossing += 1
+            assert np.min(_dist_to_segments(c.points[[0, -1]], A, B)) <= 1e-9 * sc.scale
+    assert crossing >= 4
+    ev = Evaluator(sc)
+    pr = propagate(sc, mr, evaluator=ev, verify="full")
+    assert {m: rp.stats["fallbacks"] for m, rp in pr.receivers.items()} == {m: 0 for m in pr.receivers}
+    ours, ref = _corner_values(sc, mr, pr, ev)[0]
+    assert np.max(np.abs(ours - ref)) <= 1e-10 * np.max(ref)
+
+
+def test_vertex_touched_by_another_face_is_marked_for_the_evaluator():
+    """A triangular sheet standing on one corner on the floor and leaning over it: at the
+    floor vertex under that corner (where the corner's curves meet) the evaluator ignores
+    the sheet, whose plane passes through the point ("a face through x never shadows
+    x"), while the cell under the sheet is wholly shadowed by it up to that vertex. No D0
+    curve marks a point contact; the vertex is one shade() takes from the evaluator, and
+    every corner's value equals the evaluator's."""
+    light = Light(np.array([[-0.4, -0.4, 3.0], [-0.4, 0.4, 3.0], [0.4, 0.4, 3.0], [0.4, -0.4, 3.0]]))
+    Vf, Ff = _grid(2, 2.0)
+    apex = np.array([0.35, 0.1, 0.0])
+    sheet = Mesh.from_faces("Sheet", np.array([apex, [-0.25, -0.4, 1.2], [-0.25, 0.6, 1.2]]), [[0, 1, 2]],
+                            receiver=False)
+    sc = Scene(light, [Mesh.from_faces("Floor", Vf, Ff, occluder=False), sheet])
+    mr = build_mesh(sc)
+    ev = Evaluator(sc)
+    pr = propagate(sc, mr, evaluator=ev, verify="full")
+    pos = _positions(sc.meshes[0], mr.subdivisions[0])
+    v = int(np.argmin(np.linalg.norm(pos - apex, axis=1)))
+    assert np.linalg.norm(pos[v] - apex) <= 1e-9  # the corner's curves meet there
+    under = apex + [-1e-4, 0.0, 0.0]  # just under the sheet: its limit there is 0
+    assert ev.evaluate(under[None], np.array([[0.0, 0.0, 1.0]])).form_factor[0] == 0.0
+    assert ev.evaluate(apex[None], np.array([[0.0, 0.0, 1.0]])).form_factor[0] > 0.0
+    assert v in pr.receivers[0].d0_vertices
+    ours, ref = _corner_values(sc, mr, pr, ev)[0]
+    assert np.max(np.abs(ours - ref)) <= 1e-10 * np.max(ref)
+
+
+@pytest.mark.parametrize("name", ["contact-shadow-d0-coincident", "pile-of-boxes"])
+def test_corners_touched_by_other_faces_in_peer_models(name):
+    """The same on peer models: a cube's lifted corner, whose inverted bottom face sees the
+    light there through the side faces at that corner (0.45 of the brightest value off),
+    and a box corner resting against another box (0.29 off)."""
+    sc = _peer_scene(name)
+    mr = build_mesh(sc)
+    ev = Evaluator(sc)
+    pr = propagate(sc, mr, evaluator=ev, verify="full")
+    for mid, (ours, ref) in _corner_values(sc, mr, pr, ev).items():
+        assert np.max(np.abs(ours - ref)) <= 1e-10 * np.max(ref), sc.meshes[mid].name
