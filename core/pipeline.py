@@ -217,15 +217,26 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     pts_of = {i: c.points.copy() for i, c in enumerate(curves)}
     # every end's grid cell at once: each end is looked up once, before it can move
     P_end = np.array([curves[i].points[k] for i, k, _ in ends]).reshape(-1, 3)
-    keys = np.floor(P_end / h).astype(np.int64).tolist()
+    G = np.floor(P_end / h)
+    keys = G.astype(np.int64).tolist()
+    # a point within tol (half a cell) lies in the end's cell or, per axis, in the one
+    # neighbour on the side of the cell's half the end is in: 8 of the 27 cells (visited
+    # in the order of the 27, so ties resolve as before)
+    upper = (P_end / h - G >= 0.5).tolist()
     offsets = [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)]
-    for (i, k, is_fixed), key in zip(ends, keys):
+    near = {}
+    for ux in (False, True):
+        for uy in (False, True):
+            for uz in (False, True):
+                near[ux, uy, uz] = [o for o in offsets if all(
+                    d == 0 or (d == 1) == u for d, u in zip(o, (ux, uy, uz)))]
+    for (i, k, is_fixed), key, up in zip(ends, keys, upper):
         c = curves[i]
         pts = pts_of[i]
         p = pts[k]
         rec = c.receiver[0]
         best, bestd = None, tol
-        for dx, dy, dz in offsets:
+        for dx, dy, dz in near[tuple(up)]:
             for q, q_fixed in reps.get((rec, key[0] + dx, key[1] + dy, key[2] + dz), ()):
                 dd = float(np.linalg.norm(q - p))
                 if is_fixed and (not q_fixed or dd > exact):
@@ -287,21 +298,41 @@ def _ends_near_segments(curves: list, ids: list, dist: float):
     eo = np.array([i for i, _ in ends])
     off_plane = np.abs((P3 - o) @ n)
     out = {}
-    blk = max(1, 400000 // max(len(A), 1))
-    for s0 in range(0, len(P), blk):
-        p, oi = P[s0:s0 + blk], eo[s0:s0 + blk]
-        rx = p[:, None, 0] - A[None, :, 0]
-        ry = p[:, None, 1] - A[None, :, 1]
-        along = (rx * D[None, :, 0] + ry * D[None, :, 1]) * Linv[None]
-        perp = np.abs(rx * D[None, :, 1] - ry * D[None, :, 0]) * Linv[None]
-        ok = live[None] & (owner[None] != oi[:, None]) & (along > dist) & (L[None] - along > dist) & (perp <= 4 * dist)
-        d = np.where(ok, perp, np.inf)
-        j = np.argmin(d, axis=1)
-        dj = d[np.arange(len(p)), j]
-        for r in np.flatnonzero(np.isfinite(dj)).tolist():
-            jj = int(j[r])
-            x = A3[jj] + (along[r, jj] * Linv[jj]) * D3[jj]
-            out[ends[s0 + r]] = (float(np.hypot(dj[r], off_plane[s0 + r] - abs((A3[jj] - o) @ n))), x)
+    # only (end, segment) pairs with the end inside the segment's box grown by 4 dist can
+    # qualify (a cheap superset test first); per end the nearest qualifying segment, the
+    # first of equals (as an argmin over all segments would take)
+    r4 = 4 * dist
+    lo = np.minimum(A, A + D) - r4
+    hi = np.maximum(A, A + D) + r4
+    # ends in blocks along s, each against the segments whose box spans its s range
+    by_s = np.argsort(P[:, 0], kind="stable")
+    blk = 256
+    for b0 in range(0, len(P), blk):
+        rows = by_s[b0:b0 + blk]
+        p, oi = P[rows], eo[rows]
+        segs_in = np.flatnonzero((lo[:, 0] <= p[-1, 0]) & (hi[:, 0] >= p[0, 0]) & live)
+        if not len(segs_in):
+            continue
+        bl, bh = lo[segs_in], hi[segs_in]
+        box = (p[:, None, 0] >= bl[None, :, 0]) & (p[:, None, 0] <= bh[None, :, 0])
+        box &= (p[:, None, 1] >= bl[None, :, 1]) & (p[:, None, 1] <= bh[None, :, 1])
+        box &= owner[segs_in][None] != oi[:, None]
+        pr, ps = np.nonzero(box)
+        if not len(pr):
+            continue
+        ps = segs_in[ps]
+        rx = p[pr, 0] - A[ps, 0]
+        ry = p[pr, 1] - A[ps, 1]
+        along = (rx * D[ps, 0] + ry * D[ps, 1]) * Linv[ps]
+        perp = np.abs(rx * D[ps, 1] - ry * D[ps, 0]) * Linv[ps]
+        ok = (along > dist) & (L[ps] - along > dist) & (perp <= r4)
+        pr, ps, along, perp = pr[ok], ps[ok], along[ok], perp[ok]
+        order = np.lexsort((ps, perp, pr))
+        first = order[np.unique(pr[order], return_index=True)[1]]
+        for q in first.tolist():
+            e, jj = int(rows[pr[q]]), int(ps[q])
+            x = A3[jj] + (along[q] * Linv[jj]) * D3[jj]
+            out[ends[e]] = (float(np.hypot(perp[q], off_plane[e] - abs((A3[jj] - o) @ n))), x)
     return out
 
 

@@ -254,6 +254,30 @@ class _Occluders:
                 neg = True
         return not (pos and neg)
 
+    def grazes_many(self, table: EdgeTable, e: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """:meth:`grazes` for edges ``e`` (M,) of one table with normals ``n`` (M, 3), at
+        once: the same products and sums, elementwise (so the same rounding)."""
+        key = ("padded", id(table))
+        got = self._extents.get(key)
+        if got is None:
+            ext, interior, off = self.extents(table)
+            off = np.asarray(off, dtype=np.int64)
+            got = self._extents[key] = (np.asarray(ext), np.asarray(interior).reshape(-1, 3), off)
+        ext, W, off = got
+        if not len(e):
+            return np.ones(0, dtype=bool)
+        start, cnt = off[e], off[e + 1] - off[e]
+        K = max(int(cnt.max()), 1)
+        k = np.arange(K)
+        mask = k[None, :] < cnt[:, None]
+        idx = np.where(mask, start[:, None] + k[None, :], 0)
+        w = W[idx]
+        reach = (w[..., 0] * n[:, 0:1] + w[..., 1] * n[:, 1:2] + w[..., 2] * n[:, 2:3]) * ext[idx]
+        tol = self.tol
+        pos = np.any(mask & (reach > tol), axis=1)
+        neg = np.any(mask & (reach < -tol), axis=1)
+        return ~(pos & neg)
+
     def flat(self, table: EdgeTable) -> np.ndarray:
         """Edges between two faces whose interior directions are opposite (a planar fold)."""
         val = table.valence()
@@ -409,6 +433,8 @@ def _pair_parallel(occ, index, items, group, seen, add):
     P = np.array([tabs[items[g][0]].p[items[g][1]] for g in group])
     Q = np.array([tabs[items[g][0]].q[items[g][1]] for g in group])
     k = len(group)
+    g_table = np.fromiter((items[g][0] for g in group), dtype=np.int64, count=k)
+    g_edge = np.fromiter((items[g][1] for g in group), dtype=np.int64, count=k)
     U = Q - P
     U = U / np.linalg.norm(U, axis=1)[:, None]
     ia_all, ib_all = np.triu_indices(k, 1)
@@ -427,7 +453,22 @@ def _pair_parallel(occ, index, items, group, seen, add):
         ok = ml > tol  # collinear pairs span no single plane: skipped (module docstring)
         m[ok] /= ml[ok, None]
         dist = np.maximum(np.abs(np.einsum("ij,ij->i", m, dp)), np.abs(np.einsum("ij,ij->i", m, dq)))
-        for j in np.flatnonzero(ok & (dist <= tol)).tolist():
+        cand = np.flatnonzero(ok & (dist <= tol))
+        # both edges' faces on one side of the plane (Occluders.grazes), for all at once
+        graze = np.ones(len(ia), dtype=bool)
+        for end in (ia, ib):
+            te = g_table[end[cand]]
+            for ti in np.unique(te).tolist():
+                r = cand[te == ti]
+                graze[r] &= occ.grazes_many(tabs[ti], g_edge[end[r]], m[r])
+        # a pair fails or passes the graze test wherever it is met: the failing ones are
+        # only marked as seen (pairs are distinct within a class)
+        gsel = np.asarray(group, dtype=np.int64)
+        fail = cand[~graze[cand]]
+        lo = np.minimum(gsel[ia[fail]], gsel[ib[fail]])
+        hi = np.maximum(gsel[ia[fail]], gsel[ib[fail]])
+        seen.update(zip(lo.tolist(), hi.tolist()))
+        for j in cand[graze[cand]].tolist():
             a, b = int(ia[j]), int(ib[j])
             pair = (group[a], group[b]) if group[a] < group[b] else (group[b], group[a])
             if pair in seen:
@@ -440,8 +481,6 @@ def _pair_parallel(occ, index, items, group, seen, add):
             if ti == tj and not occ.edge_faces(ta, e).isdisjoint(occ.edge_faces(tb, f)):
                 continue  # edges of the same face: that face's plane is case (b)
             n = m[j]
-            if not (occ.grazes(ta, e, n) and occ.grazes(tb, f, n)):
-                continue
             s = add(n, float(n @ P[a]), np.array([P[a], Q[a], P[b], Q[b]]))
             if s is not None:
                 s.edges.add((ta.mesh, *map(int, ta.verts[e])))
