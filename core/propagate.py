@@ -1174,19 +1174,33 @@ def _propagate_receiver(scene, mid, g: _Graph, table, geo, ev, method, verify, l
 
 
 def _occluder_tree(scene, geo):
-    """A BVH of every occluder face with its ``(mesh, face)`` per polygon (once per scene)."""
+    """A BVH of every occluder face, with per face (in the BVH's order) its ``(mesh,
+    face)``, unit normal, centroid, and its corners (``offsets`` into ``points``); built
+    once per scene."""
     got = geo.__dict__.get("_occluder_tree")
     if got is None:
         from ._mathutils import bvhtree
 
-        verts, polys, owner = [], [], []
+        verts, polys, owner, N, C, pts, sizes = [], [], [], [], [], [], []
         for m, mesh in scene.occluders():
             base = len(verts)
             verts.extend(mesh.vertices.tolist())
-            for f in range(mesh.face_count):
-                polys.append([base + int(i) for i in mesh.face(f)])
-                owner.append((m, f))
-        got = (bvhtree.BVHTree.FromPolygons(verts, polys) if polys else None, owner)
+            off, idx = mesh.face_offsets.tolist(), (mesh.face_indices + base).tolist()
+            polys.extend(idx[off[f]:off[f + 1]] for f in range(mesh.face_count))
+            owner.extend((m, f) for f in range(mesh.face_count))
+            N.append(mesh.face_normals())
+            P = mesh.vertices[mesh.face_indices]
+            C.append(np.add.reduceat(P, mesh.face_offsets[:-1], axis=0) / np.diff(mesh.face_offsets)[:, None])
+            pts.append(P)
+            sizes.append(np.diff(mesh.face_offsets))
+        if polys:
+            sizes = np.concatenate(sizes)
+            got = dict(tree=bvhtree.BVHTree.FromPolygons(verts, polys),
+                       mesh=np.array([o[0] for o in owner]), face=np.array([o[1] for o in owner]),
+                       N=np.concatenate(N), C=np.concatenate(C), points=np.concatenate(pts),
+                       offsets=np.r_[0, np.cumsum(sizes)], sizes=sizes)
+        else:
+            got = dict(tree=None)
         geo._occluder_tree = got
     return got
 
@@ -1199,37 +1213,49 @@ def _touched_vertices(scene, mid, g, tol, geo) -> list:
     behind its plane (where it could not shadow that face's cells either). Examples: a box
     corner resting on another box's face, the lifted corner of a box whose inverted bottom
     face sees the light through the side faces at that corner, an inner corner of the
-    mesh itself. A point, so no D0 curve marks it."""
-    tree, owner = _occluder_tree(scene, geo)
+    mesh itself. A point, so no D0 curve marks it. The faces near each vertex come from a
+    BVH (within 2 ``tol``); the tests run on all (vertex, face, own face) triples at once."""
+    ot = _occluder_tree(scene, geo)
+    tree = ot["tree"]
     if tree is None:
         return []
     from ._mathutils import Vector
 
+    # (vertex, own face) pairs, sorted by vertex
     cf = np.repeat(np.arange(len(g.off) - 1), np.diff(g.off))
-    own: dict = {}
-    for v, f in zip(g.idx.tolist(), g.origin[cf].tolist()):
-        own.setdefault(v, set()).add(f)
-    out = []
-    planes: dict = {}
-    for v, fs in own.items():
-        x = g.pos[v]
-        hits = tree.find_nearest_range(Vector(x), 2.0 * tol)
-        for _loc, _n, j, _d in hits:
-            m2, f2 = owner[j]
-            if m2 == mid and fs == {f2}:
-                continue
-            key = (m2, f2)
-            if key not in planes:
-                P = scene.meshes[m2].face_points(f2)
-                planes[key] = (P, scene.meshes[m2].face_normals()[f2])
-            P, n2 = planes[key]
-            if abs(float((x - P.mean(axis=0)) @ n2)) > tol:
-                continue  # its plane misses x: the evaluator sees it as the cells do
-            if any(not (m2 == mid and f2 == f) and abs(float(g.fn[f] @ n2)) < 1.0 - 1e-9
-                   and float(np.max((P - x) @ g.fn[f])) > tol for f in fs):
-                out.append(v)
-                break
-    return out
+    vf = np.unique(np.stack([g.idx, g.origin[cf]], axis=1), axis=0)
+    verts = np.unique(vf[:, 0])
+    r = 2.0 * tol
+    hv, hj = [], []
+    for v, x in zip(verts.tolist(), g.pos[verts].tolist()):
+        for _l, _n, j, _d in tree.find_nearest_range(Vector(x), r):
+            hv.append(v)
+            hj.append(j)
+    if not hv:
+        return []
+    hv, hj = np.array(hv), np.array(hj)
+    X = g.pos[hv]
+    # its plane passes within tol of x
+    keep = np.abs(np.einsum("ij,ij->i", X - ot["C"][hj], ot["N"][hj])) <= tol
+    hv, hj, X = hv[keep], hj[keep], X[keep]
+    if not len(hv):
+        return []
+    # expand by the vertex's own faces
+    first = np.searchsorted(vf[:, 0], hv, side="left")
+    cnt = np.searchsorted(vf[:, 0], hv, side="right") - first
+    rep = np.repeat(np.arange(len(hv)), cnt)
+    own = vf[np.repeat(first, cnt) + (np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)), 1]
+    tj, X = hj[rep], X[rep]
+    nf = g.fn[own]
+    ok = ~((ot["mesh"][tj] == mid) & (ot["face"][tj] == own))  # not that face itself
+    ok &= np.abs(np.einsum("ij,ij->i", nf, ot["N"][tj])) < 1.0 - 1e-9  # nor coplanar with it
+    # nor wholly behind its plane: max over the face's corners of (p - x) . n_f
+    k = ot["sizes"][tj]
+    tr = np.repeat(np.arange(len(tj)), k)
+    pi = np.repeat(ot["offsets"][tj], k) + (np.arange(len(tr)) - np.repeat(np.cumsum(k) - k, k))
+    reach = np.einsum("ij,ij->i", ot["points"][pi] - X[tr], nf[tr])
+    ok &= np.maximum.reduceat(reach, np.cumsum(k) - k) > tol
+    return sorted(set(hv[rep[ok]].tolist()))
 
 
 def _eee_vertices(scene, g: _Graph) -> dict:
