@@ -263,15 +263,16 @@ def snap_endpoints(curves: list, tol: float, moved: dict | None = None, *, pinne
     return out
 
 
-def _ends_near_segments(curves: list, ids: list, dist: float):
+def _ends_near_segments(curves: list, ids: list, dist: float, targets: list | None = None):
     """For the ends of curves ``ids`` (all on one receiving face): the nearest point on a
-    segment of another of these curves within ``4 dist``, away from that segment's ends by
-    ``dist``. Returns ``{(i, k): (distance, point)}`` for the ends that have one (all ends x
-    all segments at once, in blocks, in the face's plane)."""
-    segs = [sg for i in ids for sg in curves[i].segments()]
+    segment of another of the curves ``targets`` (default ``ids``) within ``4 dist``, away
+    from that segment's ends by ``dist``. Returns ``{(i, k): (distance, point)}`` for the
+    ends that have one (all ends x all segments at once, in blocks, in the face's plane)."""
+    targets = ids if targets is None else targets
+    segs = [sg for i in targets for sg in curves[i].segments()]
     if not segs:
         return {}
-    owner = np.concatenate([np.full(len(curves[i].points) - 1, i) for i in ids])
+    owner = np.concatenate([np.full(len(curves[i].points) - 1, i) for i in targets])
     S = np.array(segs)
     A3, D3 = S[:, 0], S[:, 1] - S[:, 0]
     # a 2D frame of the face's plane (the curves lie in it)
@@ -595,8 +596,11 @@ def close_t_junctions(curves: list, dist: float, moved: dict | None = None, *, o
     arrangement's tolerance) and the cells on the two sides of the ending curve join through
     the gap, a sliver 3e-7 wide. ``dist`` is a few arrangement tolerances: the distance the
     arrangement merges points anyway, far below the endpoint snapping's. Moved ends are
-    recorded in ``moved`` like snapped ones. EEE arcs take no part (their polylines are
-    chords of conics; their crossings are pinned by ``eee_crossings.py``). Ends on the
+    recorded in ``moved`` like snapped ones. An EEE arc's end moves onto the other kinds'
+    segments (the end is located numerically; on ``disk_torus`` one stopped 7e-7 beside the
+    junction of a face-plane D1 curve and two EV curves, and the cells on its two sides
+    joined round the gap), but no end moves onto an EEE polyline (chords of conics; their
+    crossings are pinned by ``eee_crossings.py``). Ends on the
     face's boundary (``on_boundary(curve, point)``) stay: a curve crossing another one just
     beside a tile's edge must still reach that edge. A wedge's own end (a vertex's projection, on a D1
     curve through that vertex in exact arithmetic) may move: by at most ``dist``."""
@@ -604,13 +608,13 @@ def close_t_junctions(curves: list, dist: float, moved: dict | None = None, *, o
 
     by_face: dict = {}
     for i, c in enumerate(curves):
-        if c.kind != CurveKind.EEE:
-            by_face.setdefault(tuple(c.receiver), []).append(i)
+        by_face.setdefault(tuple(c.receiver), []).append(i)
     out = list(curves)
     for rec, ids in by_face.items():
-        if len(ids) < 2:
+        targets = [i for i in ids if curves[i].kind != CurveKind.EEE]
+        if len(ids) < 2 or not targets:
             continue
-        near = _ends_near_segments(curves, ids, dist)
+        near = _ends_near_segments(curves, ids, dist, targets)
         for i in ids:
             pts = curves[i].points
             changed = False
@@ -633,16 +637,36 @@ def close_t_junctions(curves: list, dist: float, moved: dict | None = None, *, o
 
 
 def _douglas_peucker(p: np.ndarray, eps: float) -> np.ndarray:
+    """The points of polyline ``p`` Douglas-Peucker keeps at distance ``eps`` (a stack of
+    index ranges instead of recursion; the same distances, so the same points)."""
     if len(p) <= 2:
         return p
-    a, b = p[0], p[-1]
-    u = b - a
-    L = float(np.linalg.norm(u))
-    d = (np.linalg.norm(np.cross(p[1:-1] - a, u), axis=1) / L) if L > 0 else np.linalg.norm(p[1:-1] - a, axis=1)
-    i = int(np.argmax(d)) + 1
-    if d[i - 1] <= eps:
-        return np.array([a, b])
-    return np.concatenate([_douglas_peucker(p[:i + 1], eps)[:-1], _douglas_peucker(p[i:], eps)])
+    keep = np.zeros(len(p), dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, len(p) - 1)]
+    while stack:
+        lo, hi = stack.pop()
+        if hi - lo < 2:
+            continue
+        a = p[lo]
+        u = p[hi] - a
+        L = float(np.linalg.norm(u))
+        w = p[lo + 1:hi] - a
+        if L > 0:
+            c = np.empty_like(w)  # np.cross(w, u), componentwise
+            c[:, 0] = w[:, 1] * u[2] - w[:, 2] * u[1]
+            c[:, 1] = w[:, 2] * u[0] - w[:, 0] * u[2]
+            c[:, 2] = w[:, 0] * u[1] - w[:, 1] * u[0]
+            d = np.linalg.norm(c, axis=1) / L
+        else:
+            d = np.linalg.norm(w, axis=1)
+        i = int(np.argmax(d))
+        if d[i] <= eps:
+            continue
+        keep[lo + 1 + i] = True
+        stack.append((lo + 1 + i, hi))
+        stack.append((lo, lo + 1 + i))
+    return p[keep]
 
 
 def simplify_polylines(curves: list, eps: float) -> list:

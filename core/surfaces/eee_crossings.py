@@ -77,14 +77,22 @@ def eee_condition(lines, x):
     return condition_rows(np.asarray(P)[None], np.asarray(D)[None], x.reshape(1, -1, 3)).reshape(x.shape[:-1])
 
 
+def _cross(a, b):
+    """``np.cross`` of 3-vectors along the last axis, broadcast, by components (the same
+    products and differences, without its per-call overhead)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def condition_rows(P, D, x):
     """``f`` for rows of lines ``P, D`` (J, 3, 3) at points ``x`` (J, ..., 3)."""
     sh = (P.shape[0],) + (1,) * (x.ndim - 2) + (3,)
     p0, p1, p2 = (P[:, k].reshape(sh) for k in range(3))
     d0, d1, d2 = (D[:, k].reshape(sh) for k in range(3))
-    n1 = np.cross(d1, p1 - x)
-    n2 = np.cross(d2, p2 - x)
-    return np.einsum("...j,...j->...", p0 - x, np.cross(np.cross(n1, n2), d0))
+    n1 = _cross(d1, p1 - x)
+    n2 = _cross(d2, p2 - x)
+    return np.einsum("...j,...j->...", p0 - x, _cross(_cross(n1, n2), d0))
 
 
 def _roots_on_segments(P, D, A, B, s0, w):
@@ -177,6 +185,7 @@ def pin_crossings(curves: list, scene, tol: float, eps: float, stats: dict | Non
     inserts: dict = {i: [] for i in new_pts}  # curve -> [(chord, t, point)]
     lines = {i: _curved(generator_lines(scene, curves[i].generators), tol) for i in new_pts}
     n_pinned = n_missed = 0
+    normals: dict = {}  # mesh -> its face normals
     jobs = []  # (EEE curve, chord, other segment's ends, s at the chords' crossing, window)
     for rec, idx in by_face.items():
         eees = [i for i in idx if i in new_pts and lines[i] is not None]
@@ -186,7 +195,9 @@ def pin_crossings(curves: list, scene, tol: float, eps: float, stats: dict | Non
         SA = np.array([curves[i].points[k] for i, k in segs])
         SB = np.array([curves[i].points[k + 1] for i, k in segs])
         owner = np.array([i for i, _k in segs])
-        nrm = np.asarray(scene.meshes[rec[0]].face_normals()[rec[1]], dtype=np.float64)
+        if rec[0] not in normals:
+            normals[rec[0]] = scene.meshes[rec[0]].face_normals()
+        nrm = np.asarray(normals[rec[0]][rec[1]], dtype=np.float64)
         nrm = nrm / max(float(np.linalg.norm(nrm)), 1e-300)
         e1 = np.cross(nrm, [1.0, 0.0, 0.0] if abs(nrm[0]) < 0.9 else [0.0, 1.0, 0.0])
         e1 /= np.linalg.norm(e1)

@@ -82,3 +82,67 @@ def test_peer_multi_light_scene_cells_are_complete(name):
         st = check_cells(Scene(light, base.meshes), result, per_face=5, max_faces=300, seed=1, horizon=False,
                          eee=False)
         assert not st["unexplained"], [(m, f, x.tolist()) for m, f, x, *_ in st["unexplained"][:3]]
+
+
+def _cell_leaks(scene, result):
+    """Cells (of more than one output face) whose faces lying farther than four coplanarity
+    tolerances from every curve of their receiver (beyond endpoint snapping's reach) do not
+    all have one backprojection topology at their centroids: the cell joins two regions
+    round a gap between curve ends. The face-wise check above cannot see it (each face is
+    uniform). Returns ``[(mesh, faces)]``."""
+    import collections
+
+    import numpy as np
+
+    from core.propagate import _positions
+    from core.shading import _dist_to_segments
+    from core.surfaces.d1 import coplanarity_tolerance
+    from core.visibility import Evaluator
+
+    ev = Evaluator(scene)
+    band = 4.0 * coplanarity_tolerance(scene)
+    out = []
+    for mid, sub in result.subdivisions.items():
+        pos = _positions(scene.meshes[mid], sub)
+        off, idx = sub.face_offsets, sub.face_indices
+        cen = np.add.reduceat(pos[idx], off[:-1], axis=0) / np.diff(off)[:, None]
+        segs = [sg for c in result.curves.for_mesh(mid) for sg in c.segments()]
+        if not segs:
+            continue
+        A = np.array([a for a, _b in segs])
+        B = np.array([b for _a, b in segs])
+        cells = collections.defaultdict(list)
+        for f, c in enumerate(sub.face_cell.tolist()):
+            cells[c].append(f)
+        far = [f for fs in cells.values() if len(fs) > 1 for f in fs]
+        far = [f for f, d in zip(far, _dist_to_segments(cen[far], A, B)) if d > band] if far else []
+        if not far:
+            continue
+        nrm = scene.meshes[mid].face_normals()[sub.face_origin[far]]
+        topo = dict(zip(far, (bp.topology() for bp in ev.evaluate(cen[far], nrm, backprojection=True).backprojections)))
+        for fs in cells.values():
+            if len({topo[f] for f in fs if f in topo}) > 1:
+                out.append((mid, fs))
+    return out
+
+
+@pytest.mark.parametrize("name", PEER_FAST + ["cube-light"])
+def test_peer_scene_cells_do_not_leak_round_curve_ends(name):
+    """Every face of a cell (away from the curves) has the cell's backprojection. On
+    'cube-light' (its largest light triangle, tilted: its plane cuts the occluder) the VE
+    curves clipped at the light plane ended up to 4 tolerances short of the light-plane
+    curve, and the umbra, the penumbra wedges and the lit floor were one cell."""
+    from peer_scenes import load_obj
+
+    scene, _ = load_obj(os.path.join(PEER, name + ".obj"))
+    assert _cell_leaks(scene, build_mesh(scene)) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SAMPLES)
+def test_sample_scene_cells_do_not_leak_round_curve_ends(name):
+    """The same on the sample scenes; on disk_torus an EEE arc stopped 7e-7 beside the
+    junction of a face-plane D1 curve and two EV curves (core.pipeline.close_t_junctions
+    now closes it)."""
+    scene = _sample_scene(name)
+    assert _cell_leaks(scene, build_mesh(scene)) == []

@@ -120,6 +120,24 @@ def test_t_junction_closed_but_boundary_ends_stay():
     assert np.array_equal(close_t_junctions([long_, t2], 8 * fine)[1].points, t2.points)
 
 
+def test_eee_end_beside_a_segment_closes_but_nothing_moves_onto_an_eee_chord():
+    """An EEE arc ending 7e-7 beside another curve's segment (disk_torus: beside the
+    junction of a face-plane D1 curve and two EV curves; the cells on its two sides joined
+    round the gap) is moved onto the segment; an end beside an EEE polyline stays (its
+    chords are not the exact conic)."""
+    scene = _floor_scene()
+    fine = 1e-7 * scene.scale
+    seg = Curve(CurveKind.D1, np.array([(-0.8, -0.5, 0), (0.8, -0.5, 0)]), (0, 0), (("face", 1, 0),))
+    eee = Curve(CurveKind.EEE, np.array([(0.2, -0.9, 0), (0.21, -0.7, 0), (0.2, -0.5 + 3 * fine, 0)]), (0, 0),
+                (("light-edge", 0), edge(1, 0, 1), edge(1, 2, 3)))
+    mid = 0.5 * (eee.points[1] + eee.points[2])  # 2 fine beside the EEE chord's middle
+    ve = _ve(scene, 0, 0, 1, 0, [(0.5, -0.9, 0), mid + (2 * fine, 0, 0)])
+    out = close_t_junctions([seg, eee, ve], 8 * fine)
+    np.testing.assert_allclose(out[1].points[-1], [0.2, -0.5, 0.0], rtol=0, atol=1e-15)
+    assert np.array_equal(out[1].points[:-1], eee.points[:-1])
+    assert np.array_equal(out[2].points, ve.points)  # beside the EEE chord: left alone
+
+
 def _F(x):
     return [Fraction(float(v)) for v in x]
 

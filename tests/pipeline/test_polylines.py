@@ -47,6 +47,34 @@ def test_simplification_is_within_eps_and_keeps_shape():
             assert len(Q) > 2  # real shape is kept
 
 
+def _dp_recursive(p, eps):
+    """Textbook recursive Douglas-Peucker (the oracle of the iterative one)."""
+    if len(p) <= 2:
+        return p
+    a, b = p[0], p[-1]
+    u = b - a
+    L = float(np.linalg.norm(u))
+    d = np.linalg.norm(np.cross(p[1:-1] - a, u), axis=1) / L if L > 0 else np.linalg.norm(p[1:-1] - a, axis=1)
+    i = int(np.argmax(d)) + 1
+    if d[i - 1] <= eps:
+        return np.array([a, b])
+    return np.concatenate([_dp_recursive(p[:i + 1], eps)[:-1], _dp_recursive(p[i:], eps)])
+
+
+def test_iterative_douglas_peucker_equals_the_recursive_one():
+    from core.pipeline import _douglas_peucker
+
+    rng = np.random.default_rng(5)
+    for trial in range(500):
+        n = int(rng.integers(3, 60))
+        s = np.sort(rng.random(n))
+        P = np.stack([np.cos(3 * s), np.sin(3 * s), s * s], axis=1) + rng.normal(0.0, 10.0 ** rng.uniform(-9, -2), (n, 3))
+        if trial % 7 == 0:
+            P[n // 2] = P[0]  # a closed run: a zero chord in a sub-range
+        eps = 10.0 ** rng.uniform(-8, -2)
+        assert np.array_equal(_douglas_peucker(P, eps), _dp_recursive(P, eps))
+
+
 def _torus(R, r, nu, nv, z):
     V, F = [], []
     for i in range(nu):
