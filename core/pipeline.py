@@ -382,9 +382,14 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
     def _natural(c):
         gens = c.generators
         lv, ov = [], []
+        cut_src = []
         for g in gens:
             if g[0] == "light-vertex":
                 lv.append(int(g[1]))
+            elif g[0] in ("cut-vertex", "cut-light"):
+                from .surfaces.light_cut import cut_point
+
+                cut_src.append(cut_point(scene, g))
             elif g[0] == "light-edge":
                 lv.extend([int(g[1]), (int(g[1]) + 1) % n])
             elif g[0] == "vertex":
@@ -392,11 +397,16 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
             elif g[0] == "edge":
                 V = scene.meshes[int(g[1])].vertices
                 ov.extend([V[int(g[2])], V[int(g[3])]])
-        if c.kind not in (CurveKind.EV, CurveKind.VE) or not lv or not ov:
+        if c.kind == CurveKind.EEV:  # only where its edge crosses the light plane
+            return np.array([x for _xc, x in light_plane(c)]).reshape(-1, 3)
+        if c.kind not in (CurveKind.EV, CurveKind.VE):
             return np.zeros((0, 3))
-        nrm, off, _, _ = face(c.receiver)
-        ov = [v for v in ov if abs(float(nrm @ v) - off) > contact]
-        out = [project(s, v, nrm, off) for s in scene.light.vertices[lv] for v in ov]
+        out = []
+        src = list(scene.light.vertices[lv]) + [p for p in cut_src if p is not None]
+        if src and ov:
+            nrm, off, _, _ = face(c.receiver)
+            ov = [v for v in ov if abs(float(nrm @ v) - off) > contact]
+            out = [project(s, v, nrm, off) for s in src for v in ov]
         out.extend(x for _xc, x in light_plane(c))
         return np.array([x for x in out if x is not None]).reshape(-1, 3)
 
@@ -409,8 +419,11 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
     heights: dict = {}  # mesh -> heights of its vertices in front of the light plane
 
     def light_plane(c):
-        """``[(x_clip, x)]`` for a VE curve whose edge crosses the light plane: the wedge
-        finder clips the edge where it is one tolerance in front of the plane
+        """``[(x_clip, x)]`` for a VE curve whose edge crosses the light plane (its pivot a
+        light vertex or a vertex of the plane's cut of an occluder, in the plane too), or an
+        EEV curve whose edge does (its rays run from the edge's points through the vertex:
+        the last one from the crossing): the
+        wedge finder clips the edge where it is one tolerance in front of the plane
         (``surfaces/wedges.py``), so casting ends the curve at ``x_clip``, the receiver
         point seen from the light vertex through that clipped end; the exact end ``x`` is
         seen through the edge's crossing with the plane. Both rays lie in the plane, so
@@ -418,9 +431,14 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
         the curve must end (a grazing edge puts ``x_clip`` several tolerances off it,
         4.3 on ``cube-light``, and the cells on both sides of the curve would join
         around the gap)."""
-        if c.kind != CurveKind.VE or len(c.generators) != 2 or c.generators[0][0] != "light-vertex":
+        if len(c.generators) != 2:
             return ()
-        (_, i), (_, m, a, b) = c.generators
+        if c.kind == CurveKind.VE and c.generators[0][0] in ("light-vertex", "cut-vertex", "cut-light"):
+            src, (_, m, a, b) = c.generators
+        elif c.kind == CurveKind.EEV and c.generators[0][0] == "vertex" and c.generators[1][0] == "edge":
+            src, (_, m, a, b) = c.generators  # seen from the edge's points through the vertex
+        else:
+            return ()
         m, a, b = int(m), int(a), int(b)
         h = heights.get(m)
         if h is None:
@@ -435,10 +453,23 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
         A, B = V[a], V[b]
         if hA > hB:
             A, B, hA, hB = B, A, hB, hA  # A behind, B in front
-        s = light.vertices[int(i)]
         nrm, off, _, _ = face(c.receiver)
-        xc = project(s, A + (ctol - hA) / (hB - hA) * (B - A), nrm, off)
-        x = project(s, A + (0.0 - hA) / (hB - hA) * (B - A), nrm, off)
+        e_clip = A + (ctol - hA) / (hB - hA) * (B - A)
+        e_cross = A + (0.0 - hA) / (hB - hA) * (B - A)
+        if src[0] == "vertex":  # EEV: the ray from the edge's end through the vertex
+            Vx = scene.meshes[int(src[1])].vertices[int(src[2])]
+            xc, x = project(e_clip, Vx, nrm, off), project(e_cross, Vx, nrm, off)
+        else:
+            if src[0] == "light-vertex":
+                s_pt = light.vertices[int(src[1])]
+            else:  # a vertex of the light plane's cut of an occluder (surfaces/light_cut.py)
+                from .surfaces.light_cut import cut_point
+
+                s_pt = cut_point(scene, src)
+            if s_pt is None:
+                lp_cache[key] = []
+                return []
+            xc, x = project(s_pt, e_clip, nrm, off), project(s_pt, e_cross, nrm, off)
         out = [(xc, x)] if xc is not None and x is not None else []
         lp_cache[key] = out
         return out
@@ -507,7 +538,7 @@ def to_natural_ends(curves: list, pinned, radius: float) -> list:
 
     out = list(curves)
     for i, c in enumerate(curves):
-        if c.kind not in (CurveKind.EV, CurveKind.VE):
+        if c.kind not in (CurveKind.EV, CurveKind.VE, CurveKind.EEV):
             continue
         q = pinned.natural(c)
         if not len(q):

@@ -1354,6 +1354,10 @@ def _update(scene, g: _Graph, table, geo, cycles, a, b, fa, fb, key, method, eps
         # several generators in one plane (a face with a coplanar light edge, three
         # edges, ...): no symbolic update; re-seeded by design (counted as reseeds)
         return "reseed", "D1-multi"
+    if any(c.kind in (CurveKind.EV, CurveKind.VE) and c.generators[0][0] in _CUT_TAGS for c in curves):
+        # an event of the light plane's cut of an occluder (surfaces/light_cut.py): no
+        # symbolic update; re-seeded by design
+        return "reseed", "light-cut"
     if any(c.kind == CurveKind.D1 and ("light-plane",) in c.generators for c in curves):
         # the light's own plane: behind it nothing is lit; coming out of it, re-seed
         if geo.h(xb) <= tol:
@@ -1458,6 +1462,9 @@ def _without_degenerate_eee(scene, geo, curves, tol):
                 continue
         out.append(c)
     return out
+
+
+_CUT_TAGS = ("cut-edge", "cut-vertex", "cut-light")
 
 
 def _d1_handled(gens) -> bool:

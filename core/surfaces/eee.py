@@ -722,6 +722,8 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
                     pa[i] = m
         _to_contact_vertices(fd, runs, polys)
         _to_generator_ends(fd, runs, polys)
+        _to_light_plane_ends(fd, runs, polys)
+        _to_face_boundary(fd, runs, polys, {(a, 0 if w == 2 else -1) for ks in joins for a, w in ks})
         by_range: dict = {}
         for (r, f, lo, hi, _mid), pts in zip(runs, polys):
             if pts is not None and len(pts) >= 2 and np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)) > tol:
@@ -781,8 +783,9 @@ def _to_generator_ends(fd, runs, polys):
     2.6e-4 short of the junction of a torus vertex's VE curves, farther than endpoint
     snapping reaches, and the two sides of the arc joined around its end. A run whose first
     or last sample is its range's end gets the exact root (``s``, ``u1`` or ``u2`` at 0 or 1,
-    the nearest beyond the end) as its end point, when that point lies within ``12 tol`` and
-    on the run's face."""
+    the nearest beyond the end) as its end point, when that point lies on the run's face
+    and within ``12 tol`` or twice the run's last chord (a grazing receiver magnifies the
+    inset)."""
     tol = fd.tol
     R = fd.R
     todo = [i for i, ((r, f, lo, hi, _m), pts) in enumerate(zip(runs, polys))
@@ -815,9 +818,109 @@ def _to_generator_ends(fd, runs, polys):
         if not np.all(np.isfinite(xs)):
             continue
         d = float(np.linalg.norm(xs - pts[end]))
-        if not 0.0 < d <= 12.0 * tol or not _in_face(fd, runs[i][1], xs, 1e-3 * tol):
+        # the root is the range's own end, a parameter inset beyond the run's last sample;
+        # on a grazing receiver that inset is many tolerances (5.8e-3 = 50 tol where two VE
+        # curves of a light vertex meet), so the bound is the larger of 12 tol and twice the
+        # run's last chord (a far root is not this run's end)
+        chord = float(np.linalg.norm(pts[1] - pts[0] if end == 0 else pts[-1] - pts[-2]))
+        if not 0.0 < d <= max(12.0 * tol, 2.0 * chord) or not _in_face(fd, runs[i][1], xs, 1e-3 * tol):
             continue
         polys[i] = np.vstack([xs[None], pts]) if end == 0 else np.vstack([pts, xs[None]])
+
+
+def _to_light_plane_ends(fd, runs, polys):
+    """End runs exactly where a generator edge crossing the light's plane does, in place.
+    Such an edge is clipped one tolerance in front of the plane (``eev._EdgeData``), and its
+    range ends at the transversal through the clipped end; the event ends at the one through
+    the crossing ``c`` itself (beyond it the edge cannot hide the light), which meets the
+    other two generator lines. With a light edge among them that transversal lies in the
+    light's plane, so the arc ends on the light-plane curve, where the VE curve of ``c``
+    (``light_cut.py``) ends too: the clipped end lay up to 8 tolerances from it, and the
+    cells on the two sides of the arc joined round the gap. A run end within ``12 tol`` of
+    that point, which lies on the run's face, is moved there (or the point appended when the
+    run stops short of it)."""
+    tol = fd.tol
+    R = fd.R
+    nL, dL = fd.nL, fd.dL
+    for i, ((r, f, _lo, _hi, _m), pts) in enumerate(zip(runs, polys)):
+        if pts is None or len(pts) < 2:
+            continue
+        code = int(R["code"][r])
+        if code not in (0, 1):
+            continue
+        lines = [(R["A"][r], R["U"][r], int(R["e0"][r]) if code == 1 else -1),
+                 (fd.P[int(R["e1"][r])], fd.D[int(R["e1"][r])], int(R["e1"][r])),
+                 (fd.P[int(R["e2"][r])], fd.D[int(R["e2"][r])], int(R["e2"][r]))]
+        for g, (P0, D0, e) in enumerate(lines):
+            if e < 0:
+                continue
+            hp, hq = float(P0 @ nL - dL), float((P0 + D0) @ nL - dL)
+            if not (abs(hp - tol) <= 1e-6 * tol or abs(hq - tol) <= 1e-6 * tol) or hp == hq:
+                continue  # neither end clipped at the light plane
+            c = P0 + (hp / (hp - hq)) * D0  # the crossing (h = 0) on the edge's line
+            (Aa, Ua, _), (Ab, Ub, _) = [ln for k, ln in enumerate(lines) if k != g]
+            d = np.cross(np.cross(Ua, Aa - c), np.cross(Ub, Ab - c))
+            n, cf = fd.faces.N[f], fd.faces.C[f]
+            den = float(n @ d)
+            if not np.all(np.isfinite(d)) or abs(den) <= 1e-300:
+                continue
+            x = c + ((cf - float(n @ c)) / den) * d
+            if not np.all(np.isfinite(x)) or not _in_face(fd, f, x, 1e-3 * tol):
+                continue
+            for end, inner in ((0, 1), (-1, -2)):
+                dist = float(np.linalg.norm(x - pts[end]))
+                if not 0.0 < dist <= 12.0 * tol:
+                    continue
+                if np.linalg.norm(x - pts[inner]) < dist:  # the run passes x: ends there
+                    pts = pts.copy()
+                    pts[end] = x
+                else:
+                    pts = np.vstack([x[None], pts]) if end == 0 else np.vstack([pts, x[None]])
+                break
+        polys[i] = pts
+
+
+def _to_face_boundary(fd, runs, polys, joined=frozenset()):
+    """End runs on their face's boundary when they stop within ``tol / 2`` of it, in place
+    (not the ends in ``joined``: ``(run, end)`` shared with the next face's piece, already
+    one point on the edge).
+    A run leaving its face ends where bisection between the last sample on the face and
+    the first off it stopped, up to ``tol / 4`` inside (``_bisect_batch``); the cells on the
+    two sides of the arc then joined round the gap to the face's edge (a floor's border).
+    The last chord is extended to the edge (or, where it runs along it, the end is
+    projected onto it): a move below the polylines' own deviation bound."""
+    tol = fd.tol
+    for i, ((_r, f, _lo, _hi, _m), pts) in enumerate(zip(runs, polys)):
+        if pts is None or len(pts) < 2:
+            continue
+        P = fd.faces.points[f]
+        A, B = P, np.roll(P, -1, axis=0)
+        for end, inner in ((0, 1), (-1, -2)):
+            if (i, end) in joined:
+                continue
+            x, y = pts[end], pts[inner]
+            E = B - A
+            L2 = np.maximum(np.einsum("ij,ij->i", E, E), 1e-300)
+            t = np.clip(np.einsum("ij,ij->i", x - A, E) / L2, 0.0, 1.0)
+            F = A + t[:, None] * E
+            d = np.linalg.norm(F - x, axis=1)
+            j = int(np.argmin(d))
+            if not 0.0 < d[j] <= 0.5 * tol:
+                continue
+            # the chord's line (y -> x) meets the edge's line at y + w (x - y)
+            u, e = x - y, E[j]
+            n = np.cross(u, e)
+            nn = float(n @ n)
+            z = F[j]
+            if nn > 0.0:
+                w = float(np.cross(A[j] - y, e) @ n) / nn
+                cand = y + w * u
+                te = float((cand - A[j]) @ e) / float(L2[j])
+                if np.linalg.norm(cand - x) <= 2.0 * tol and 0.0 <= te <= 1.0:
+                    z = cand
+            pts = pts.copy()
+            pts[end] = z
+        polys[i] = pts
 
 
 def _in_face(fd, f, x, margin):

@@ -88,14 +88,17 @@ class Wedge:
     edge_points: np.ndarray | None = None
     edge_faces: tuple = ()
     beyond_edge: bool = False
+    # a feature of the light plane's cut of an occluder instead of the light's own vertex
+    # (VE) or edge (EV): its tag (``light_cut.py``); ``light_index`` is then -1
+    source: tuple = ()
 
     @property
     def generators(self) -> tuple:
         if self.kind == CurveKind.EEV:
             return (vertex_tag(self.mesh, self.feature[0]), edge_tag(self.edge_mesh, *self.edge))
         if self.kind == CurveKind.EV:
-            return (light_edge(self.light_index), vertex_tag(self.mesh, self.feature[0]))
-        return (light_vertex(self.light_index), edge_tag(self.mesh, *self.feature))
+            return (self.source or light_edge(self.light_index), vertex_tag(self.mesh, self.feature[0]))
+        return (self.source or light_vertex(self.light_index), edge_tag(self.mesh, *self.feature))
 
     @property
     def generator_points(self) -> np.ndarray:
@@ -107,13 +110,17 @@ class Wedge:
         return np.array([self.pivot, self.ref[0], self.ref[1]])
 
 
-def _find_ev(scene, mid, mesh, tol, front_h, out, counts):
+def _find_ev(scene, mid, mesh, tol, front_h, out, counts, segments=None):
     """EV wedges of one occluder mesh: every vertex in front of the light, every light edge,
-    restricted to the s-ranges where the vertex is a silhouette (``silhouette.py``)."""
+    restricted to the s-ranges where the vertex is a silhouette (``silhouette.py``).
+    ``segments``: ``[(tag, (a, b))]`` to use instead of the light's edges (the cut edges of
+    ``light_cut.py``)."""
     from .silhouette import VertexStars, silhouette_ranges_many
 
     lv = scene.light.vertices
     k = len(lv)
+    if segments is None:
+        segments = [((), (lv[i], lv[(i + 1) % k])) for i in range(k)]
     X = mesh.vertices
     used = np.zeros(len(X), dtype=bool)
     used[mesh.face_indices] = True
@@ -125,8 +132,7 @@ def _find_ev(scene, mid, mesh, tol, front_h, out, counts):
     for c, f in zip(mesh.face_indices.tolist(), face_of.tolist()):
         faces_of.setdefault(c, set()).add(f)
     stars = VertexStars(mesh, mid)
-    for i in range(k):
-        a, b = lv[i], lv[(i + 1) % k]
+    for i, (tag, (a, b)) in enumerate(segments):
         counts["ev_candidates"] += len(cand_v)
         nrm = np.cross(b - a, X[cand_v] - a)
         ln = np.linalg.norm(nrm, axis=1)
@@ -137,13 +143,19 @@ def _find_ev(scene, mid, mesh, tol, front_h, out, counts):
             if not ranges:
                 continue
             n = nrm[j] / ln[j]
-            out.append(Wedge(CurveKind.EV, i, mid, (v,), X[v].copy(), np.array([a, b]),
-                             n.copy(), float(n @ X[v]), tuple(sorted(faces_of[v])), tuple(ranges)))
+            out.append(Wedge(CurveKind.EV, -1 if tag else i, mid, (v,), X[v].copy(), np.array([a, b]),
+                             n.copy(), float(n @ X[v]), tuple(sorted(faces_of[v])), tuple(ranges),
+                             source=tag))
 
 
-def _find_ve(scene, mid, mesh, tol, front_h, out, counts):
+def _find_ve(scene, mid, mesh, tol, front_h, out, counts, pivots=None):
+    """VE wedges of one occluder mesh: every edge (its part in front of the light) and light
+    vertex whose plane the edge's faces lie on one side of. ``pivots``: ``[(tag, point)]``
+    to use instead of the light's vertices (the cut vertices of ``light_cut.py``)."""
     light = scene.light
     lv = light.vertices
+    if pivots is None:
+        pivots = [((), p) for p in lv]
     table = edge_table(mesh, mid)
     if not table.count:
         return
@@ -175,7 +187,7 @@ def _find_ve(scene, mid, mesh, tol, front_h, out, counts):
     ie = pos_in_cand[inc_edge[sel]]
     W = table.interior[sel]
     R = reach[sel]
-    for i, L in enumerate(lv):
+    for i, (tag, L) in enumerate(pivots):
         counts["ve_candidates"] += len(cand)
         nrm = np.cross(P - L, Q - L)
         ln = np.linalg.norm(nrm, axis=1)
@@ -195,8 +207,8 @@ def _find_ve(scene, mid, mesh, tol, front_h, out, counts):
             a_, b_ = map(int, table.verts[e])
             n = nrm[j]
             faces = tuple(sorted(set(table.faces[table.incidences(e)].tolist())))
-            out.append(Wedge(CurveKind.VE, i, mid, (a_, b_), L.copy(), np.array([P[j], Q[j]]),
-                             n.copy(), float(n @ L), faces))
+            out.append(Wedge(CurveKind.VE, -1 if tag else i, mid, (a_, b_), L.copy(), np.array([P[j], Q[j]]),
+                             n.copy(), float(n @ L), faces, source=tag))
 
 
 def _absorbed(wedges, d1_surfaces, tol) -> np.ndarray:
@@ -240,13 +252,21 @@ def find_wedges(scene: Scene, *, d1_surfaces=None, tol: float | None = None,
     counts = {"ev_candidates": 0, "ve_candidates": 0, "eev_candidates": 0}
     out: list[Wedge] = []
     kinds = set(kinds)
+    from .light_cut import light_cut
+
+    cut = light_cut(scene, tol)  # where the light's plane cuts occluders (none: nothing to do)
+    counts["cut_vertices"], counts["cut_edges"] = len(cut.vertices), len(cut.edges)
     for mid, mesh in scene.occluders():
         if not mesh.face_count:
             continue
         if "EV" in kinds:
             _find_ev(scene, mid, mesh, tol, front_h, out, counts)
+            if cut.edges:
+                _find_ev(scene, mid, mesh, tol, front_h, out, counts, segments=cut.edges)
         if "VE" in kinds:
             _find_ve(scene, mid, mesh, tol, front_h, out, counts)
+            if cut.vertices:
+                _find_ve(scene, mid, mesh, tol, front_h, out, counts, pivots=cut.vertices)
     if "EEV" in kinds:
         from .eev import find_eev_wedges
         out.extend(find_eev_wedges(scene, tol, front_h, counts))

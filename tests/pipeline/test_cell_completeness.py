@@ -146,3 +146,57 @@ def test_sample_scene_cells_do_not_leak_round_curve_ends(name):
     now closes it)."""
     scene = _sample_scene(name)
     assert _cell_leaks(scene, build_mesh(scene)) == []
+
+
+def _two_boxes_under_a_tilted_light(seed):
+    """A random scene: a tilted square light (its plane often cuts a box), a floor, two
+    rotated boxes clear of the floor and of each other (bounding spheres apart)."""
+    import math
+
+    import numpy as np
+
+    from core.scene import Light, Mesh, Scene
+
+    rng = np.random.default_rng(seed)
+    tilt, az = rng.uniform(0.2, 1.2), rng.uniform(0, 2 * math.pi)
+    nL = np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), -math.cos(tilt)])
+    u = np.cross(nL, [0, 0, 1.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(nL, u)
+    c, s = np.array([0, 0, rng.uniform(1.5, 3.0)]), rng.uniform(0.2, 0.6)
+    L = np.array([c - s * u - s * v, c + s * u - s * v, c + s * u + s * v, c - s * u + s * v])
+    if np.cross(L[1] - L[0], L[2] - L[0]) @ nL < 0:
+        L = L[::-1]
+    meshes = [Mesh.from_faces("Floor", np.array([[-4, -4, 0], [4, -4, 0], [4, 4, 0], [-4, 4, 0.0]]), [[0, 1, 2, 3]],
+                              occluder=False)]
+    F = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+    placed = []
+    while len(placed) < 2:
+        c0 = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8), rng.uniform(0.4, 1.6)])
+        h0 = rng.uniform(0.1, 0.4, 3)
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        w, x, y, z = q
+        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        r0 = np.linalg.norm(h0)
+        if c0[2] - r0 <= 0.01 or any(np.linalg.norm(c0 - c1) <= r0 + r1 for c1, r1 in placed):
+            continue
+        placed.append((c0, r0))
+        V = np.array([[sx * h0[0], sy * h0[1], sz * h0[2]] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)])
+        meshes.append(Mesh.from_faces(f"Box{len(placed)}", V @ R.T + c0, F))
+    return Scene(Light(L), meshes)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 6, 12, 22, 26, 27, 29])
+def test_random_boxes_under_a_tilted_light_do_not_leak(seed):
+    """Random scenes of two boxes under a tilted light, with no cell leaking round a gap.
+    Seeds 1, 12, 22, 26, 27 (the light's plane cuts a box) leaked round missing events of
+    the cut (VE of its vertices, EV of its edges: core/surfaces/light_cut.py) and round
+    ends clipped at the light plane (VE, EEV and EEE ends moved onto the exact ones);
+    seeds 6 and 29 round EEE arcs stopping short of the two VE curves of a light vertex
+    (eee._to_generator_ends on a grazing floor) or of the floor's border
+    (eee._to_face_boundary)."""
+    scene = _two_boxes_under_a_tilted_light(seed)
+    assert _cell_leaks(scene, build_mesh(scene)) == []
