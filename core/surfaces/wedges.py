@@ -10,6 +10,9 @@ occluder edge crosses one light vertex (VE):
   Plane: through ``a, b, V``.
 * **VE**: light vertex ``L`` and occluder edge ``PQ``. The wedge is the fan of rays from ``L``
   through the points of ``PQ``, continued beyond ``PQ``. Plane: through ``L, P, Q``.
+* Where the light's plane cuts an occluder, the cut's vertices and edges inside the light
+  are light vertices and edges too (``light_cut.py``): the same VE and EV wedges with
+  them (``Wedge.source`` their tag).
 
 Which features count (silhouette / extremality conditions)
 ----------------------------------------------------------
