@@ -717,6 +717,11 @@ def _pieces(geom, scene, sg, t0, t1, toks):
         if g is None:
             g = ghc[e] = geom.gh(P[e])
         gp, hp = g
+        if hp == hx:
+            # the endpoint is as far from the source's line as x (a box corner resting on
+            # the receiving line of a D1 plane): the ray runs parallel to the source, and
+            # the visible piece reaches the source's end on that side
+            return 1.0 if gp > gx else 0.0
         return gx + (gp - gx) * hx / (hx - hp)
     for i in range(0, len(toks), 2):
         d0, d1 = toks[i][1], toks[i + 1][1]

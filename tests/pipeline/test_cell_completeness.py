@@ -200,3 +200,65 @@ def test_random_boxes_under_a_tilted_light_do_not_leak(seed):
     (eee._to_face_boundary)."""
     scene = _two_boxes_under_a_tilted_light(seed)
     assert _cell_leaks(scene, build_mesh(scene)) == []
+
+
+def _three_boxes_on_and_over_a_floor(seed):
+    """A random scene: a square light tilted by up to 0.8 rad, three boxes clear of each
+    other and of the light, each either resting on the floor (turned about the vertical)
+    or floating (rotated at random)."""
+    import math
+
+    import numpy as np
+
+    from core.scene import Light, Mesh, Scene
+
+    rng = np.random.default_rng(seed)
+    tilt, az = rng.uniform(0.0, 0.8), rng.uniform(0, 2 * math.pi)
+    nL = np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), -math.cos(tilt)])
+    u = np.cross(nL, [1.0, 0, 0] if abs(nL[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(nL, u)
+    c = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(2.0, 3.0)])
+    s = rng.uniform(0.2, 0.6)
+    L = np.array([c - s * u - s * v, c + s * u - s * v, c + s * u + s * v, c - s * u + s * v])
+    if np.cross(L[1] - L[0], L[2] - L[0]) @ nL < 0:
+        L = L[::-1]
+    meshes = [Mesh.from_faces("Floor", np.array([[-4, -4, 0], [4, -4, 0], [4, 4, 0], [-4, 4, 0.0]]), [[0, 1, 2, 3]],
+                              occluder=False)]
+    F = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+    placed = []
+    for _ in range(200):
+        if len(placed) == 3:
+            break
+        h0 = rng.uniform(0.1, 0.35, 3)
+        if rng.random() < 0.5:
+            t = rng.uniform(0, math.pi)
+            R = np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
+            c0 = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), h0[2]])
+        else:
+            q = rng.normal(size=4)
+            q /= np.linalg.norm(q)
+            w, x, y, z = q
+            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            c0 = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(0.5, 1.6)])
+            if c0[2] - np.linalg.norm(h0) <= 0.01:
+                continue
+        r0 = np.linalg.norm(h0)
+        if any(np.linalg.norm(c0 - c1) <= r0 + r1 for c1, r1 in placed) or c0[2] + r0 >= L[:, 2].min() - 0.05:
+            continue
+        placed.append((c0, r0))
+        V = np.array([[sx * h0[0], sy * h0[1], sz * h0[2]] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)])
+        meshes.append(Mesh.from_faces(f"Box{len(placed)}", V @ R.T + c0, F))
+    return Scene(Light(L), meshes)
+
+
+@pytest.mark.parametrize("seed", [0, 5, 23])
+def test_random_boxes_on_and_over_a_floor_do_not_leak(seed):
+    """Seed 23 raised ZeroDivisionError in the flatland mesher of a D1 plane: a box corner
+    resting on the floor lay exactly as far from the source's line as the receiving cell's
+    point (core/flatland: the ray runs parallel to the source and the visible piece
+    reaches the source's end)."""
+    scene = _three_boxes_on_and_over_a_floor(seed)
+    assert _cell_leaks(scene, build_mesh(scene)) == []
