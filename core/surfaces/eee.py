@@ -717,7 +717,8 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
             # arrangement conforms)
             P = [(polys[a], 0 if w == 2 else -1) for a, w in ks if polys[a] is not None]
             if P:
-                m = np.mean([pa[i] for pa, i in P], axis=0)
+                m = _on_shared_line(fd, {runs[a][1] for a, _w in ks if polys[a] is not None},
+                                    np.mean([pa[i] for pa, i in P], axis=0))
                 for pa, i in P:
                     pa[i] = m
         _to_contact_vertices(fd, runs, polys)
@@ -739,6 +740,28 @@ def find_eee_curves(scene, tol: float, stats: dict | None = None) -> list:
     st["curves"] = len(out)
     st["seconds"] = time.perf_counter() - t_start
     return out
+
+
+def _on_shared_line(fd, faces, m):
+    """The point shared by pieces on ``faces`` side by side: ``m`` (the mean of their ends),
+    moved onto the line where the two faces' planes meet when they are not parallel (an
+    arc running from a floor onto the side of a box standing on it: the mean lay off both
+    planes, 1.6e-5 from the contact curve, and the cells beside the arc joined round the
+    gap)."""
+    if len(faces) != 2:
+        return m
+    f1, f2 = sorted(faces)
+    n1, n2 = fd.faces.N[f1], fd.faces.N[f2]
+    d = np.cross(n1, n2)
+    dd = float(d @ d)
+    if dd <= 1e-12:
+        return m
+    c1, c2 = float(fd.faces.C[f1]), float(fd.faces.C[f2])
+    # the point of both planes nearest m: m plus a combination of the normals
+    A = np.array([[n1 @ n1, n1 @ n2], [n1 @ n2, n2 @ n2]])
+    r = np.array([c1 - n1 @ m, c2 - n2 @ m])
+    a, b = np.linalg.solve(A, r)
+    return m + a * n1 + b * n2
 
 
 def _to_contact_vertices(fd, runs, polys):

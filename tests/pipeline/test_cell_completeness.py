@@ -254,11 +254,14 @@ def _three_boxes_on_and_over_a_floor(seed):
     return Scene(Light(L), meshes)
 
 
-@pytest.mark.parametrize("seed", [0, 5, 23])
+@pytest.mark.parametrize("seed", [0, 5, 23, 70])
 def test_random_boxes_on_and_over_a_floor_do_not_leak(seed):
     """Seed 23 raised ZeroDivisionError in the flatland mesher of a D1 plane: a box corner
     resting on the floor lay exactly as far from the source's line as the receiving cell's
     point (core/flatland: the ray runs parallel to the source and the visible piece
-    reaches the source's end)."""
+    reaches the source's end). On seed 70 an EEE arc runs from the floor onto the side of a
+    box standing on it; the two pieces' shared end was the mean of their ends, off both
+    planes and 1.6e-5 from the contact curve (eee._on_shared_line puts it on the line
+    where the planes meet)."""
     scene = _three_boxes_on_and_over_a_floor(seed)
     assert _cell_leaks(scene, build_mesh(scene)) == []
