@@ -36,6 +36,7 @@ from .slicing import FaceGrid, slice_scene
 from .surfaces.contact import find_contact_curves
 from .surfaces.d1 import coplanarity_tolerance, find_d1_surfaces
 from .surfaces.wedges import find_wedges
+from .vectors import cross
 
 __all__ = ["ALL_KINDS", "Cancelled", "CurveResult", "MeshResult", "find_curves", "build_mesh"]
 
@@ -387,9 +388,7 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
             if g[0] == "light-vertex":
                 lv.append(int(g[1]))
             elif g[0] in ("cut-vertex", "cut-light"):
-                from .surfaces.light_cut import cut_point
-
-                cut_src.append(cut_point(scene, g))
+                cut_src.append(source_point(g))
             elif g[0] == "light-edge":
                 lv.extend([int(g[1]), (int(g[1]) + 1) % n])
             elif g[0] == "vertex":
@@ -417,6 +416,19 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
 
     lp_cache: dict = {}
     heights: dict = {}  # mesh -> heights of its vertices in front of the light plane
+    src_cache: dict = {}
+
+    def source_point(tag):
+        """The point of a VE pivot tag: a light vertex, or a vertex of the light plane's cut
+        of an occluder (``surfaces/light_cut.py``; ``None`` where undefined)."""
+        if tag not in src_cache:
+            if tag[0] == "light-vertex":
+                src_cache[tag] = light.vertices[int(tag[1])]
+            else:
+                from .surfaces.light_cut import cut_point
+
+                src_cache[tag] = cut_point(scene, tag)
+        return src_cache[tag]
 
     def light_plane(c):
         """``[(x_clip, x)]`` for a VE curve whose edge crosses the light plane (its pivot a
@@ -460,12 +472,7 @@ def exact_end_test(scene: Scene, dist: float, contact: float = 0.0):
             Vx = scene.meshes[int(src[1])].vertices[int(src[2])]
             xc, x = project(e_clip, Vx, nrm, off), project(e_cross, Vx, nrm, off)
         else:
-            if src[0] == "light-vertex":
-                s_pt = light.vertices[int(src[1])]
-            else:  # a vertex of the light plane's cut of an occluder (surfaces/light_cut.py)
-                from .surfaces.light_cut import cut_point
-
-                s_pt = cut_point(scene, src)
+            s_pt = source_point(src)
             if s_pt is None:
                 lp_cache[key] = []
                 return []
@@ -684,11 +691,7 @@ def _douglas_peucker(p: np.ndarray, eps: float) -> np.ndarray:
         L = float(np.linalg.norm(u))
         w = p[lo + 1:hi] - a
         if L > 0:
-            c = np.empty_like(w)  # np.cross(w, u), componentwise
-            c[:, 0] = w[:, 1] * u[2] - w[:, 2] * u[1]
-            c[:, 1] = w[:, 2] * u[0] - w[:, 0] * u[2]
-            c[:, 2] = w[:, 0] * u[1] - w[:, 1] * u[0]
-            d = np.linalg.norm(c, axis=1) / L
+            d = np.linalg.norm(cross(w, u), axis=1) / L
         else:
             d = np.linalg.norm(w, axis=1)
         i = int(np.argmax(d))

@@ -916,14 +916,13 @@ def _to_face_boundary(fd, runs, polys, joined=frozenset()):
     for i, ((_r, f, _lo, _hi, _m), pts) in enumerate(zip(runs, polys)):
         if pts is None or len(pts) < 2:
             continue
-        P = fd.faces.points[f]
-        A, B = P, np.roll(P, -1, axis=0)
+        A = fd.faces.points[f]
+        E = np.roll(A, -1, axis=0) - A
+        L2 = np.maximum(np.einsum("ij,ij->i", E, E), 1e-300)
         for end, inner in ((0, 1), (-1, -2)):
             if (i, end) in joined:
                 continue
             x, y = pts[end], pts[inner]
-            E = B - A
-            L2 = np.maximum(np.einsum("ij,ij->i", E, E), 1e-300)
             t = np.clip(np.einsum("ij,ij->i", x - A, E) / L2, 0.0, 1.0)
             F = A + t[:, None] * E
             d = np.linalg.norm(F - x, axis=1)

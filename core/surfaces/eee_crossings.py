@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..curves import Curve, CurveKind
+from ..vectors import cross
 
 __all__ = ["pin_crossings", "eee_condition", "condition_rows", "generator_lines"]
 
@@ -77,22 +78,14 @@ def eee_condition(lines, x):
     return condition_rows(np.asarray(P)[None], np.asarray(D)[None], x.reshape(1, -1, 3)).reshape(x.shape[:-1])
 
 
-def _cross(a, b):
-    """``np.cross`` of 3-vectors along the last axis, broadcast, by components (the same
-    products and differences, without its per-call overhead)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
 def condition_rows(P, D, x):
     """``f`` for rows of lines ``P, D`` (J, 3, 3) at points ``x`` (J, ..., 3)."""
     sh = (P.shape[0],) + (1,) * (x.ndim - 2) + (3,)
     p0, p1, p2 = (P[:, k].reshape(sh) for k in range(3))
     d0, d1, d2 = (D[:, k].reshape(sh) for k in range(3))
-    n1 = _cross(d1, p1 - x)
-    n2 = _cross(d2, p2 - x)
-    return np.einsum("...j,...j->...", p0 - x, _cross(_cross(n1, n2), d0))
+    n1 = cross(d1, p1 - x)
+    n2 = cross(d2, p2 - x)
+    return np.einsum("...j,...j->...", p0 - x, cross(cross(n1, n2), d0))
 
 
 def _roots_on_segments(P, D, A, B, s0, w):

@@ -32,6 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..scene import Scene
+from ..visibility import light_frame
 
 __all__ = ["light_cut", "LightCut"]
 
@@ -44,15 +45,12 @@ class LightCut:
         self.vertices = vertices
         self.edges = edges
 
-    def __bool__(self):
-        return bool(self.vertices or self.edges)
 
-
-def _clip_to_light(p, q, L2, lo, hi):
+def _clip_to_light(p, q, L2):
     """Parameters ``(t0, t1, edge0, edge1)`` of the part of segment ``p q`` (2D, light
     frame) inside the convex light polygon ``L2`` (CCW), with the light edge each end lies
     on (-1: inside); ``None`` when it misses."""
-    t0, t1, e0, e1 = lo, hi, -1, -1
+    t0, t1, e0, e1 = 0.0, 1.0, -1, -1
     d = q - p
     k = len(L2)
     for i in range(k):
@@ -80,18 +78,10 @@ def _clip_to_light(p, q, L2, lo, hi):
 def light_cut(scene: Scene, tol: float) -> LightCut:
     """The cut of every occluder by the light's plane, inside the light (module docstring)."""
     light = scene.light
-    nL, dL = light.normal, light.offset
-    o = light.vertices.mean(axis=0)
-    u = light.vertices[0] - o
-    u = u - (u @ nL) * nL
-    u /= np.linalg.norm(u)
-    v = np.cross(nL, u)
-    L2 = np.stack([(light.vertices - o) @ u, (light.vertices - o) @ v], axis=1)
-    area = 0.5 * float(np.sum(L2[:, 0] * np.roll(L2[:, 1], -1) - np.roll(L2[:, 0], -1) * L2[:, 1]))
-    k = len(L2)
-    flip = area < 0
-    if flip:  # the clipping walks the polygon counter-clockwise
-        L2 = L2[::-1]
+    dL = light.offset
+    # the light's vertices run counter-clockwise about its (Newell) normal, so in this
+    # frame (u x v = nL) the polygon is CCW, as the clipping needs
+    (o, u, v, nL), L2 = light_frame(light)
     verts: dict = {}
     edges = []
     for m, mesh in scene.occluders():
@@ -122,7 +112,7 @@ def light_cut(scene: Scene, tol: float) -> LightCut:
             for (ea, A), (eb, B) in zip(cross[0::2], cross[1::2]):
                 p = np.array([(A - o) @ u, (A - o) @ v])
                 q = np.array([(B - o) @ u, (B - o) @ v])
-                got = _clip_to_light(p, q, L2, 0.0, 1.0)
+                got = _clip_to_light(p, q, L2)
                 if got is None:
                     continue
                 t0, t1, e0, e1 = got
@@ -134,8 +124,7 @@ def light_cut(scene: Scene, tol: float) -> LightCut:
                     if e < 0:
                         verts[("cut-vertex", int(m), *map(int, edge_key))] = X
                     else:
-                        i = (k - 2 - e) % k if flip else e  # the light's own edge index
-                        verts[("cut-light", int(m), int(f), int(i))] = A + t * (B - A)
+                        verts[("cut-light", int(m), int(f), int(e))] = A + t * (B - A)
     return LightCut(sorted(verts.items()), edges)
 
 

@@ -148,6 +148,64 @@ def test_sample_scene_cells_do_not_leak_round_curve_ends(name):
     assert _cell_leaks(scene, build_mesh(scene)) == []
 
 
+_BOX_FACES = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+
+
+def _square_light(nL, u, c, s):
+    """A square light of half side ``s`` centred at ``c`` facing ``nL`` (``u`` is turned
+    into the plane), its vertices counter-clockwise about ``nL``."""
+    import numpy as np
+
+    from core.scene import Light
+
+    u = np.cross(nL, u)
+    u /= np.linalg.norm(u)
+    v = np.cross(nL, u)
+    L = np.array([c - s * u - s * v, c + s * u - s * v, c + s * u + s * v, c - s * u + s * v])
+    if np.cross(L[1] - L[0], L[2] - L[0]) @ nL < 0:
+        L = L[::-1]
+    return Light(L)
+
+
+def _tilted_normal(tilt, az):
+    import math
+
+    import numpy as np
+
+    return np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), -math.cos(tilt)])
+
+
+def _random_rotation(rng):
+    """The rotation of a random unit quaternion (four normal draws)."""
+    import numpy as np
+
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, x, y, z = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _floor():
+    import numpy as np
+
+    from core.scene import Mesh
+
+    return Mesh.from_faces("Floor", np.array([[-4, -4, 0], [4, -4, 0], [4, 4, 0], [-4, 4, 0.0]]), [[0, 1, 2, 3]],
+                           occluder=False)
+
+
+def _box(name, c0, h0, R):
+    """A box of half sizes ``h0`` turned by ``R`` about its centre ``c0``."""
+    import numpy as np
+
+    from core.scene import Mesh
+
+    V = np.array([[sx * h0[0], sy * h0[1], sz * h0[2]] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)])
+    return Mesh.from_faces(name, V @ R.T + c0, _BOX_FACES)
+
+
 def _two_boxes_under_a_tilted_light(seed):
     """A random scene: a tilted square light (its plane often cuts a box), a floor, two
     rotated boxes clear of the floor and of each other (bounding spheres apart)."""
@@ -155,38 +213,24 @@ def _two_boxes_under_a_tilted_light(seed):
 
     import numpy as np
 
-    from core.scene import Light, Mesh, Scene
+    from core.scene import Scene
 
     rng = np.random.default_rng(seed)
-    tilt, az = rng.uniform(0.2, 1.2), rng.uniform(0, 2 * math.pi)
-    nL = np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), -math.cos(tilt)])
-    u = np.cross(nL, [0, 0, 1.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(nL, u)
+    nL = _tilted_normal(rng.uniform(0.2, 1.2), rng.uniform(0, 2 * math.pi))
     c, s = np.array([0, 0, rng.uniform(1.5, 3.0)]), rng.uniform(0.2, 0.6)
-    L = np.array([c - s * u - s * v, c + s * u - s * v, c + s * u + s * v, c - s * u + s * v])
-    if np.cross(L[1] - L[0], L[2] - L[0]) @ nL < 0:
-        L = L[::-1]
-    meshes = [Mesh.from_faces("Floor", np.array([[-4, -4, 0], [4, -4, 0], [4, 4, 0], [-4, 4, 0.0]]), [[0, 1, 2, 3]],
-                              occluder=False)]
-    F = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+    light = _square_light(nL, [0, 0, 1.0], c, s)
+    meshes = [_floor()]
     placed = []
     while len(placed) < 2:
         c0 = np.array([rng.uniform(-0.8, 0.8), rng.uniform(-0.8, 0.8), rng.uniform(0.4, 1.6)])
         h0 = rng.uniform(0.1, 0.4, 3)
-        q = rng.normal(size=4)
-        q /= np.linalg.norm(q)
-        w, x, y, z = q
-        R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+        R = _random_rotation(rng)
         r0 = np.linalg.norm(h0)
         if c0[2] - r0 <= 0.01 or any(np.linalg.norm(c0 - c1) <= r0 + r1 for c1, r1 in placed):
             continue
         placed.append((c0, r0))
-        V = np.array([[sx * h0[0], sy * h0[1], sz * h0[2]] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)])
-        meshes.append(Mesh.from_faces(f"Box{len(placed)}", V @ R.T + c0, F))
-    return Scene(Light(L), meshes)
+        meshes.append(_box(f"Box{len(placed)}", c0, h0, R))
+    return Scene(light, meshes)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 6, 12, 22, 26, 27, 29])
@@ -210,22 +254,14 @@ def _three_boxes_on_and_over_a_floor(seed):
 
     import numpy as np
 
-    from core.scene import Light, Mesh, Scene
+    from core.scene import Scene
 
     rng = np.random.default_rng(seed)
-    tilt, az = rng.uniform(0.0, 0.8), rng.uniform(0, 2 * math.pi)
-    nL = np.array([math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), -math.cos(tilt)])
-    u = np.cross(nL, [1.0, 0, 0] if abs(nL[0]) < 0.9 else [0, 1.0, 0])
-    u /= np.linalg.norm(u)
-    v = np.cross(nL, u)
+    nL = _tilted_normal(rng.uniform(0.0, 0.8), rng.uniform(0, 2 * math.pi))
     c = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(2.0, 3.0)])
-    s = rng.uniform(0.2, 0.6)
-    L = np.array([c - s * u - s * v, c + s * u - s * v, c + s * u + s * v, c - s * u + s * v])
-    if np.cross(L[1] - L[0], L[2] - L[0]) @ nL < 0:
-        L = L[::-1]
-    meshes = [Mesh.from_faces("Floor", np.array([[-4, -4, 0], [4, -4, 0], [4, 4, 0], [-4, 4, 0.0]]), [[0, 1, 2, 3]],
-                              occluder=False)]
-    F = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]]
+    light = _square_light(nL, [1.0, 0, 0] if abs(nL[0]) < 0.9 else [0, 1.0, 0], c, rng.uniform(0.2, 0.6))
+    top = light.vertices[:, 2].min()
+    meshes = [_floor()]
     placed = []
     for _ in range(200):
         if len(placed) == 3:
@@ -236,22 +272,16 @@ def _three_boxes_on_and_over_a_floor(seed):
             R = np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
             c0 = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), h0[2]])
         else:
-            q = rng.normal(size=4)
-            q /= np.linalg.norm(q)
-            w, x, y, z = q
-            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            R = _random_rotation(rng)
             c0 = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(0.5, 1.6)])
             if c0[2] - np.linalg.norm(h0) <= 0.01:
                 continue
         r0 = np.linalg.norm(h0)
-        if any(np.linalg.norm(c0 - c1) <= r0 + r1 for c1, r1 in placed) or c0[2] + r0 >= L[:, 2].min() - 0.05:
+        if any(np.linalg.norm(c0 - c1) <= r0 + r1 for c1, r1 in placed) or c0[2] + r0 >= top - 0.05:
             continue
         placed.append((c0, r0))
-        V = np.array([[sx * h0[0], sy * h0[1], sz * h0[2]] for sz in (-1, 1) for sy in (-1, 1) for sx in (-1, 1)])
-        meshes.append(Mesh.from_faces(f"Box{len(placed)}", V @ R.T + c0, F))
-    return Scene(Light(L), meshes)
+        meshes.append(_box(f"Box{len(placed)}", c0, h0, R))
+    return Scene(light, meshes)
 
 
 @pytest.mark.parametrize("seed", [0, 5, 23, 70])

@@ -244,3 +244,29 @@ def test_an_edge_shorter_than_twice_the_tolerance_pairs_with_no_light_edge():
         if not pairs:
             ev = [w for w in find_wedges(sc, d1_surfaces=d1, tol=tol, kinds=("EV",)) if w.mesh == 1]
             assert {w.feature[0] for w in ev} >= {0, 1}  # both ends keep their EV wedges
+
+
+def test_grazes_many_equals_the_plain_grazes():
+    """_Occluders.grazes_many (all candidate pairs at once) against the per-edge plain-float
+    test, on random planes through the edges of a non-convex mesh (valences 1 and 2), with
+    planes near the tolerance where the two could part on rounding."""
+    from core.surfaces.d1 import _Occluders
+
+    rng = np.random.default_rng(4)
+    V = rng.normal(size=(30, 3))
+    F = [[int(a), int(b), int(c)] for a, b, c in (rng.choice(30, 3, replace=False) for _ in range(40))]
+    light = Light(np.array([[-0.4, -0.4, 5.0], [-0.4, 0.4, 5.0], [0.4, 0.4, 5.0], [0.4, -0.4, 5.0]]))
+    sc = Scene(light, [Mesh.from_faces("Soup", V, F, receiver=False)])
+    occ = _Occluders(sc, coplanarity_tolerance(sc))
+    table = occ.tables[0]
+    e = rng.integers(0, table.count, 3000)
+    n = rng.normal(size=(3000, 3))
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    # half the planes through the edge itself: its faces' reaches are then of either sign
+    d = table.q[e] - table.p[e]
+    n[::2] = np.cross(d[::2], rng.normal(size=(1500, 3)))
+    n[::2] /= np.linalg.norm(n[::2], axis=1)[:, None]
+    got = occ.grazes_many(table, e, n)
+    ref = np.array([occ.grazes(table, int(k), m) for k, m in zip(e, n)])
+    assert np.array_equal(got, ref)
+    assert got.any() and not got.all()
